@@ -1,0 +1,781 @@
+"""MCAP recording of simulation runs (the only module of :mod:`nhmr_exp` that knows MCAP).
+
+A simulation run produces a uniform time vector ``time_s`` [s] (float64, starting at 0)
+and a few *signal families*, each stored as one MCAP channel (topic) with a JSON Schema
+(``schema_encoding="jsonschema"``) and JSON messages (``message_encoding="json"``), so the
+files open directly in Foxglove. Every sample ``i`` of a family becomes one message::
+
+    {"t": 0.001, "x": 0.25, "y": -1.5e-07, "theta": null, ...}
+
+* ``t`` is the simulation time in seconds (exact ``repr`` of the float64 value);
+* every field is a float64 written with ``repr`` (round-trips exactly); non-finite values
+  (NaN, +inf, -inf) are written as JSON ``null`` and read back as NaN;
+* ``log_time`` and ``publish_time`` are the simulation time in integer nanoseconds,
+  ``round(t * 1e9)`` -- never wall-clock time;
+* ``sequence`` is the global (pre-decimation) sample index, modulo 2**32.
+
+Chunks are zstd-compressed. :class:`RunWriter` closes and flushes the current chunk after
+every :meth:`RunWriter.write_block`, so a run killed with SIGKILL loses at most the block in
+progress; :func:`read_run` and :func:`summarize` recover everything before it from files
+without a summary/footer.
+
+This module imports only the standard library, numpy and ``mcap``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
+
+__all__ = [
+    "MESSAGE_ENCODING",
+    "SCHEMA_ENCODING",
+    "NotAnMcapFile",
+    "RunLog",
+    "RunWriter",
+    "read_run",
+    "summarize",
+]
+
+SCHEMA_ENCODING = "jsonschema"
+MESSAGE_ENCODING = "json"
+
+#: The 8-byte magic that starts (and ends) every MCAP file.
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: ``library`` string written to the MCAP header.
+_LIBRARY = f"nhmr_exp.recording; {LIBRARY_IDENTIFIER}"
+#: Largest simulation time [s] whose nanosecond count fits in a signed 64-bit integer.
+_MAX_TIME_S = (2**63 - 1) / 1e9
+
+
+class NotAnMcapFile(ValueError):
+    """Raised when a file is empty or does not start with the MCAP magic bytes."""
+
+
+class _Null:
+    """Placeholder whose ``repr`` is the JSON literal ``null`` (used for non-finite values)."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return "null"
+
+
+_NULL = _Null()
+
+
+def _schema_name(topic: str) -> str:
+    return topic.lstrip("/") or topic
+
+
+def _json_schema(topic: str, fields: list[str]) -> bytes:
+    properties: dict[str, Any] = {
+        "t": {"type": "number", "description": "simulation time [s]"}
+    }
+    for name in fields:
+        properties[name] = {
+            "type": ["number", "null"],
+            "description": "float64 sample; null where the value is NaN or infinite",
+        }
+    schema = {
+        "title": _schema_name(topic),
+        "description": f"Signal family {topic} of an nhmr_exp simulation run, one message "
+        "per sample.",
+        "type": "object",
+        "properties": properties,
+        "required": ["t", *fields],
+    }
+    return json.dumps(schema).encode("utf-8")
+
+
+def _check_str_dict(name: str, data: dict[str, str]) -> dict[str, str]:
+    if not isinstance(name, str):
+        raise TypeError(f"metadata name must be a str, got {type(name).__name__}")
+    if not isinstance(data, dict):
+        raise TypeError(f"metadata {name!r} must be a dict[str, str], got {type(data).__name__}")
+    for key, value in data.items():
+        if not isinstance(key, str) or not isinstance(value, str):
+            raise TypeError(
+                f"metadata {name!r}: keys and values must be str, got {key!r}: {value!r}"
+            )
+    return dict(data)
+
+
+class RunWriter:
+    """Streams a run's time series to an MCAP file (one JSON-schema channel per signal family).
+
+    The file is created (truncated) immediately; the header and the initial ``metadata``
+    records are written and flushed at construction so that they survive a crash. Use as a
+    context manager, or call :meth:`close` yourself.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output ``.mcap`` file. Parent directories must exist.
+    channels : dict[str, list[str]]
+        Signal families: topic (e.g. ``"/state"``) -> ordered field names (e.g.
+        ``["x", "y", "theta"]``). Field names must be unique per topic and must not be
+        ``"t"`` (reserved for the simulation time).
+    metadata : dict[str, dict[str, str]], optional
+        Metadata records (name -> string key/values) written right at open time.
+    decimation : int, default 1
+        Keep every ``decimation``-th sample, counted globally across blocks (sample 0 is
+        always kept).
+    profile : str, default ""
+        MCAP header profile.
+    chunk_size : int, default 262144
+        Maximum uncompressed chunk size [bytes]; a chunk is additionally closed after every
+        block.
+
+    Notes
+    -----
+    Messages are ``{"t": <s>, <field>: <value or null>, ...}``; ``log_time`` and
+    ``publish_time`` are ``round(t * 1e9)`` [ns] of simulation time. Within a block, messages
+    are interleaved sample by sample in the order of ``channels``.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        channels: dict[str, list[str]],
+        metadata: dict[str, dict[str, str]] | None = None,
+        decimation: int = 1,
+        profile: str = "",
+        chunk_size: int = 256 * 1024,
+    ) -> None:
+        if not isinstance(channels, dict) or not channels:
+            raise ValueError("channels must be a non-empty dict {topic: [field, ...]}")
+        specs: list[tuple[str, list[str]]] = []
+        for topic, fields in channels.items():
+            if not isinstance(topic, str) or not topic:
+                raise ValueError(f"channel topic must be a non-empty str, got {topic!r}")
+            if isinstance(fields, str):
+                raise TypeError(f"fields of {topic!r} must be a list of str, not a str")
+            fields = list(fields)
+            if not all(isinstance(f, str) and f for f in fields):
+                raise ValueError(f"fields of {topic!r} must be non-empty str: {fields!r}")
+            if len(set(fields)) != len(fields):
+                raise ValueError(f"duplicate field names in {topic!r}: {fields!r}")
+            if "t" in fields:
+                raise ValueError(f"field name 't' is reserved for the time (topic {topic!r})")
+            specs.append((topic, fields))
+        if isinstance(decimation, bool) or not isinstance(decimation, (int, np.integer)):
+            raise TypeError(f"decimation must be an int, got {decimation!r}")
+        if decimation < 1:
+            raise ValueError(f"decimation must be >= 1, got {decimation}")
+        if chunk_size <= 0:
+            raise ValueError(f"chunk_size must be > 0, got {chunk_size}")
+        initial_metadata = [
+            (name, _check_str_dict(name, data)) for name, data in (metadata or {}).items()
+        ]
+
+        self._path = Path(path)
+        self._decimation = int(decimation)
+        self._samples_seen = 0  # global sample counter (before decimation)
+        self._messages_written = 0
+        self._closed = False
+        # mcap's Writer only opens (and closes) the file itself for a ``str`` path; a
+        # pathlib.Path would be taken for a stream. Open it here and own it.
+        self._file = open(self._path, "wb")
+        try:
+            self._writer = Writer(
+                self._file,
+                chunk_size=int(chunk_size),
+                compression=CompressionType.ZSTD,
+                index_types=IndexType.ALL,
+                repeat_channels=True,
+                repeat_schemas=True,
+                use_chunking=True,
+                use_statistics=True,
+                use_summary_offsets=True,
+                enable_crcs=True,
+            )
+            self._writer.start(profile=profile, library=_LIBRARY)
+            # (topic, fields, channel id, bytes %-format producing one JSON message)
+            self._channels: list[tuple[str, list[str], int, bytes]] = []
+            for topic, fields in specs:
+                schema_id = self._writer.register_schema(
+                    name=_schema_name(topic),
+                    encoding=SCHEMA_ENCODING,
+                    data=_json_schema(topic, fields),
+                )
+                channel_id = self._writer.register_channel(
+                    topic=topic,
+                    message_encoding=MESSAGE_ENCODING,
+                    schema_id=schema_id,
+                    metadata={"decimation": str(self._decimation)},
+                )
+                # A bytes %-format with one %r slot per value: for a float, %r in bytes
+                # formatting is ascii(repr(x)), the shortest text that round-trips exactly;
+                # non-finite values are replaced by _NULL whose repr is "null". json.dumps
+                # escapes the key (ASCII only), "%" is doubled for the format.
+                parts = [b'{"t":%r']
+                for name in fields:
+                    key = json.dumps(name).replace("%", "%%").encode("ascii")
+                    parts.append(b"," + key + b":%r")
+                parts.append(b"}")
+                self._channels.append((topic, fields, channel_id, b"".join(parts)))
+            # Schema and channel records live in the chunk builder until the first chunk
+            # with messages is written; metadata records go straight to the data section.
+            for name, data in initial_metadata:
+                self._writer.add_metadata(name, data)
+            self._writer.flush()
+        except BaseException:
+            self._closed = True
+            self._file.close()
+            raise
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def messages_written(self) -> int:
+        """int : Number of messages written so far, summed over all channels."""
+        return self._messages_written
+
+    @property
+    def path(self) -> Path:
+        """pathlib.Path : The output file."""
+        return self._path
+
+    # ------------------------------------------------------------------ writing
+    def write_block(self, time_s: np.ndarray, data: dict[str, dict[str, np.ndarray]]) -> None:
+        """Write samples ``time_s[i]`` for every channel.
+
+        Called repeatedly with consecutive blocks (the simulation streams about one second of
+        simulated time per call). Decimation keeps every ``decimation``-th sample counted
+        globally across blocks (sample 0 always kept). After each block the current chunk is
+        closed and flushed to disk, so that a SIGKILL loses at most the block in progress.
+
+        Parameters
+        ----------
+        time_s : numpy.ndarray
+            1-D simulation times [s] of the block's samples (finite, >= 0).
+        data : dict[str, dict[str, numpy.ndarray]]
+            ``data[topic][field]`` is a 1-D float array with the same length as ``time_s``,
+            for every topic and field declared in ``channels`` (and no others). Values may be
+            NaN or +-inf; they are written as JSON ``null``.
+
+        Raises
+        ------
+        ValueError
+            On missing/unknown topics or fields, wrong shapes, or invalid times.
+        RuntimeError
+            If the writer is closed.
+        """
+        if self._closed:
+            raise RuntimeError(f"RunWriter for {self._path} is closed")
+        t = np.asarray(time_s, dtype=np.float64)
+        if t.ndim != 1:
+            raise ValueError(f"time_s must be 1-D, got shape {t.shape}")
+        n = t.shape[0]
+        if set(data) != {topic for topic, *_ in self._channels}:
+            expected = {topic for topic, *_ in self._channels}
+            raise ValueError(
+                f"data topics mismatch: missing {sorted(expected - set(data))}, "
+                f"unknown {sorted(set(data) - expected)}"
+            )
+        arrays: list[list[np.ndarray]] = []
+        for topic, fields, _cid, _fmt in self._channels:
+            block = data[topic]
+            if set(block) != set(fields):
+                raise ValueError(
+                    f"{topic}: fields mismatch: missing {sorted(set(fields) - set(block))}, "
+                    f"unknown {sorted(set(block) - set(fields))}"
+                )
+            cols = []
+            for name in fields:
+                col = np.asarray(block[name], dtype=np.float64)
+                if col.shape != (n,):
+                    raise ValueError(
+                        f"{topic}/{name}: expected shape ({n},) like time_s, got {col.shape}"
+                    )
+                cols.append(col)
+            arrays.append(cols)
+        if n and not (np.all(np.isfinite(t)) and t.min() >= 0.0 and t.max() <= _MAX_TIME_S):
+            raise ValueError("time_s must be finite, >= 0 and < 9.2e9 s")
+
+        # Global decimation: keep global sample indices that are multiples of `decimation`.
+        start = self._samples_seen
+        self._samples_seen += n
+        first = (-start) % self._decimation
+        if first >= n:
+            return
+        keep = slice(first, n, self._decimation)
+        t_kept = t[keep]
+        times = t_kept.tolist()
+        log_times = np.rint(t_kept * 1e9).astype(np.int64).tolist()
+        sequences = [
+            i & 0xFFFFFFFF for i in range(start + first, start + n, self._decimation)
+        ]
+
+        encoded: list[tuple[int, list[bytes]]] = []
+        for (_topic, _fields, channel_id, fmt), cols in zip(self._channels, arrays):
+            values = []
+            for col in cols:
+                kept = col[keep]
+                as_list = kept.tolist()
+                bad = ~np.isfinite(kept)
+                if bad.any():
+                    for i in np.flatnonzero(bad).tolist():
+                        as_list[i] = _NULL
+                values.append(as_list)
+            encoded.append(
+                (channel_id, [fmt % row for row in zip(times, *values)])
+            )
+
+        add_message = self._writer.add_message
+        for i, (log_time, sequence) in enumerate(zip(log_times, sequences)):
+            for channel_id, messages in encoded:
+                add_message(channel_id, log_time, messages[i], log_time, sequence)
+        self._messages_written += len(log_times) * len(encoded)
+        # Finish the current chunk, write it (and its message indexes) and flush the file.
+        self._writer.flush()
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Add a metadata record (e.g. a final status) and flush it to disk.
+
+        Parameters
+        ----------
+        name : str
+            Record name. Several records may share a name; readers merge them in file order
+            (later keys win).
+        data : dict[str, str]
+            String key/values.
+
+        Raises
+        ------
+        TypeError
+            If keys or values are not str.
+        RuntimeError
+            If the writer is closed.
+        """
+        if self._closed:
+            raise RuntimeError(f"RunWriter for {self._path} is closed")
+        self._writer.add_metadata(name, _check_str_dict(name, data))
+        self._writer.flush()
+
+    def close(self) -> None:
+        """Finish the MCAP file (summary, footer) and close it. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()
+            self._file.flush()
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> "RunWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else "open"
+        return f"RunWriter({str(self._path)!r}, {state}, messages_written={self._messages_written})"
+
+
+# ====================================================================== reading
+
+
+@dataclass
+class RunLog:
+    """A run read back from an MCAP file.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The file.
+    metadata : dict[str, dict[str, str]]
+        Metadata records by name (records with the same name are merged, later keys win).
+    channels : dict[str, dict[str, numpy.ndarray]]
+        topic -> ``{"t": times [s], field: float64 values (NaN where null), ...}``, in
+        schema field order.
+    complete : bool
+        True iff the file has a valid summary/footer (the writer finished) and every chunk
+        was readable.
+    note : str
+        ``""``, or a human-readable reason why the file is incomplete.
+    """
+
+    path: Path
+    metadata: dict[str, dict[str, str]]
+    channels: dict[str, dict[str, np.ndarray]]
+    complete: bool
+    note: str = ""
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """Flat ``{"time": t [s], field: values, ...}`` merged over all channels.
+
+        All channels share timestamps. If their lengths differ (a truncated file cut
+        mid-block), every array is truncated to the shortest. A field name that is already
+        taken (by ``"time"`` or an earlier channel) is qualified as ``"<topic>/<field>"``.
+        Arrays are views into :attr:`channels`.
+
+        Raises
+        ------
+        ValueError
+            If the channels' timestamps differ.
+        """
+        if not self.channels:
+            return {"time": np.empty(0)}
+        n = min(len(ch["t"]) for ch in self.channels.values())
+        items = list(self.channels.items())
+        first_topic, first = items[0]
+        time = first["t"][:n]
+        out: dict[str, np.ndarray] = {"time": time}
+        for topic, ch in items:
+            if not np.array_equal(ch["t"][:n], time):
+                raise ValueError(
+                    f"{self.path}: channels {first_topic} and {topic} do not share timestamps"
+                )
+            for name, values in ch.items():
+                if name == "t":
+                    continue
+                key = name if name not in out else f"{topic}/{name}"
+                out[key] = values[:n]
+        return out
+
+    def message_counts(self) -> dict[str, int]:
+        """Number of messages read per topic."""
+        return {topic: int(len(ch["t"])) for topic, ch in self.channels.items()}
+
+
+@dataclass
+class _Scan:
+    """Raw content of an MCAP file, as far as it could be read."""
+
+    profile: str = ""
+    library: str = ""
+    metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    data: dict[int, list[bytes]] = field(default_factory=dict)
+    log_times: dict[int, list[int]] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    start_ns: int | None = None
+    end_ns: int | None = None
+    complete: bool = False
+    note: str = ""
+
+
+#: Footer record (opcode, length, summary_start, summary_offset_start, summary_crc) + magic.
+_FOOTER_TAIL = 1 + 8 + 8 + 8 + 4 + len(_MCAP_MAGIC)
+
+
+def _check_magic(f, path: Path) -> tuple[int, bool]:
+    """Return (file size, whether the file ends with a footer record and the magic).
+
+    Raises NotAnMcapFile if the file is empty or does not start with the MCAP magic.
+    """
+    f.seek(0)
+    head = f.read(len(_MCAP_MAGIC))
+    size = f.seek(0, os.SEEK_END)
+    if not head:
+        raise NotAnMcapFile(f"{path}: empty file, not an MCAP file")
+    if head != _MCAP_MAGIC:
+        raise NotAnMcapFile(f"{path}: not an MCAP file (missing MCAP magic bytes)")
+    has_footer = False
+    if size >= len(_MCAP_MAGIC) + _FOOTER_TAIL:
+        f.seek(size - _FOOTER_TAIL)
+        tail = f.read(_FOOTER_TAIL)
+        has_footer = (
+            tail[0] == 0x02  # Opcode.FOOTER
+            and int.from_bytes(tail[1:9], "little") == 20
+            and tail[-len(_MCAP_MAGIC):] == _MCAP_MAGIC
+        )
+    f.seek(0)
+    return size, has_footer
+
+
+def _error_name(exc: BaseException) -> str:
+    cls = type(exc)
+    name = cls.__qualname__
+    if cls.__module__ != "builtins":
+        name = f"{cls.__module__}.{name}"
+    text = str(exc)
+    return f"{name}: {text}" if text else name
+
+
+def _scan_seeking(f, scan: _Scan, with_messages: bool, keep_data: bool) -> bool:
+    """Read via the summary section. Return False if the file has no usable summary."""
+    reader = SeekingReader(f, validate_crcs=True)
+    summary = reader.get_summary()
+    if summary is None:
+        return False
+    header = reader.get_header()
+    scan.profile, scan.library = header.profile, header.library
+    scan.schemas = dict(summary.schemas)
+    scan.channels = dict(summary.channels)
+    scan.metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+    stats = summary.statistics
+    if with_messages or stats is None:
+        for _schema, _channel, message in reader.iter_messages(log_time_order=False):
+            _add_message(scan, message, keep_data)
+    else:
+        scan.counts = {cid: int(n) for cid, n in stats.channel_message_counts.items()}
+        if stats.message_count:
+            scan.start_ns = stats.message_start_time
+            scan.end_ns = stats.message_end_time
+    scan.complete = True
+    return True
+
+
+def _add_message(scan: _Scan, message: Message, keep_data: bool) -> None:
+    cid = message.channel_id
+    scan.counts[cid] = scan.counts.get(cid, 0) + 1
+    lt = message.log_time
+    if scan.start_ns is None or lt < scan.start_ns:
+        scan.start_ns = lt
+    if scan.end_ns is None or lt > scan.end_ns:
+        scan.end_ns = lt
+    if keep_data:
+        if cid not in scan.data:
+            scan.data[cid] = []
+            scan.log_times[cid] = []
+        scan.data[cid].append(message.data)
+        scan.log_times[cid].append(lt)
+
+
+def _handle_record(scan: _Scan, record: Any, keep_data: bool) -> None:
+    if isinstance(record, Message):
+        _add_message(scan, record, keep_data)
+    elif isinstance(record, Schema):
+        scan.schemas[record.id] = record
+    elif isinstance(record, Channel):
+        scan.channels[record.id] = record
+    elif isinstance(record, Metadata):
+        scan.metadata.append((record.name, dict(record.metadata)))
+    elif isinstance(record, Header):
+        scan.profile, scan.library = record.profile, record.library
+
+
+def _scan_stream(f, size: int, scan: _Scan, keep_data: bool) -> None:
+    """Read the file linearly, keeping everything up to the first unreadable record."""
+    f.seek(0)
+    reader = StreamReader(f, emit_chunks=True, validate_crcs=False)
+    chunks = 0
+    skipped: list[str] = []
+    error: BaseException | None = None
+    try:
+        for record in reader.records:
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception as exc:  # corrupt chunk with intact framing: skip it
+                    skipped.append(_error_name(exc))
+                    continue
+                chunks += 1
+                for sub in inner:
+                    _handle_record(scan, sub, keep_data)
+            elif not isinstance(record, Statistics):
+                _handle_record(scan, record, keep_data)
+    except Exception as exc:  # EndOfFile, struct.error, zstd errors, ... at the cut
+        error = exc
+    n_messages = sum(scan.counts.values())
+    reasons = []
+    if error is not None:
+        detail = _error_name(error)
+        reasons.append(
+            "no valid MCAP summary/footer (writer did not finish, e.g. the run was killed); "
+            f"data stops at byte {min(f.tell(), size)} of {size} ({detail})"
+        )
+    if skipped:
+        reasons.append(f"{len(skipped)} unreadable chunk(s) skipped ({skipped[0]})")
+    scan.complete = not reasons
+    if reasons:
+        scan.note = "; ".join(reasons) + (
+            f"; recovered {n_messages} messages from {chunks} complete chunk(s) "
+            f"and {len(scan.metadata)} metadata record(s)"
+        )
+
+
+def _scan(path: Path, *, with_messages: bool, keep_data: bool) -> _Scan:
+    with open(path, "rb") as f:
+        size, has_footer = _check_magic(f, path)
+        # Only trust the seeking reader when the file visibly ends with a footer: on a
+        # truncated file it would interpret arbitrary bytes as a record header.
+        if has_footer:
+            try:
+                scan = _Scan()
+                if _scan_seeking(f, scan, with_messages, keep_data):
+                    return scan
+            except Exception:
+                pass  # invalid summary or a corrupt chunk: read linearly instead
+        scan = _Scan()
+        _scan_stream(f, size, scan, keep_data)
+        return scan
+
+
+def _merged_metadata(records: Iterable[tuple[str, dict[str, str]]]) -> dict[str, dict[str, str]]:
+    out: dict[str, dict[str, str]] = {}
+    for name, data in records:
+        out.setdefault(name, {}).update(data)
+    return out
+
+
+def _schema_fields(schema: Schema | None) -> list[str] | None:
+    if schema is None or schema.encoding != SCHEMA_ENCODING:
+        return None
+    try:
+        props = json.loads(schema.data).get("properties")
+    except (ValueError, AttributeError):
+        return None
+    if not isinstance(props, dict):
+        return None
+    return [name for name in props if name != "t"]
+
+
+def _decode_all(datas: list[bytes]) -> list[dict]:
+    """Decode JSON messages (one json.loads for the whole batch when possible)."""
+    try:
+        decoded = json.loads(b"[" + b",".join(datas) + b"]")
+    except ValueError:
+        decoded = []
+        for d in datas:
+            try:
+                decoded.append(json.loads(d))
+            except ValueError:
+                decoded.append({})
+    return [m if isinstance(m, dict) else {} for m in decoded]
+
+
+def _to_float_array(values: list[Any]) -> np.ndarray:
+    """Convert decoded JSON values to float64, mapping null (and non-numbers) to NaN."""
+    try:
+        return np.array(values, dtype=np.float64)  # None -> nan
+    except (TypeError, ValueError):
+        return np.array(
+            [
+                float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+                for v in values
+            ],
+            dtype=np.float64,
+        )
+
+
+def read_run(path: str | os.PathLike[str]) -> RunLog:
+    """Read a run recorded by :class:`RunWriter` (or any MCAP with JSON channels).
+
+    Complete files are read through their summary. Files without a valid summary/footer
+    (e.g. a run killed with SIGKILL) are read linearly: every message of the complete
+    chunks and every metadata record written before the cut are returned, with
+    ``complete=False`` and an explanatory ``note``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.mcap`` file.
+
+    Returns
+    -------
+    RunLog
+        Times ``t`` [s] and float64 fields (NaN where null) per topic, sorted by log time.
+
+    Raises
+    ------
+    NotAnMcapFile
+        If the file is empty or not MCAP.
+    FileNotFoundError
+        If the file does not exist.
+    """
+    path = Path(path)
+    scan = _scan(path, with_messages=True, keep_data=True)
+    grouped: dict[str, tuple[list[str] | None, list[bytes], list[int]]] = {}
+    for cid, channel in sorted(scan.channels.items()):
+        if channel.message_encoding != MESSAGE_ENCODING:
+            continue
+        fields, datas, lts = grouped.setdefault(
+            channel.topic, (_schema_fields(scan.schemas.get(channel.schema_id)), [], [])
+        )
+        datas.extend(scan.data.get(cid, ()))
+        lts.extend(scan.log_times.get(cid, ()))
+
+    channels: dict[str, dict[str, np.ndarray]] = {}
+    for topic, (fields, datas, lts) in grouped.items():
+        messages = _decode_all(datas)
+        log_times = np.array(lts, dtype=np.int64)
+        if fields is None:  # no usable schema: fields in order of first appearance
+            seen: dict[str, None] = {}
+            for m in messages:
+                seen.update(dict.fromkeys(m))
+            fields = [k for k in seen if k != "t"]
+        t = _to_float_array([m.get("t") for m in messages])
+        missing = np.isnan(t)
+        if missing.any():
+            t[missing] = log_times[missing] * 1e-9
+        columns = {"t": t}
+        for name in fields:
+            columns[name] = _to_float_array([m.get(name) for m in messages])
+        if len(log_times) > 1 and np.any(np.diff(log_times) < 0):
+            order = np.argsort(log_times, kind="stable")
+            columns = {k: v[order] for k, v in columns.items()}
+        channels[topic] = columns
+    return RunLog(
+        path=path,
+        metadata=_merged_metadata(scan.metadata),
+        channels=channels,
+        complete=scan.complete,
+        note=scan.note,
+    )
+
+
+def summarize(path: str | os.PathLike[str]) -> dict:
+    """Summarize an MCAP run file without decoding its messages (for a CLI ``inspect``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.mcap`` file.
+
+    Returns
+    -------
+    dict
+        ``{"path": str, "complete": bool, "note": str, "profile": str, "library": str,
+        "channels": {topic: {"schema": name, "messages": int, "fields": [str, ...]}},
+        "start_s": float | None, "end_s": float | None,
+        "metadata": {name: {key: value}}}``; ``start_s``/``end_s`` are the first/last
+        message log times [s] (None without messages). For an incomplete file, counts and
+        times cover the recovered messages only.
+
+    Raises
+    ------
+    NotAnMcapFile
+        If the file is empty or not MCAP.
+    """
+    path = Path(path)
+    scan = _scan(path, with_messages=False, keep_data=False)
+    channels: dict[str, dict[str, Any]] = {}
+    for cid, channel in sorted(scan.channels.items()):
+        schema = scan.schemas.get(channel.schema_id)
+        entry = channels.setdefault(
+            channel.topic,
+            {
+                "schema": schema.name if schema is not None else "",
+                "messages": 0,
+                "fields": _schema_fields(schema) or [],
+            },
+        )
+        entry["messages"] += scan.counts.get(cid, 0)
+    return {
+        "path": str(path),
+        "complete": scan.complete,
+        "note": scan.note,
+        "profile": scan.profile,
+        "library": scan.library,
+        "channels": channels,
+        "start_s": None if scan.start_ns is None else scan.start_ns / 1e9,
+        "end_s": None if scan.end_ns is None else scan.end_ns / 1e9,
+        "metadata": _merged_metadata(scan.metadata),
+    }

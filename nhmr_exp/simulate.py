@@ -1,0 +1,388 @@
+"""The sampled-data closed loop.
+
+At every control instant ``t_k = k dt`` the loop measures the reduced
+position ``v`` and velocity ``nu`` (plus optional seeded noise), forms the
+tracking errors ``eta = v_d - v`` and ``eta_dot = v_d_dot - nu``, asks the
+controller for ``tau_bar = P^T B tau`` and converts it to wheel torques with
+the known geometry.  The torques are held (zero-order hold) while the plant
+is integrated over ``[t_k, t_k + dt]`` by fixed-step RK4 (``substeps`` per
+period, default) or by ``scipy.integrate.solve_ivp`` (RK45, an ode45-like
+cross-check).  This is the honest equivalent of the paper's ode45 runs: the
+GL sums need a uniform grid, and a ``sign()`` term inside an adaptive
+solver makes its step collapse.
+
+The reference and the disturbance are open-loop signals, computed once on
+the grid; the disturbance is sampled at the middle of each interval and
+held.  The loop owns the plant state ``z = [x, y, theta, arc, nu1, nu2]``
+(the plant itself is stateless) and stops with a status instead of producing
+NaNs when the state or the torque leaves its limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from nhmr_exp import robot as rb
+from nhmr_exp.disturbances import Disturbance, MeasurementNoise, NoDisturbance
+from nhmr_exp.trajectories import Trajectory
+
+INTEGRATORS = ("rk4", "rk45")
+
+#: every signal of a result, in order: name -> (unit, description)
+SIGNALS: dict[str, tuple[str, str]] = {
+    "time": ("s", "simulation time"),
+    "x": ("m", "axle midpoint x"),
+    "y": ("m", "axle midpoint y"),
+    "theta": ("rad", "heading"),
+    "arc": ("m", "signed travelled arc length"),
+    "v1": ("m", "reduced position v1 (y or s)"),
+    "v2": ("rad", "reduced position v2 (theta)"),
+    "nu1": ("m/s", "reduced velocity nu1 = dv1/dt"),
+    "nu2": ("rad/s", "reduced velocity nu2 = dv2/dt"),
+    "vd1": ("m", "reference v_d1"),
+    "vd2": ("rad", "reference v_d2"),
+    "vd_dot1": ("m/s", "reference velocity"),
+    "vd_dot2": ("rad/s", "reference velocity"),
+    "vd_ddot1": ("m/s^2", "reference acceleration"),
+    "vd_ddot2": ("rad/s^2", "reference acceleration"),
+    "eta1": ("m", "position tracking error eta = v_d - v"),
+    "eta2": ("rad", "position tracking error"),
+    "eta_dot1": ("m/s", "velocity tracking error"),
+    "eta_dot2": ("rad/s", "velocity tracking error"),
+    "s1": ("-", "sliding variable S"),
+    "s2": ("-", "sliding variable S"),
+    "frac1_1": ("-", "D^{alpha+1} eta_1"),
+    "frac1_2": ("-", "D^{alpha+1} eta_2"),
+    "frac2_1": ("-", "D^{alpha+2} eta_1"),
+    "frac2_2": ("-", "D^{alpha+2} eta_2"),
+    "tau_bar1": ("N", "reduced generalised force P^T B tau"),
+    "tau_bar2": ("N m", "reduced generalised force"),
+    "tau_right": ("N m", "right wheel torque"),
+    "tau_left": ("N m", "left wheel torque"),
+    "chi1": ("N", "adaptive compensator chi"),
+    "chi2": ("N m", "adaptive compensator chi"),
+    "w_hat_norm": ("-", "Frobenius norm of W_hat"),
+    "mu_hat": ("-", "adaptive bound mu_hat"),
+    "delta": ("-", "compensator delta"),
+    "dist_x": ("N", "disturbance F_x"),
+    "dist_y": ("N", "disturbance F_y"),
+    "dist_theta": ("N m", "disturbance torque"),
+}
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Settings of the sampled-data loop (SI units).
+
+    Parameters
+    ----------
+    dt : float
+        Control period [s] (> 0).
+    duration : float
+        Horizon t_f [s] (> 0, a whole number of periods).
+    integrator : {"rk4", "rk45"}
+        Fixed-step RK4 or scipy's RK45 over each hold interval.
+    substeps : int
+        RK4 steps per control period (>= 1).
+    rtol, atol : float
+        Tolerances of RK45.
+    tau_max : float
+        Divergence limit on |wheel torque| [N m].
+    sin_min : float
+        Divergence limit on |sin theta| (y_theta reduction only).
+    state_max : float
+        Divergence limit on |state entries|.
+    """
+
+    dt: float = 1e-3
+    duration: float = 20.0
+    integrator: str = "rk4"
+    substeps: int = 1
+    rtol: float = 1e-9
+    atol: float = 1e-12
+    tau_max: float = 1e6
+    sin_min: float = 0.05
+    state_max: float = 1e6
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"sim.dt={self.dt!r}: must be > 0 [s]")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"sim.duration={self.duration!r}: must be > 0 [s]")
+        n = self.duration / self.dt
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+            raise ValueError(
+                f"sim.dt={self.dt!r}: must divide sim.duration={self.duration!r} into a whole number of steps"
+            )
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"sim.integrator={self.integrator!r}: must be one of {', '.join(INTEGRATORS)}")
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(f"sim.substeps={self.substeps!r}: must be an integer >= 1")
+        for name in ("rtol", "atol", "tau_max", "sin_min", "state_max"):
+            v = getattr(self, name)
+            if not (v > 0):
+                raise ValueError(f"sim.{name}={v!r}: must be > 0")
+        if self.sin_min >= 1:
+            raise ValueError(f"sim.sin_min={self.sin_min!r}: must be < 1")
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+@dataclass(frozen=True)
+class InitialCondition:
+    """Initial state, relative to the reference.
+
+    ``v(0) = v_d(0) - offset`` so that ``eta(0) = offset``; ``nu(0) = nu0``
+    (the robot starts at rest by default).  ``offset_std`` adds seeded
+    Gaussian noise to the offset (random initial conditions for Monte-Carlo
+    runs).  ``x0`` [m] (and ``y0`` [m] for v_omega) place the robot where the
+    reduced coordinates do not.
+    """
+
+    offset: tuple[float, float] = (0.1, 0.1)
+    nu0: tuple[float, float] = (0.0, 0.0)
+    offset_std: tuple[float, float] = (0.0, 0.0)
+    x0: float = 0.0
+    y0: float = 0.0
+
+
+@dataclass
+class SimulationResult:
+    """Named arrays of a closed-loop run.
+
+    ``signals`` maps each name of :data:`SIGNALS` to an array of length
+    ``n`` (number of recorded control instants).  ``status`` is
+    ``"completed"``, ``"diverged"`` or ``"interrupted"``; ``reason`` says why
+    a run stopped early and ``t_end`` [s] is the last recorded time.
+    """
+
+    signals: dict[str, np.ndarray]
+    status: str
+    reason: str
+    t_end: float
+    dt: float
+    duration: float
+    reduction: str
+    controller: str
+    info: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.signals["time"]
+
+    def pair(self, stem: str) -> np.ndarray:
+        """Stack ``stem1, stem2`` into shape (n, 2), e.g. ``pair("eta")``."""
+        return np.stack([self.signals[stem + "1"], self.signals[stem + "2"]], axis=-1)
+
+    @property
+    def eta(self) -> np.ndarray:
+        return self.pair("eta")
+
+    @property
+    def tau(self) -> np.ndarray:
+        return np.stack([self.signals["tau_right"], self.signals["tau_left"]], axis=-1)
+
+    def to_pandas(self):
+        """The signals as a pandas DataFrame (one column per signal)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.signals)
+
+
+def _rk4(z, tau, p, reduction, td, h, substeps):
+    f = rb.rhs
+    for _ in range(substeps):
+        k1 = f(0.0, z, tau, p, reduction, td)
+        k2 = f(0.0, z + 0.5 * h * k1, tau, p, reduction, td)
+        k3 = f(0.0, z + 0.5 * h * k2, tau, p, reduction, td)
+        k4 = f(0.0, z + h * k3, tau, p, reduction, td)
+        z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return z
+
+
+def _rk45(z, tau, p, reduction, td, dt, rtol, atol):
+    from scipy.integrate import solve_ivp
+
+    sol = solve_ivp(lambda t, y: rb.rhs(t, y, tau, p, reduction, td), (0.0, dt), z,
+                    method="RK45", rtol=rtol, atol=atol)
+    if not sol.success:
+        raise FloatingPointError(sol.message)
+    return sol.y[:, -1]
+
+
+def initial_state(trajectory: Trajectory, reduction: str, initial: InitialCondition,
+                  rng: np.random.Generator | None = None) -> np.ndarray:
+    """Plant state z(0) = [x, y, theta, arc, nu1, nu2] from the reference and the offset."""
+    vd, _, _ = trajectory.evaluate(np.array([0.0]))
+    off = np.asarray(initial.offset, dtype=float)
+    std = np.asarray(initial.offset_std, dtype=float)
+    if rng is not None and np.any(std > 0):
+        off = off + rng.standard_normal(2) * std
+    v0 = vd[0] - off
+    nu0 = np.asarray(initial.nu0, dtype=float)
+    if reduction == "y_theta":
+        return np.array([initial.x0, v0[0], v0[1], 0.0, nu0[0], nu0[1]])
+    return np.array([initial.x0, initial.y0, v0[1], v0[0], nu0[0], nu0[1]])
+
+
+def simulate(
+    *,
+    robot: rb.Robot,
+    controller,
+    trajectory: Trajectory,
+    disturbance: Disturbance | None = None,
+    sim: SimSettings | None = None,
+    initial: InitialCondition | None = None,
+    measurement: MeasurementNoise | None = None,
+    rng: np.random.Generator | None = None,
+    on_block: Callable[[dict, int, int], None] | None = None,
+    block_steps: int = 1000,
+    should_stop: Callable[[], bool] | None = None,
+) -> SimulationResult:
+    """Run the closed loop (reference implementation).
+
+    Parameters
+    ----------
+    robot, controller, trajectory, disturbance
+        The plant, a controller with ``reset(dt=, n_steps=)``, ``step(eta,
+        eta_dot, nu) -> tau_bar`` and a ``log`` dict; the reference; T_d.
+    sim : SimSettings
+    initial : InitialCondition
+    measurement : MeasurementNoise, optional
+    rng : numpy.random.Generator
+        The run's only source of randomness (disturbance noise, measurement
+        noise, random initial offset), in that order of use.
+    on_block : callable, optional
+        ``on_block(signals, k0, k1)`` is called with the full signal arrays
+        after samples ``k0:k1`` are final (every ``block_steps`` steps and at
+        the end), so a logger can stream them.
+    should_stop : callable, optional
+        Polled at every block boundary; when it returns True the run stops
+        with status ``"interrupted"``.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    sim = sim or SimSettings()
+    initial = initial or InitialCondition()
+    disturbance = disturbance or NoDisturbance()
+    measurement = measurement or MeasurementNoise()
+    rng = rng if rng is not None else np.random.default_rng(0)
+    reduction = robot.reduction
+    if trajectory.reduction != reduction:
+        raise ValueError(
+            f"trajectory is for reduction {trajectory.reduction!r} but robot.reduction={reduction!r}"
+        )
+    dt, n = sim.dt, sim.n_steps
+    n_rec = n + 1
+    t = np.arange(n_rec) * dt
+    vd, vdd, vddd = trajectory.evaluate(t)
+    td = np.zeros((n_rec, 3))
+    td[:n] = disturbance.sample(t[:n] + 0.5 * dt, rng)
+    td[n] = td[n - 1]
+    noise = measurement.sample(n_rec, rng)
+    z = initial_state(trajectory, reduction, initial, rng)
+
+    controller.reset(dt=dt, n_steps=n_rec)
+    sig = {name: np.zeros(n_rec) for name in SIGNALS}
+    sig["time"][:] = t
+    sig["vd1"][:], sig["vd2"][:] = vd[:, 0], vd[:, 1]
+    sig["vd_dot1"][:], sig["vd_dot2"][:] = vdd[:, 0], vdd[:, 1]
+    sig["vd_ddot1"][:], sig["vd_ddot2"][:] = vddd[:, 0], vddd[:, 1]
+    sig["dist_x"][:], sig["dist_y"][:], sig["dist_theta"][:] = td[:, 0], td[:, 1], td[:, 2]
+    log = controller.log
+    for name, (key, col) in {
+        "s1": ("s", 0), "s2": ("s", 1), "frac1_1": ("frac1", 0), "frac1_2": ("frac1", 1),
+        "frac2_1": ("frac2", 0), "frac2_2": ("frac2", 1), "chi1": ("chi", 0), "chi2": ("chi", 1),
+    }.items():
+        sig[name] = log[key][:, col]
+    for name in ("w_hat_norm", "mu_hat", "delta"):
+        sig[name] = log[name]
+
+    state_cols = [sig["x"], sig["y"], sig["theta"], sig["arc"], sig["nu1"], sig["nu2"]]
+    eta_c = (sig["eta1"], sig["eta2"], sig["eta_dot1"], sig["eta_dot2"])
+    v1c, v2c = sig["v1"], sig["v2"]
+    tbc = (sig["tau_bar1"], sig["tau_bar2"], sig["tau_right"], sig["tau_left"])
+    status, reason = "completed", ""
+    p_cur = robot.params_at(0.0)
+    geom = p_cur
+    k_done = n_rec  # number of valid recorded samples
+    k_block = 0
+    y_theta = reduction == "y_theta"
+    for k in range(n_rec):
+        for col, val in zip(state_cols, z):
+            col[k] = val
+        if y_theta:
+            v1, v2 = z[1], z[2]
+        else:
+            v1, v2 = z[3], z[2]
+        v1c[k], v2c[k] = v1, v2
+        nz = noise[k]
+        mv1, mv2 = v1 + nz[0], v2 + nz[1]
+        nu_m = np.array([z[4] + nz[2], z[5] + nz[3]])
+        eta = np.array([vd[k, 0] - mv1, vd[k, 1] - mv2])
+        eta_dot = np.array([vdd[k, 0] - nu_m[0], vdd[k, 1] - nu_m[1]])
+        eta_c[0][k], eta_c[1][k] = eta
+        eta_c[2][k], eta_c[3][k] = eta_dot
+        tau_bar = controller.step(eta, eta_dot, nu_m)
+        tau = rb.wheel_torques(tau_bar, mv2, geom, reduction)
+        tbc[0][k], tbc[1][k] = tau_bar
+        tbc[2][k], tbc[3][k] = tau
+        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+            status, reason, k_done = "diverged", f"non-finite torque at t={t[k]:.6g} s", k + 1
+            break
+        if max(abs(tau[0]), abs(tau[1])) > sim.tau_max:
+            status, k_done = "diverged", k + 1
+            reason = (f"|wheel torque| {max(abs(tau[0]), abs(tau[1])):.4g} N m exceeds sim.tau_max="
+                      f"{sim.tau_max:g} at t={t[k]:.6g} s")
+            break
+        if k == n:
+            break
+        if robot.changes:
+            p_cur = robot.params_at(t[k])
+        try:
+            if sim.integrator == "rk4":
+                z_new = _rk4(z, tau, p_cur, reduction, td[k], dt / sim.substeps, sim.substeps)
+            else:
+                z_new = _rk45(z, tau, p_cur, reduction, td[k], dt, sim.rtol, sim.atol)
+        except (FloatingPointError, ZeroDivisionError, OverflowError) as exc:
+            status, reason, k_done = "diverged", f"integration failed at t={t[k]:.6g} s: {exc}", k + 1
+            break
+        if not np.all(np.isfinite(z_new)):
+            status, reason, k_done = "diverged", f"non-finite state at t={t[k + 1]:.6g} s", k + 1
+            break
+        if np.max(np.abs(z_new)) > sim.state_max:
+            status, reason, k_done = "diverged", (
+                f"|state| exceeds sim.state_max={sim.state_max:g} at t={t[k + 1]:.6g} s"), k + 1
+            break
+        if y_theta and abs(math.sin(z_new[2])) < sim.sin_min:
+            status, k_done = "diverged", k + 1
+            reason = (f"|sin theta| = {abs(math.sin(z_new[2])):.3g} below sim.sin_min={sim.sin_min:g} "
+                      f"(y_theta singularity) at t={t[k + 1]:.6g} s")
+            break
+        z = z_new
+        if (k + 1) % block_steps == 0:
+            if on_block is not None:
+                on_block(sig, k_block, k + 1)
+                k_block = k + 1
+            if should_stop is not None and should_stop():
+                status, reason, k_done = "interrupted", f"stopped by request at t={t[k + 1]:.6g} s", k + 1
+                break
+    if k_done < n_rec:
+        sig = {name: arr[:k_done].copy() for name, arr in sig.items()}
+    if on_block is not None and k_block < k_done:
+        on_block(sig, k_block, k_done)
+    return SimulationResult(
+        signals=sig, status=status, reason=reason, t_end=float(sig["time"][-1]), dt=dt,
+        duration=sim.duration, reduction=reduction, controller=type(controller).__name__,
+    )

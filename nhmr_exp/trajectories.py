@@ -1,0 +1,162 @@
+"""Reference trajectories v_d(t) with analytic first and second derivatives.
+
+A trajectory is expressed in the reduced coordinates of one reduction (its
+``reduction`` attribute): ``[y_d, theta_d]`` for ``y_theta``,
+``[s_d, theta_d]`` for ``v_omega`` (``s`` the travelled arc length).
+:meth:`Trajectory.evaluate` is vectorised: the simulation precomputes the
+reference on its whole time grid once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _finite(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name}={value!r}: must be a finite number")
+    return value
+
+
+def _positive(name: str, value: float) -> float:
+    value = _finite(name, value)
+    if value <= 0:
+        raise ValueError(f"{name}={value!r}: must be > 0")
+    return value
+
+
+class Trajectory:
+    """Base class: subclasses set ``reduction`` and implement :meth:`evaluate`."""
+
+    reduction: str = "y_theta"
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return ``v_d, v_d_dot, v_d_ddot`` at times ``t`` [s], each (len(t), 2)."""
+        raise NotImplementedError
+
+    def min_abs_sin_theta(self, duration: float, dt: float = 1e-3) -> float:
+        """Smallest |sin theta_d| over [0, duration] (singularity check for y_theta)."""
+        t = np.linspace(0.0, duration, max(int(duration / dt) + 1, 2))
+        vd, _, _ = self.evaluate(t)
+        return float(np.min(np.abs(np.sin(vd[:, 1]))))
+
+
+class SinusoidYTheta(Trajectory):
+    """Paper-style reference for ``v = [y, theta]``::
+
+        y_d(t)     = y0 + a_y sin(w_y t + phi_y)
+        theta_d(t) = theta0 + a_th sin(w_th t + phi_th)
+
+    Defaults keep |sin theta_d| >= cos(0.4) = 0.92, far from the singularity.
+
+    Parameters (SI): y0 [m], a_y [m], w_y [rad/s], phi_y [rad], theta0 [rad],
+    a_theta [rad], w_theta [rad/s], phi_theta [rad].
+    """
+
+    reduction = "y_theta"
+
+    def __init__(self, *, y0: float = 0.0, a_y: float = 1.0, w_y: float = 0.5, phi_y: float = 0.0,
+                 theta0: float = math.pi / 2, a_theta: float = 0.4, w_theta: float = 0.5,
+                 phi_theta: float = 0.0) -> None:
+        self.y0 = _finite("trajectory.y0", y0)
+        self.a_y = _finite("trajectory.a_y", a_y)
+        self.w_y = _finite("trajectory.w_y", w_y)
+        self.phi_y = _finite("trajectory.phi_y", phi_y)
+        self.theta0 = _finite("trajectory.theta0", theta0)
+        self.a_theta = _finite("trajectory.a_theta", a_theta)
+        self.w_theta = _finite("trajectory.w_theta", w_theta)
+        self.phi_theta = _finite("trajectory.phi_theta", phi_theta)
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        ay, wy, py = self.a_y, self.w_y, self.phi_y
+        at, wt, pt = self.a_theta, self.w_theta, self.phi_theta
+        sy, cy = np.sin(wy * t + py), np.cos(wy * t + py)
+        st, ct = np.sin(wt * t + pt), np.cos(wt * t + pt)
+        vd = np.stack([self.y0 + ay * sy, self.theta0 + at * st], axis=-1)
+        vdd = np.stack([ay * wy * cy, at * wt * ct], axis=-1)
+        vddd = np.stack([-ay * wy**2 * sy, -at * wt**2 * st], axis=-1)
+        return vd, vdd, vddd
+
+
+class Circle(Trajectory):
+    """Circle of radius ``radius`` [m] at angular rate ``omega`` [rad/s] for
+    ``v = [s, theta]``: ``s_d = R |w| t``, ``theta_d = theta0 + w t``."""
+
+    reduction = "v_omega"
+
+    def __init__(self, *, radius: float = 1.0, omega: float = 0.5, theta0: float = 0.0) -> None:
+        self.radius = _positive("trajectory.radius", radius)
+        self.omega = _finite("trajectory.omega", omega)
+        if self.omega == 0:
+            raise ValueError("trajectory.omega=0.0: must be non-zero")
+        self.theta0 = _finite("trajectory.theta0", theta0)
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        sp = self.radius * abs(self.omega)
+        z = np.zeros_like(t)
+        vd = np.stack([sp * t, self.theta0 + self.omega * t], axis=-1)
+        vdd = np.stack([sp + z, self.omega + z], axis=-1)
+        return vd, vdd, np.stack([z, z], axis=-1)
+
+
+class FigureEight(Trajectory):
+    """Lemniscate of Gerono ``x = a sin(w t)``, ``y = (a/2) sin(2 w t)`` for
+    ``v = [s, theta]``.
+
+    ``theta_d = atan2(y', x')`` (continuous), ``s_d = int |p'| dt``; the
+    speed and curvature have closed forms, the arc length (an elliptic
+    integral) is integrated by Gauss-Legendre quadrature between the requested times.
+    """
+
+    reduction = "v_omega"
+
+    def __init__(self, *, a: float = 1.5, omega: float = 0.3) -> None:
+        self.a = _positive("trajectory.a", a)
+        self.omega = _positive("trajectory.omega", omega)
+
+    def _derivs(self, t):
+        a, w = self.a, self.omega
+        xd = a * w * np.cos(w * t)
+        yd = a * w * np.cos(2 * w * t)
+        xdd = -a * w**2 * np.sin(w * t)
+        ydd = -2 * a * w**2 * np.sin(2 * w * t)
+        xddd = -a * w**3 * np.cos(w * t)
+        yddd = -4 * a * w**3 * np.cos(2 * w * t)
+        return xd, yd, xdd, ydd, xddd, yddd
+
+    def _speed(self, t):
+        xd, yd, *_ = self._derivs(t)
+        return np.hypot(xd, yd)
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        xd, yd, xdd, ydd, xddd, yddd = self._derivs(t)
+        sp2 = xd**2 + yd**2
+        sp = np.sqrt(sp2)
+        # heading: the unwrapped atan2 of the velocity (velocity never vanishes)
+        theta = np.unwrap(np.arctan2(yd, xd)) if t.size > 1 else np.arctan2(yd, xd)
+        cross = xd * ydd - yd * xdd
+        thd = cross / sp2
+        # d/dt (cross / sp2)
+        dcross = xd * yddd - yd * xddd
+        dsp2 = 2 * (xd * xdd + yd * ydd)
+        thdd = (dcross * sp2 - cross * dsp2) / sp2**2
+        spd = (xd * xdd + yd * ydd) / sp
+        # arc length: 8-point Gauss-Legendre on each interval between the sorted
+        # times (the speed is smooth: exact to round-off for short intervals)
+        order = np.argsort(t)
+        ts = np.concatenate([[0.0], t[order]])
+        lo, hi = ts[:-1], ts[1:]
+        xg, wg = np.polynomial.legendre.leggauss(8)
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        nodes = mid[:, None] + half[:, None] * xg[None, :]
+        pieces = (self._speed(nodes) * wg[None, :]).sum(axis=1) * half
+        s_d = np.empty_like(t)
+        s_d[order] = np.cumsum(pieces)
+        vd = np.stack([s_d, theta], axis=-1)
+        return vd, np.stack([sp, thd], axis=-1), np.stack([spd, thdd], axis=-1)
