@@ -1,0 +1,16 @@
+# Proposed RBF-network fractional-order SMC (eq. 7, 15-17, 19, 20); every gain comes from the shared `gains` node.
+_target_: nhmr_exp.controllers.fosmc_rbf.FOSMCRBF
+alpha: ${gains.alpha}
+definition: ${gains.definition}
+ramp_s: ${gains.ramp_s}
+memory_s: ${gains.memory_s}
+lam: ${gains.lam}
+k1: ${gains.k1}
+k2: ${gains.k2}
+switching: ${gains.switching}
+boundary_layer: ${gains.boundary_layer}
+rbf: ${gains.rbf}
+gamma_phi: ${gains.compensator.gamma_phi}
+phi0: ${gains.compensator.phi0}
+delta0: ${gains.compensator.delta0}
+beta: ${gains.compensator.beta}

@@ -1,0 +1,2 @@
+# No external disturbance (T_d = 0).
+_target_: nhmr_exp.disturbances.NoDisturbance

@@ -1,0 +1,27 @@
+# Gains shared by every controller variant (the paper gives none: all values are ours, see docs/paper-notes.md).
+alpha: 0.5                 # fractional order, in (0, 1): the surface uses D^{alpha+1} (fractional variants only)
+definition: ramped         # start-up handling of the GL derivatives: ramped (default) | caputo | gl (the paper's plain GL)
+ramp_s: 0.5                # [s] fade-in time of `ramped`
+memory_s: null             # [s] short-memory window of the GL sums; null = full memory
+lam: [2.0, 2.0]            # [1/s] lambda = diag(l1, l2) > 0 of eq. (7)
+k1: [50.0, 50.0]           # K1 = diag > 0 of eq. (17) [N, N m per unit S]
+k2: [0.5, 0.5]             # K2 = diag >= 0 of eq. (17) [N, N m]: switching gain
+switching: sign            # sign (paper) | sat | tanh
+boundary_layer: 0.05       # width phi of sat/tanh, in units of S
+rbf:
+  kind: line               # centres: line (N points on the diagonal from low to high) | grid | explicit
+  n_nodes: 7               # N
+  low: -1.5
+  high: 1.5
+  width: 2.0               # sigma of eq. (12)
+  gain: 50.0               # gamma_w of Lambda_w = gamma_w I in eq. (19)
+  input_scale:             # each input family is divided by its scale before the Gaussians
+    eta: 1.0
+    eta_dot: 1.0
+    frac1: 1.0
+    frac2: 10.0            # D^{alpha+2} eta is ~100x larger than eta in the paper scenario
+compensator:               # proposed controller only (eq. 15, 16, 20)
+  gamma_phi: [5.0, 5.0, 5.0, 5.0]  # Lambda_phi = diag >= 0 of eq. (20)
+  phi0: [0.0, 0.0, 0.0, 0.0]       # phi_hat(0) >= 0
+  delta0: 1.0                      # delta(0) > 0 of eq. (16)
+  beta: 0.2                        # [1/s] delta_dot = -beta delta

@@ -1,0 +1,4 @@
+# Log every run to run.mcap (JSON-schema channels, Foxglove-readable) at full rate.
+mcap: true                 # write run.mcap
+decimation: 1              # keep every n-th control sample (>= 1)
+block_s: 1.0               # [s of simulated time] flushed to disk per block: a killed run loses at most this much

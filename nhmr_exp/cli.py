@@ -1,0 +1,332 @@
+"""The ``nhmr-exp`` command line (Typer).
+
+``run`` and ``sweep`` hand their overrides to Hydra's own entry point with
+the task of :mod:`nhmr_exp.app`, so launchers, sweepers, ``--cfg job`` and
+every Hydra flag work as with ``@hydra.main``.  Before Hydra starts, the
+overrides are composed and validated once, so a bad value gives one line
+that names the key, the value and what is allowed (exit code 2).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import secrets
+import sys
+import time
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="nhmr-exp: trajectory-tracking experiments for nonholonomic mobile robots "
+    "(RBF-network fractional-order sliding mode control). Overrides are Hydra syntax: key=value, group=option.",
+)
+
+EXTRA = {"allow_extra_args": True, "ignore_unknown_options": True}
+HYDRA_FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--info", "--config-path", "-cp",
+                          "--config-name", "-cn", "--config-dir", "-cd", "--experimental-rerun"}
+HYDRA_FLAGS = {"--resolve", "--help", "-h", "--hydra-help", "--version", "--shell-completion", "-sc",
+               "--run", "-r", "--multirun", "-m"}
+
+
+def _err(msg: str, code: int = 2) -> None:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(code)
+
+
+def _stamp() -> str:
+    """A folder name that cannot collide when two runs start in the same second."""
+    return time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{os.getpid()}-{secrets.token_hex(2)}"
+
+
+def _split(args: List[str]) -> tuple[list[str], list[str]]:
+    """Separate Hydra flags from overrides."""
+    flags, overrides = [], []
+    it = iter(args)
+    for a in it:
+        if a in HYDRA_FLAGS_WITH_VALUE:
+            flags.append(a)
+            nxt = next(it, None)
+            if nxt is not None:
+                flags.append(nxt)
+        elif a in HYDRA_FLAGS or a.startswith("--"):
+            flags.append(a)
+        else:
+            overrides.append(a)
+    return flags, overrides
+
+
+def _has(overrides: List[str], key: str) -> bool:
+    return any(o.split("=", 1)[0].lstrip("+~") == key for o in overrides)
+
+
+def _compose_error_line(exc: BaseException) -> str:
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    if not lines:
+        return type(exc).__name__
+    text = lines[0]
+    if "Available options" in str(exc):
+        idx = next(i for i, ln in enumerate(lines) if ln.startswith("Available options"))
+        opts = [ln for ln in lines[idx + 1:] if not ln.startswith(("Set the environment", "Full key"))]
+        text = f"{text.rstrip('.')}; available: {', '.join(opts)}"
+    cause = exc.__cause__
+    if cause is not None and str(cause).strip() and str(cause).strip().splitlines()[0] not in text:
+        text += f" ({str(cause).strip().splitlines()[0]})"
+    return text
+
+
+def _expand(overrides: List[str], limit: int = 2000) -> list[list[str]]:
+    """Cartesian product of sweep overrides (a,b / range / choice) for pre-validation."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    axes = []
+    for ov in parsed:
+        if ov.is_sweep_override():
+            key = ov.get_key_element()
+            axes.append([f"{key}={v}" for v in ov.sweep_string_iterator()])
+        else:
+            axes.append([ov.input_line])
+    out = []
+    for combo in itertools.product(*axes):
+        out.append(list(combo))
+        if len(out) >= limit:
+            break
+    return out
+
+
+def _validate(overrides: List[str], *, multirun: bool) -> None:
+    """Compose and build every job's config; one-line errors, exit 2 when nothing can run."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from nhmr_exp import schema
+    from nhmr_exp.experiment import ConfigError, build
+    from nhmr_exp.paths import CONF_DIR
+
+    schema.register()
+    try:
+        combos = _expand(overrides) if multirun else [overrides]
+    except Exception as exc:
+        _err(f"cannot parse overrides: {_compose_error_line(exc)}")
+    errors: list[str] = []
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            for combo in combos:
+                try:
+                    cfg = compose(config_name="config", overrides=combo)
+                    if not _sweeps_in_config(cfg) or not multirun:
+                        build(cfg)
+                except ConfigError as exc:
+                    errors.append(f"{' '.join(combo) or '(defaults)'}: {exc}" if multirun else str(exc))
+                except Exception as exc:
+                    errors.append(f"{' '.join(combo) or '(defaults)'}: {_compose_error_line(exc)}"
+                                  if multirun else _compose_error_line(exc))
+    finally:
+        GlobalHydra.instance().clear()
+    if not errors:
+        return
+    if not multirun or len(errors) == len(combos):
+        _err(errors[0])
+    for e in errors:
+        typer.echo(f"warning: invalid job, it will be recorded as failed: {e}", err=True)
+
+
+def _sweeps_in_config(cfg) -> bool:
+    """True if the composed config carries a sweep grid (experiment bundles) that changes the job."""
+    try:
+        return bool(cfg.hydra.sweeper.params)
+    except Exception:
+        return False
+
+
+def _hydra(argv: List[str]) -> None:
+    from hydra._internal.utils import _run_hydra, get_args_parser
+
+    from nhmr_exp import app as task_app
+    from nhmr_exp.paths import CONF_DIR
+
+    parser = get_args_parser()
+    args = parser.parse_args(argv)
+    _run_hydra(args=args, args_parser=parser, task_function=task_app.task,
+               config_path=str(CONF_DIR), config_name="config")
+
+
+def _sweep_summary(sweep_dir: Path) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for p in sorted(Path(sweep_dir).glob("**/metrics.json")):
+        if "report" in p.relative_to(sweep_dir).parts:
+            continue
+        try:
+            status = json.loads(p.read_text()).get("status", "failed")
+        except (OSError, ValueError):
+            status = "failed"
+        counts[status] = counts.get(status, 0) + 1
+    return counts
+
+
+def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str) -> Optional[Path]:
+    flags, overrides = _split(args)
+    if debug:
+        os.environ["NHMR_DEBUG"] = "1"
+    info_only = any(f in ("--cfg", "-c", "--info", "--help", "-h", "--hydra-help", "--version") for f in flags)
+    if not info_only:
+        _validate(overrides, multirun=multirun)
+    out: Optional[Path] = None
+    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    if not _has(overrides, key) and not info_only:
+        out = Path("runs") / default_dir / _stamp()
+        overrides = overrides + [f"{key}={out}"]
+    elif _has(overrides, key):
+        out = Path(next(o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0].lstrip("+~") == key))
+    argv = (["--multirun"] if multirun else []) + flags + overrides
+    try:
+        _hydra(argv)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if code:
+            raise typer.Exit(code)
+    return out
+
+
+@app.command(context_settings=EXTRA)
+def run(
+    ctx: typer.Context,
+    multirun: bool = typer.Option(False, "--multirun", "-m", help="Hydra multirun: sweep comma-separated values."),
+    debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
+) -> None:
+    """One run (or a sweep with -m). Extra arguments are Hydra overrides and flags, e.g.
+    `nhmr-exp run controller=smc_rbf sim.duration=5` or `nhmr-exp run --cfg job`."""
+    out = _launch(list(ctx.args), multirun=multirun, debug=debug, default_dir="sweeps" if multirun else "single")
+    if multirun and out is not None:
+        _finish_sweep(out)
+    elif out is not None:
+        typer.echo(f"run folder: {out}", err=True)
+
+
+@app.command(context_settings=EXTRA)
+def sweep(
+    ctx: typer.Context,
+    debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
+    report: bool = typer.Option(True, "--report/--no-report", help="Build the report when the sweep ends."),
+) -> None:
+    """A Hydra multirun (same as `run -m`), e.g. `nhmr-exp sweep controller=smc_rbf,fosmc_rbf seed=0,1,2`."""
+    out = _launch(list(ctx.args), multirun=True, debug=debug, default_dir="sweeps")
+    if out is not None:
+        _finish_sweep(out, build=report)
+
+
+def _finish_sweep(out: Path, *, build: bool = True) -> None:
+    counts = _sweep_summary(out)
+    if build and counts:
+        _build_report(out, None)
+    total = sum(counts.values())
+    summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    typer.echo(f"sweep folder: {out}  ({total} jobs: {summary or 'none'})", err=True)
+    if counts.get("failed", 0) or counts.get("interrupted", 0):
+        raise typer.Exit(1)
+
+
+def _build_report(sweep_dir: Path, out: Optional[Path]) -> Path:
+    from nhmr_exp.report import NotASweep, build_report
+
+    try:
+        return build_report(sweep_dir, out)
+    except NotASweep as exc:
+        _err(str(exc))
+    except OSError as exc:
+        _err(str(exc).splitlines()[0], 1)
+
+
+@app.command()
+def paper(
+    out: Optional[Path] = typer.Option(None, "--out", help="Sweep folder (default runs/paper/<timestamp>)."),
+    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Parallel jobs (joblib launcher when > 1)."),
+    overrides: Optional[List[str]] = typer.Argument(None, help="Extra Hydra overrides for every job."),
+) -> None:
+    """The main job: Table 1 and Figures 1-6 of the paper (three controller variants), then the report."""
+    out = out or Path("runs") / "paper" / _stamp()
+    extra = list(overrides or [])
+    args = ["experiment=paper_table1", f"hydra.sweep.dir={out}"] + extra
+    if jobs > 1:
+        args += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
+    t0 = time.perf_counter()
+    typer.echo(f"nhmr-exp paper: 3 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf) into {out}", err=True)
+    _launch(args, multirun=True, debug=False, default_dir="paper")
+    counts = _sweep_summary(out)
+    report_md = _build_report(out, None)
+    table = Path(report_md).parent / "table1.md"
+    if table.is_file():
+        typer.echo(table.read_text())
+    typer.echo(f"report:  {report_md}", err=True)
+    typer.echo(f"tables:  {table.parent / 'table1.csv'}, {table}, {table.parent / 'table1.tex'}", err=True)
+    typer.echo(f"figures: {table.parent}/fig*.png (and .pdf)", err=True)
+    typer.echo(f"logs:    {out}/<job>/run.mcap, metrics.json", err=True)
+    summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    typer.echo(f"done in {time.perf_counter() - t0:.1f} s ({summary})", err=True)
+    if counts.get("failed", 0) or counts.get("interrupted", 0):
+        raise typer.Exit(1)
+
+
+@app.command()
+def report(
+    sweep_dir: Path = typer.Argument(..., help="A sweep folder (holds one sub-folder per job)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Report folder (default SWEEP_DIR/report)."),
+) -> None:
+    """(Re)build the report of a sweep from its job folders alone."""
+    if not sweep_dir.exists():
+        _err(f"{sweep_dir}: no such folder")
+    path = _build_report(sweep_dir, out)
+    typer.echo(f"report: {path}", err=True)
+
+
+@app.command()
+def inspect(
+    file: Path = typer.Argument(..., help="A run.mcap file."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    config: bool = typer.Option(False, "--config", help="Also print the resolved config."),
+) -> None:
+    """Channels, message counts, time span and metadata of one MCAP log."""
+    from nhmr_exp.recording import NotAnMcapFile, summarize
+
+    if not file.exists():
+        _err(f"{file}: no such file")
+    if file.is_dir():
+        _err(f"{file}: is a folder, expected an .mcap file")
+    try:
+        info = summarize(file)
+    except NotAnMcapFile as exc:
+        _err(str(exc))
+    if as_json:
+        typer.echo(json.dumps(info, indent=2, default=str))
+        return
+    state = "complete" if info["complete"] else f"INCOMPLETE ({info['note']})"
+    typer.echo(f"{info['path']}: {state}")
+    typer.echo(f"time span: {info['start_s']} .. {info['end_s']} s (simulation time)")
+    typer.echo("channels:")
+    for topic, ch in info["channels"].items():
+        typer.echo(f"  {topic:14s} {ch['messages']:8d} messages  fields: {', '.join(ch['fields'])}")
+    md = info.get("metadata", {})
+    for name in ("run", "status", "provenance"):
+        if name in md:
+            typer.echo(f"{name}:")
+            for k, v in md[name].items():
+                typer.echo(f"  {k}: {v}")
+    if config and "config" in md:
+        typer.echo("config:")
+        typer.echo(md["config"].get("yaml", ""))
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,375 @@
+"""The paper's figures, overlaying the variants of a sweep.
+
+This is the only module that uses matplotlib.  It draws on the Agg canvas
+through the object-oriented :class:`matplotlib.figure.Figure` API, so it
+neither touches pyplot's global figure registry nor needs a display, and no
+figure outlives :func:`make_figures`.
+
+Each figure is sized for a paper column (about 3.5 × 2.6 in per panel, 8 pt
+text, 200 dpi PNG) and saved atomically in every requested format.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from nhmr_exp.report import atomic_write, controller_label, controller_sort_key
+
+__all__ = ["FIGURES", "controller_colors", "make_figures"]
+
+#: File stem → one-line caption, in figure order.
+FIGURES: dict[str, str] = {
+    "fig1_position_errors": "position tracking errors η1(t), η2(t) (η = v_d − v).",
+    "fig2_velocity_errors": "velocity tracking errors η̇1(t), η̇2(t).",
+    "fig3_v1_tracking": "tracking of the first reduced coordinate v1 (y-direction position for the y–θ reduction) and its reference.",
+    "fig4_v2_tracking": "tracking of the orientation θ (v2) and its reference.",
+    "fig5_nu1_tracking": "tracking of the first reduced velocity ν1 (y-direction velocity for the y–θ reduction) and its reference.",
+    "fig6_nu2_tracking": "tracking of the angular velocity θ̇ (ν2) and its reference.",
+    "fig7_xy_path": "x–y path of the robot (o = start).",
+    "fig8_wheel_torques": "wheel torques τ_right(t), τ_left(t).",
+}
+
+PANEL_SIZE = (3.5, 2.6)  # inches per panel
+FONT_SIZE = 8
+PNG_DPI = 200
+_LEGEND_ROW = 0.17  # inches per legend entry (outside, above the panels)
+
+_RC = {
+    "font.size": FONT_SIZE,
+    "axes.titlesize": FONT_SIZE,
+    "axes.labelsize": FONT_SIZE,
+    "xtick.labelsize": FONT_SIZE,
+    "ytick.labelsize": FONT_SIZE,
+    "legend.fontsize": FONT_SIZE,
+    "axes.linewidth": 0.6,
+    "lines.linewidth": 1.1,
+    "axes.grid": True,
+    "grid.linewidth": 0.4,
+    "grid.alpha": 0.4,
+    "axes.formatter.limits": (-3, 4),
+}
+
+# Okabe–Ito colour-blind-safe palette: fixed colours for the paper's variants,
+# the rest cycle (in display order) through the remaining ones.
+_FIXED_COLORS = {"fosmc_rbf": "#0072B2", "fosmc_rbf_nochi": "#009E73", "smc_rbf": "#D55E00"}
+_OTHER_COLORS = ("#CC79A7", "#E69F00", "#56B4E9", "#882255", "#999933", "#44AA99", "#332288", "#AA4499")
+_REF_STYLE = {"color": "black", "linestyle": "--", "linewidth": 0.9}
+
+# Symbol and unit of each reduced coordinate, per reduction (mathtext).
+_REDUCTIONS: dict[str, dict[str, tuple[str, str]]] = {
+    "y_theta": {"v1": ("y", "m"), "v2": (r"\theta", "rad"), "nu1": (r"\dot{y}", "m/s"), "nu2": (r"\dot{\theta}", "rad/s")},
+    "v_omega": {"v1": ("s", "m"), "v2": (r"\theta", "rad"), "nu1": ("u", "m/s"), "nu2": (r"\omega", "rad/s")},
+}
+_GENERIC = {"v1": ("v_1", ""), "v2": ("v_2", ""), "nu1": (r"\nu_1", ""), "nu2": (r"\nu_2", "")}
+
+
+def controller_colors(names: Sequence[str]) -> dict[str, str]:
+    """A fixed colour per controller: the paper's variants always get the same one."""
+    colors: dict[str, str] = {}
+    k = 0
+    for name in sorted(names, key=controller_sort_key):
+        if name in _FIXED_COLORS:
+            colors[name] = _FIXED_COLORS[name]
+        else:
+            colors[name] = _OTHER_COLORS[k % len(_OTHER_COLORS)]
+            k += 1
+    return colors
+
+
+def _unit(u: str) -> str:
+    return f" [{u}]" if u else ""
+
+
+# --------------------------------------------------------------------------
+# Figure specifications
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Panel:
+    column: str  # signal plotted for every variant
+    ylabel: str
+    reference: str | None = None  # signal drawn once, black dashed
+    ref_label: str = ""
+
+
+def _specs(reduction: str) -> dict[str, list[_Panel]]:
+    sym = _REDUCTIONS.get(reduction, _GENERIC)
+    (v1, u1), (v2, u2) = sym["v1"], sym["v2"]
+    (n1, w1), (n2, w2) = sym["nu1"], sym["nu2"]
+    return {
+        "fig1_position_errors": [
+            _Panel("eta1", rf"$\eta_1 = {v1}_d - {v1}$" + _unit(u1)),
+            _Panel("eta2", rf"$\eta_2 = {v2}_d - {v2}$" + _unit(u2)),
+        ],
+        "fig2_velocity_errors": [
+            _Panel("eta_dot1", r"$\dot{\eta}_1$" + _unit(w1)),
+            _Panel("eta_dot2", r"$\dot{\eta}_2$" + _unit(w2)),
+        ],
+        "fig3_v1_tracking": [_Panel("v1", f"${v1}$" + _unit(u1), "vd1", f"reference ${v1}_d$")],
+        "fig4_v2_tracking": [_Panel("v2", f"${v2}$" + _unit(u2), "vd2", f"reference ${v2}_d$")],
+        "fig5_nu1_tracking": [_Panel("nu1", f"${n1}$" + _unit(w1), "vd_dot1", f"reference ${n1}_d$")],
+        "fig6_nu2_tracking": [_Panel("nu2", f"${n2}$" + _unit(w2), "vd_dot2", f"reference ${n2}_d$")],
+        "fig8_wheel_torques": [
+            _Panel("tau_right", r"$\tau_\mathrm{right}$ [N$\cdot$m]"),
+            _Panel("tau_left", r"$\tau_\mathrm{left}$ [N$\cdot$m]"),
+        ],
+    }
+
+
+# --------------------------------------------------------------------------
+# Drawing helpers
+# --------------------------------------------------------------------------
+
+
+def _series(frame: pd.DataFrame, column: str) -> np.ndarray | None:
+    if column not in frame.columns:
+        return None
+    a = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    return np.where(np.isfinite(a), a, np.nan)
+
+
+def _finite_range(arrays: Sequence[np.ndarray]) -> tuple[float, float] | None:
+    vals = [a[np.isfinite(a)] for a in arrays]
+    vals = [v for v in vals if v.size]
+    if not vals:
+        return None
+    both = np.concatenate(vals)
+    return float(both.min()), float(both.max())
+
+
+def _clip(set_lim, normal: Sequence[np.ndarray], wild: Sequence[np.ndarray]) -> bool:
+    """Keep the axis range on the well-behaved curves when a diverging one
+    leaves it far behind; return True if clipped."""
+    rn, rw = _finite_range(normal), _finite_range(wild)
+    if rn is None or rw is None:
+        return False
+    lo, hi = rn
+    span = hi - lo if hi > lo else max(abs(hi), 1e-12)
+    if rw[0] >= lo - 2.0 * span and rw[1] <= hi + 2.0 * span:
+        return False
+    pad = 0.1 * span
+    set_lim(lo - pad, hi + pad)
+    return True
+
+
+def _last_finite(t: np.ndarray, y: np.ndarray) -> int | None:
+    ok = np.flatnonzero(np.isfinite(t) & np.isfinite(y))
+    return int(ok[-1]) if ok.size else None
+
+
+def _note(ax, text: str, *, loc: str = "lower right") -> None:
+    x, ha = (0.98, "right") if "right" in loc else (0.02, "left")
+    y, va = (0.03, "bottom") if "lower" in loc else (0.97, "top")
+    ax.text(x, y, text, transform=ax.transAxes, ha=ha, va=va, fontsize=FONT_SIZE, color="0.35")
+
+
+class _Ctx:
+    """What every panel needs: the runs in display order, labels, colours."""
+
+    def __init__(self, runs: Mapping[str, pd.DataFrame], diverged: Collection[str]):
+        self.runs = runs
+        self.order = sorted(runs, key=controller_sort_key)
+        self.colors = controller_colors(self.order)
+        self.diverged = set(diverged)
+        self.labels = {}
+        for name in self.order:
+            label = controller_label(name)
+            if name in self.diverged:
+                t = _series(runs[name], "time")
+                t_end = np.nanmax(t) if t is not None and np.isfinite(t).any() else math.nan
+                label += f" (diverged at t = {t_end:.3g} s)" if math.isfinite(t_end) else " (diverged)"
+            self.labels[name] = label
+
+
+def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
+    normal: list[np.ndarray] = []
+    wild: list[np.ndarray] = []
+    t_all: list[np.ndarray] = []
+    for name in ctx.order:
+        frame = ctx.runs[name]
+        t, y = _series(frame, "time"), _series(frame, panel.column)
+        if t is None or y is None:
+            continue
+        color = ctx.colors[name]
+        ax.plot(t, y, color=color, label=ctx.labels[name])
+        t_all.append(t)
+        if name in ctx.diverged:
+            wild.append(y)
+            i = _last_finite(t, y)
+            if i is not None:
+                ax.plot(t[i], y[i], marker="x", color=color, markersize=5, markeredgewidth=1.2, linestyle="none")
+        else:
+            normal.append(y)
+    if panel.reference:
+        for name in ctx.order:
+            frame = ctx.runs[name]
+            t, r = _series(frame, "time"), _series(frame, panel.reference)
+            if t is not None and r is not None:
+                ax.plot(t, r, label=panel.ref_label, zorder=3, **_REF_STYLE)
+                normal.append(r)
+                t_all.append(t)
+                break
+    ax.set_ylabel(panel.ylabel)
+    rt = _finite_range(t_all)
+    if rt is None:
+        _note(ax, f"'{panel.column}' not recorded", loc="upper left")
+        return
+    if rt[1] > rt[0]:
+        ax.set_xlim(*rt)
+    if _clip(ax.set_ylim, normal, wild):
+        _note(ax, "y-range clipped (diverging run)")
+
+
+def _xy_panel(ax, ctx: _Ctx) -> None:
+    paths = {}
+    for name in ctx.order:
+        x, y = _series(ctx.runs[name], "x"), _series(ctx.runs[name], "y")
+        if x is not None and y is not None:
+            paths[name] = (x, y)
+    # Region of the well-behaved paths: a diverging path is cut where it leaves
+    # it (widened by half its size), so that autoscaling keeps the others readable.
+    rx = _finite_range([x for n, (x, _) in paths.items() if n not in ctx.diverged])
+    ry = _finite_range([y for n, (_, y) in paths.items() if n not in ctx.diverged])
+    cut = False
+    for name, (x, y) in paths.items():
+        color = ctx.colors[name]
+        was_cut = False
+        if name in ctx.diverged and rx is not None and ry is not None:
+            half = 0.5 * max(rx[1] - rx[0], ry[1] - ry[0], 1e-9)
+            outside = (x < rx[0] - half) | (x > rx[1] + half) | (y < ry[0] - half) | (y > ry[1] + half)
+            first_out = np.flatnonzero(outside)
+            if first_out.size:
+                x, y = x[: first_out[0]], y[: first_out[0]]
+                cut = was_cut = True
+        ax.plot(x, y, color=color, label=ctx.labels[name])
+        ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
+        if ok.size:
+            ax.plot(x[ok[0]], y[ok[0]], marker="o", color=color, markersize=3.5, linestyle="none")
+            if name in ctx.diverged and not was_cut:  # × = where the run ended
+                ax.plot(x[ok[-1]], y[ok[-1]], marker="x", color=color, markersize=5,
+                        markeredgewidth=1.2, linestyle="none")
+    ax.set_xlabel("$x$ [m]")
+    ax.set_ylabel("$y$ [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    if not paths:
+        _note(ax, "'x', 'y' not recorded", loc="upper left")
+    elif cut:
+        _note(ax, "diverging path cut at the plot edge")
+
+
+def _new_figure(n_panels: int, n_entries: int) -> Figure:
+    w, h = PANEL_SIZE
+    height = n_panels * h + _LEGEND_ROW * max(n_entries, 1) + 0.1
+    fig = Figure(figsize=(w, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _legend(fig: Figure) -> None:
+    handles, labels, seen = [], [], set()
+    for ax in fig.axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab and not lab.startswith("_") and lab not in seen:
+                seen.add(lab)
+                handles.append(h)
+                labels.append(lab)
+    if handles:
+        fig.legend(handles, labels, loc="outside upper center", ncols=1, frameon=False, handlelength=2.2)
+
+
+def _save(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
+    paths = []
+    for fmt in formats:
+        path = out_dir / f"{stem}.{fmt}"
+        kwargs: dict = {"format": fmt}
+        if fmt in ("png", "jpg", "jpeg", "tif", "tiff", "webp"):
+            kwargs["dpi"] = PNG_DPI
+        if fmt == "pdf":
+            kwargs["metadata"] = {"CreationDate": None}  # reproducible bytes
+        atomic_write(path, lambda fh: fig.savefig(fh, **kwargs), binary=True)
+        paths.append(path)
+    return paths
+
+
+def _check_formats(formats: Sequence[str] | str) -> list[str]:
+    if isinstance(formats, str):
+        formats = [formats]
+    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    out = []
+    for fmt in formats:
+        f = str(fmt).lower().lstrip(".")
+        if f not in supported:
+            raise ValueError(f"unsupported figure format {fmt!r}; supported: {', '.join(sorted(supported))}")
+        if f not in out:
+            out.append(f)
+    if not out:
+        raise ValueError("no figure format given")
+    return out
+
+
+# --------------------------------------------------------------------------
+# Entry point
+# --------------------------------------------------------------------------
+
+
+def make_figures(
+    runs: Mapping[str, pd.DataFrame],
+    out_dir: str | os.PathLike,
+    *,
+    reduction: str = "y_theta",
+    formats: Sequence[str] = ("png", "pdf"),
+    diverged: Collection[str] = (),
+) -> list[Path]:
+    """Draw the 8 figures of :data:`FIGURES` and save each in every format.
+
+    ``runs`` maps a controller option name to a DataFrame of its signals
+    (``time`` and the signal columns as recorded).  ``reduction`` ("y_theta"
+    or "v_omega") names v1/v2 and ν1/ν2 on the axes.  ``diverged`` lists the
+    runs that diverged: they are drawn up to their end (marked ×), and the
+    axis range follows the other curves if a diverging one leaves it far
+    behind.  Returns the written paths, figure by figure.
+    """
+    if not runs:
+        raise ValueError("make_figures: no runs to plot")
+    fmts = _check_formats(formats)
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        from nhmr_exp.report import ReportIOError
+
+        raise ReportIOError(f"cannot create folder {out}: {err.strerror or err}") from err
+    ctx = _Ctx(runs, diverged)
+    specs = _specs(reduction)
+    written: list[Path] = []
+    with matplotlib.rc_context(_RC):
+        for stem in FIGURES:
+            if stem == "fig7_xy_path":
+                fig = _new_figure(1, len(ctx.order))
+                _xy_panel(fig.add_subplot(), ctx)
+            else:
+                panels = specs[stem]
+                n_entries = len(ctx.order) + sum(1 for p in panels if p.reference)
+                fig = _new_figure(len(panels), n_entries)
+                axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+                for ax, panel in zip(axes, panels):
+                    _time_panel(ax, ctx, panel)
+                axes[-1].set_xlabel("time $t$ [s]")
+            _legend(fig)
+            try:
+                written += _save(fig, out, stem, fmts)
+            finally:
+                fig.clear()
+                del fig
+    return written

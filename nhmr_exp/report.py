@@ -1,0 +1,786 @@
+"""Sweep report: Table 1 (mean ± std over seeds) and the paper's figures.
+
+Reads a sweep folder (Hydra multirun layout, one sub-folder per job holding
+``metrics.json`` and optionally ``run.mcap``) and writes, by default into
+``SWEEP/report/``:
+
+* ``table1.csv`` — machine-readable Table 1, full precision;
+* ``table1.md`` — our values beside the paper's published Table 1;
+* ``table1.tex`` — the same as a booktabs ``tabular`` (needs ``\\usepackage{booktabs}``);
+* ``fig*.png`` / ``fig*.pdf`` — the figures (see :mod:`nhmr_exp.plots`);
+* ``report.md`` — job status, Table 1 and the figures.
+
+This is, with :mod:`nhmr_exp.plots`, the only module that uses pandas.  It has
+no command line of its own; the CLI calls :func:`build_report`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "CONTROLLER_LABELS",
+    "PAPER_TABLE1",
+    "Job",
+    "NotASweep",
+    "ReportIOError",
+    "build_report",
+    "controller_label",
+    "controller_sort_key",
+    "find_jobs",
+    "metrics_frame",
+    "table1",
+    "table1_markdown",
+    "table1_latex",
+    "write_tables",
+]
+
+# --------------------------------------------------------------------------
+# Controllers: display labels, order, the paper's published values
+# --------------------------------------------------------------------------
+
+CONTROLLER_LABELS: dict[str, str] = {
+    "smc_rbf": "Stand-in for [32] (integer-order RBF SMC)",
+    "fosmc_rbf_nochi": "Proposed, Δ = 0 (χ = 0)",
+    "fosmc_rbf": "Proposed (RBF FO-SMC)",
+}
+#: LaTeX versions of the labels (pdflatex has no Δ/χ glyphs in text mode).
+_CONTROLLER_LABELS_TEX: dict[str, str] = {
+    "smc_rbf": r"Stand-in for [32] (integer-order RBF SMC)",
+    "fosmc_rbf_nochi": r"Proposed, $\Delta = 0$ ($\chi = 0$)",
+    "fosmc_rbf": r"Proposed (RBF FO-SMC)",
+}
+_DISPLAY_ORDER: tuple[str, ...] = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
+
+#: The paper's Table 1: L² norm of the position error (eq. 29), η1 and η2,
+#: kept as the published strings so that they print exactly as published.
+PAPER_TABLE1: dict[str, tuple[str, str]] = {
+    "smc_rbf": ("0.1548", "0.2180"),  # existing controller [32]
+    "fosmc_rbf_nochi": ("0.0997", "0.0696"),  # proposed with Δ = 0
+    "fosmc_rbf": ("0.0100", "0.0150"),  # proposed
+}
+
+STATUSES = ("completed", "diverged", "interrupted", "failed")
+
+#: Table-1 quantities: output column -> how it is computed from the metrics.
+_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy")
+
+
+def controller_label(name: Any) -> str:
+    """Display label of a controller option name (the raw name if unknown)."""
+    return CONTROLLER_LABELS.get(str(name), str(name))
+
+
+def controller_sort_key(name: Any) -> tuple[int, str]:
+    """Sort key: smc_rbf, fosmc_rbf_nochi, fosmc_rbf, then the others A→Z."""
+    name = str(name)
+    try:
+        return (_DISPLAY_ORDER.index(name), "")
+    except ValueError:
+        return (len(_DISPLAY_ORDER), name)
+
+
+def _natural_key(text: Any) -> tuple:
+    """'2' sorts before '10'; mixed text compares piecewise."""
+    parts = re.split(r"(\d+)", str(text))
+    return tuple((0, int(p), "") if p.isdigit() else (1, 0, p) for p in parts)
+
+
+# --------------------------------------------------------------------------
+# Errors and atomic writes
+# --------------------------------------------------------------------------
+
+
+class NotASweep(ValueError):
+    """The given folder is not a sweep (not a folder, or no metrics.json in it)."""
+
+
+class ReportIOError(OSError):
+    """Reading or writing a report file failed; the message is one line naming the path."""
+
+
+def _one_line(text: Any) -> str:
+    return " ".join(str(text).split())
+
+
+def _io_error(action: str, path: Path, err: OSError) -> ReportIOError:
+    reason = err.strerror or _one_line(err) or type(err).__name__
+    return ReportIOError(f"cannot {action} {path}: {reason}")
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Any], None], *, binary: bool = False) -> Path:
+    """Write ``path`` atomically: ``write(fileobj)`` fills a temporary file in the
+    same folder, which then replaces ``path`` (``os.replace``).
+
+    Raises :class:`ReportIOError` (one line naming ``path``) on I/O errors.
+    """
+    path = Path(path)
+    tmp_name: str | None = None
+    try:
+        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        mode = "wb" if binary else "w"
+        kwargs = {} if binary else {"encoding": "utf-8", "newline": "\n"}
+        with os.fdopen(fd, mode, **kwargs) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp_name, path)
+        tmp_name = None
+    except OSError as err:
+        raise _io_error("write", path, err) from err
+    finally:
+        if tmp_name is not None:
+            try:
+                os.unlink(tmp_name)
+            except OSError:
+                pass
+    return path
+
+
+def _write_text(path: Path, text: str) -> Path:
+    return atomic_write(path, lambda fh: fh.write(text))
+
+
+def _mkdir(path: Path) -> None:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise _io_error("create folder", path, err) from err
+
+
+# --------------------------------------------------------------------------
+# Jobs and the metrics frame
+# --------------------------------------------------------------------------
+
+
+@dataclass
+class Job:
+    """One job of a sweep: its folder and its parsed ``metrics.json``."""
+
+    path: Path
+    metrics: dict
+
+    @property
+    def controller(self) -> str:
+        return str(self.metrics.get("controller") or "unknown")
+
+    @property
+    def status(self) -> str:
+        return str(self.metrics.get("status") or "unknown")
+
+
+def _read_metrics(file: Path) -> dict:
+    """Parse one metrics.json; an unreadable one becomes a 'failed' job."""
+    try:
+        data = json.loads(file.read_text(encoding="utf-8"))
+        if not isinstance(data, dict):
+            raise ValueError("top level is not a JSON object")
+        return data
+    except (OSError, ValueError) as err:  # JSONDecodeError is a ValueError
+        msg = err.strerror if isinstance(err, OSError) and err.strerror else _one_line(err)
+        return {"status": "failed", "reason": f"unreadable {file.name}: {msg}"}
+
+
+def find_jobs(sweep_dir: str | os.PathLike) -> list[Job]:
+    """All jobs under ``sweep_dir`` (any depth), in natural folder order.
+
+    Anything under a ``report/`` folder is skipped.  Raises :class:`NotASweep`
+    if ``sweep_dir`` is not a folder or holds no ``metrics.json``.
+    """
+    root = Path(sweep_dir)
+    if not root.is_dir():
+        what = "does not exist" if not root.exists() else "is not a folder"
+        raise NotASweep(f"not a sweep folder: {root} {what}")
+    files = []
+    for file in root.glob("**/metrics.json"):
+        rel_parts = file.relative_to(root).parts[:-1]
+        if "report" in rel_parts or not file.is_file():
+            continue
+        files.append(file)
+    if not files:
+        raise NotASweep(f"not a sweep folder: no metrics.json found under {root}")
+    files.sort(key=lambda f: tuple(_natural_key(p) for p in f.relative_to(root).parts))
+    return [Job(path=f.parent, metrics=_read_metrics(f)) for f in files]
+
+
+def _as_float(value: Any) -> float:
+    if isinstance(value, bool):
+        return float(value)
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)  # "NaN", "inf", "1e-3"
+        except ValueError:
+            return math.nan
+    return math.nan  # None / null / nested
+
+
+def metrics_frame(jobs: Iterable[Job]) -> pd.DataFrame:
+    """One row per job.
+
+    Columns: ``job`` (folder), ``controller``, ``status``, ``reason``,
+    ``reduction``, ``t_end``, ``duration``, ``seed``, one ``param.<key>`` per
+    swept parameter (strings) and one column per metric key (floats; null → NaN).
+    """
+    rows = []
+    for job in jobs:
+        m = job.metrics
+        row: dict[str, Any] = {
+            "job": str(job.path),
+            "controller": job.controller,
+            "status": job.status,
+            "reason": _one_line(m.get("reason") or ""),
+            "reduction": str(m.get("reduction") or ""),
+            "t_end": _as_float(m.get("t_end")),
+            "duration": _as_float(m.get("duration")),
+            "seed": m.get("seed"),
+        }
+        params = m.get("sweep_params") or {}
+        if isinstance(params, Mapping):
+            for key, value in params.items():
+                row[f"param.{key}"] = "" if value is None else str(value)
+        values = m.get("metrics") or {}
+        if isinstance(values, Mapping):
+            for key, value in values.items():
+                if key not in row:
+                    row[key] = _as_float(value)
+        rows.append(row)
+    base = ["job", "controller", "status", "reason", "reduction", "t_end", "duration", "seed"]
+    frame = pd.DataFrame(rows, columns=None if rows else base)
+    if rows:
+        params = sorted(c for c in frame.columns if c.startswith("param."))
+        metrics = [c for c in frame.columns if c not in base and c not in params]
+        frame = frame[base + params + metrics]
+    return frame
+
+
+# --------------------------------------------------------------------------
+# Table 1
+# --------------------------------------------------------------------------
+
+
+def _column(sub: pd.DataFrame, name: str) -> np.ndarray:
+    if name not in sub.columns:
+        return np.full(len(sub), np.nan)
+    return pd.to_numeric(sub[name], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+
+
+def _per_run(sub: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The Table-1 quantities for each run of ``sub`` (non-finite → NaN)."""
+    right, left = _column(sub, "peak_tau.right"), _column(sub, "peak_tau.left")
+    with np.errstate(invalid="ignore"):
+        peak = np.fmax(np.abs(right), np.abs(left))
+    if "peak_tau" in sub.columns:  # a single combined metric, if a recorder writes one
+        peak = np.where(np.isnan(peak), _column(sub, "peak_tau"), peak)
+    out = {
+        "L2_eta1": _column(sub, "l2.eta1"),
+        "L2_eta2": _column(sub, "l2.eta2"),
+        "peak_tau": peak,
+        "energy": _column(sub, "energy"),
+    }
+    return {k: np.where(np.isfinite(v), v, np.nan) for k, v in out.items()}
+
+
+def _group_label(keys: Mapping[str, Any]) -> str:
+    parts = []
+    if "controller" in keys:
+        parts.append(controller_label(keys["controller"]))
+    for k, v in keys.items():
+        if k != "controller":
+            parts.append(f"{k.removeprefix('param.')}={v}")
+    return ", ".join(parts)
+
+
+def table1(frame: pd.DataFrame, *, group_by: Sequence[str] | str = ("controller",)) -> pd.DataFrame:
+    """Table 1: one row per group (by default per controller), in display order.
+
+    Columns: the ``group_by`` columns, ``label``, ``n`` (completed runs),
+    ``n_diverged`` (diverged runs), ``n_other`` (interrupted/failed/unknown
+    runs), and the means over *completed* runs of ``L2_eta1``, ``L2_eta2``
+    (L² norm of η1, η2, eq. 29), ``peak_tau`` (max of the right/left peak
+    wheel torque, N·m) and ``energy``.  If any group has more than one
+    completed run, ``<quantity>_std`` columns hold the sample standard
+    deviation (ddof=1; NaN for groups with n ≤ 1).  A group without completed
+    runs has NaN means (shown as "diverged" or "not completed" by the
+    formatters).
+    """
+    keys = [group_by] if isinstance(group_by, str) else list(group_by)
+    if not keys:
+        raise ValueError("table1: group_by must name at least one column")
+    missing = [k for k in keys if k not in frame.columns]
+    if missing:
+        raise ValueError(
+            f"table1: unknown group_by column(s) {missing}; available: {', '.join(map(str, frame.columns))}"
+        )
+    rows: list[dict[str, Any]] = []
+    if len(frame):
+        for key, sub in frame.groupby(keys, dropna=False, sort=False):
+            key = key if isinstance(key, tuple) else (key,)
+            group = dict(zip(keys, key))
+            status = sub["status"].astype(str).to_numpy() if "status" in sub else np.array(["unknown"] * len(sub))
+            done = status == "completed"
+            row: dict[str, Any] = dict(group)
+            row["label"] = _group_label(group)
+            row["n"] = int(done.sum())
+            row["n_diverged"] = int((status == "diverged").sum())
+            row["n_other"] = int(len(sub) - row["n"] - row["n_diverged"])
+            values = _per_run(sub[done])
+            for q in _QUANTITIES:
+                v = values[q][~np.isnan(values[q])]
+                row[q] = float(v.mean()) if v.size else math.nan
+                row[f"{q}_std"] = float(v.std(ddof=1)) if v.size > 1 else math.nan
+            rows.append(row)
+    rows.sort(
+        key=lambda r: (
+            controller_sort_key(r["controller"]) if "controller" in r else (0, ""),
+            tuple(_natural_key(r[k]) for k in keys if k != "controller"),
+        )
+    )
+    with_std = any(r["n"] > 1 for r in rows)
+    columns = [*keys, "label", "n", "n_diverged", "n_other"]
+    for q in _QUANTITIES:
+        columns.append(q)
+        if with_std:
+            columns.append(f"{q}_std")
+    table = pd.DataFrame(rows, columns=columns)
+    for c in ("n", "n_diverged", "n_other"):
+        table[c] = table[c].astype("int64")
+    return table.reset_index(drop=True)
+
+
+# --------------------------------------------------------------------------
+# Formatting: Markdown / LaTeX
+# --------------------------------------------------------------------------
+
+_NO_RESULT_DIVERGED = "diverged"
+_NO_RESULT_OTHER = "not completed"
+
+
+def _fmt(x: float) -> str:
+    """4 significant digits, trailing zeros kept (0.01000, 12.30, 1.235e+04)."""
+    return f"{x:#.4g}".rstrip(".") if math.isfinite(x) else "n/a"
+
+
+def _fmt_std(x: float) -> str:
+    return f"{x:#.2g}".rstrip(".")
+
+
+def _cells(row: Mapping[str, Any], pm: str) -> dict[str, str]:
+    """Formatted Table-1 quantities of one row ('diverged' when nothing completed)."""
+    if int(row["n"]) == 0:
+        text = _NO_RESULT_DIVERGED if int(row["n_diverged"]) > 0 else _NO_RESULT_OTHER
+        return {q: text for q in _QUANTITIES}
+    out = {}
+    for q in _QUANTITIES:
+        mean = float(row[q])
+        std = float(row.get(f"{q}_std", math.nan))
+        text = _fmt(mean)
+        if math.isfinite(mean) and int(row["n"]) > 1 and math.isfinite(std):
+            text += f" {pm} {_fmt_std(std)}"
+        out[q] = text
+    return out
+
+
+def _runs_text(row: Mapping[str, Any]) -> str:
+    text = f"n={int(row['n'])}"
+    if int(row["n_diverged"]):
+        text += f", {int(row['n_diverged'])} diverged"
+    if int(row["n_other"]):
+        text += f", {int(row['n_other'])} other"
+    return text
+
+
+def _paper(row: Mapping[str, Any]) -> tuple[str, str] | None:
+    return PAPER_TABLE1.get(str(row["controller"])) if "controller" in row else None
+
+
+def _md_escape(text: str) -> str:
+    return _one_line(text).replace("\\", "\\\\").replace("|", "\\|")
+
+
+TABLE1_FOOTNOTE = (
+    "L² η1 [m], L² η2 [rad]: L² norm of the position tracking error η = v_d − v, eq. 29 of the "
+    "paper, sqrt(1/(t_f − t_0) ∫ η_j² dt); \"ours\" is the mean ± sample standard deviation "
+    "(ddof = 1) over the completed runs (n = number of completed runs; diverged and other "
+    "non-completed runs are counted but excluded), \"paper\" is the published Table 1 "
+    "(— = no published row). Peak |τ| [N·m]: largest absolute torque of the right and left "
+    "wheels. Energy [N²·m²·s]: control energy ∫ ‖τ‖² dt. 4 significant digits; "
+    "\"diverged\" = no completed run."
+)
+
+
+def table1_markdown(table: pd.DataFrame) -> str:
+    """Table 1 as a Markdown table (ours beside the paper's values) plus a footnote."""
+    header = [
+        "Controller",
+        "Runs",
+        "L² η1 (ours)",
+        "L² η1 (paper)",
+        "L² η2 (ours)",
+        "L² η2 (paper)",
+        "Peak \\|τ\\| [N·m]",
+        "Energy [N²·m²·s]",
+    ]
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join([":--", ":-:"] + ["--:"] * (len(header) - 2)) + " |",
+    ]
+    for row in table.to_dict("records"):
+        cells = _cells(row, "±")
+        paper = _paper(row) or ("—", "—")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    _md_escape(str(row["label"])),
+                    _runs_text(row),
+                    cells["L2_eta1"],
+                    paper[0],
+                    cells["L2_eta2"],
+                    paper[1],
+                    cells["peak_tau"],
+                    cells["energy"],
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines) + "\n\n" + TABLE1_FOOTNOTE + "\n"
+
+
+_TEX_SPECIAL = {
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    "Δ": r"$\Delta$",
+    "χ": r"$\chi$",
+    "±": r"$\pm$",
+    "—": "---",
+    "·": r"$\cdot$",
+}
+
+
+def _tex_escape(text: str) -> str:
+    return "".join(_TEX_SPECIAL.get(ch, ch) for ch in _one_line(text))
+
+
+def _tex_label(row: Mapping[str, Any]) -> str:
+    group = {k: row[k] for k in _group_columns(row)}
+    controller = str(group.get("controller", ""))
+    if controller in _CONTROLLER_LABELS_TEX:
+        extra = _group_label({k: v for k, v in group.items() if k != "controller"})
+        return _CONTROLLER_LABELS_TEX[controller] + (", " + _tex_escape(extra) if extra else "")
+    return _tex_escape(str(row["label"]))
+
+
+def _group_columns(row: Mapping[str, Any]) -> list[str]:
+    fixed = {"label", "n", "n_diverged", "n_other"} | set(_QUANTITIES) | {f"{q}_std" for q in _QUANTITIES}
+    return [k for k in row if k not in fixed]
+
+
+def table1_latex(table: pd.DataFrame) -> str:
+    """Table 1 as a booktabs ``tabular`` (LaTeX text built by hand)."""
+    lines = [
+        "% Table 1 -- generated by nhmr_exp.report; needs \\usepackage{booktabs}",
+        r"\begin{tabular}{llrrrrrr}",
+        r"\toprule",
+        r" & & \multicolumn{2}{c}{$L^2(\eta_1)$} & \multicolumn{2}{c}{$L^2(\eta_2)$} & & \\",
+        r"\cmidrule(lr){3-4} \cmidrule(lr){5-6}",
+        r"Controller & Runs & ours & paper & ours & paper & Peak $|\tau|$ [N\,m] & Energy [N$^2$\,m$^2$\,s] \\",
+        r"\midrule",
+    ]
+    for row in table.to_dict("records"):
+        cells = _cells(row, "$\\pm$")
+        paper = _paper(row) or ("---", "---")
+        runs = _runs_text(row).replace("n=", "$n$=")
+        body = [
+            _tex_label(row),
+            runs,
+            cells["L2_eta1"],
+            paper[0],
+            cells["L2_eta2"],
+            paper[1],
+            cells["peak_tau"],
+            cells["energy"],
+        ]
+        lines.append(" & ".join(body) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_tables(table: pd.DataFrame, out_dir: str | os.PathLike) -> list[Path]:
+    """Write ``table1.csv`` (full precision), ``table1.md`` and ``table1.tex``."""
+    out = Path(out_dir)
+    _mkdir(out)
+    csv_text = table.to_csv(index=False, float_format=None, lineterminator="\n")
+    return [
+        _write_text(out / "table1.csv", csv_text),
+        _write_text(out / "table1.md", "# Table 1\n\n" + table1_markdown(table)),
+        _write_text(out / "table1.tex", table1_latex(table)),
+    ]
+
+
+# --------------------------------------------------------------------------
+# The report
+# --------------------------------------------------------------------------
+
+
+@dataclass
+class _Recording:
+    """What happened when a job's recording was looked at."""
+
+    state: str  # "missing", "not read", "plotted", "error"
+    note: str = ""
+
+
+def _signals_frame(signals: Mapping[str, Any], t_end: float) -> pd.DataFrame:
+    """Flat signal arrays → DataFrame (columns of the time's length), cut at ``t_end``."""
+    arrays = {str(k): np.asarray(v).reshape(-1) for k, v in signals.items() if np.ndim(v) <= 1}
+    if "time" not in arrays:
+        raise ValueError("recording has no 'time' signal")
+    n = arrays["time"].size
+    frame = pd.DataFrame({k: v for k, v in arrays.items() if v.size == n})
+    if math.isfinite(t_end):
+        time = pd.to_numeric(frame["time"], errors="coerce")
+        frame = frame[~(time > t_end + 1e-9 * max(1.0, abs(t_end)))].reset_index(drop=True)
+    return frame
+
+
+def _status_rank(job: Job) -> int:
+    return {"completed": 0, "diverged": 1}.get(job.status, 2)
+
+
+def _choose_runs(
+    jobs: Sequence[Job], loader: Callable[[Path], Any] | None, load_error: str
+) -> tuple[dict[str, pd.DataFrame], dict[str, Job], dict[int, _Recording]]:
+    """One recording per controller: the first completed job whose recording
+    loads, failing that any job whose recording loads."""
+    records: dict[int, _Recording] = {}
+    for i, job in enumerate(jobs):
+        if not (job.path / "run.mcap").is_file():
+            records[i] = _Recording("missing", "no run.mcap (logging off?)")
+        else:
+            records[i] = _Recording("not read")
+    runs: dict[str, pd.DataFrame] = {}
+    chosen: dict[str, Job] = {}
+    controllers = sorted({j.controller for j in jobs}, key=controller_sort_key)
+    for ctrl in controllers:
+        candidates = sorted(
+            (i for i, j in enumerate(jobs) if j.controller == ctrl), key=lambda i: _status_rank(jobs[i])
+        )
+        for i in candidates:
+            job, rec = jobs[i], records[i]
+            if rec.state != "not read":
+                continue
+            if loader is None:
+                rec.state, rec.note = "error", load_error
+                continue
+            path = job.path / "run.mcap"
+            try:
+                run = loader(path)
+                frame = _signals_frame(run.signals(), _as_float(job.metrics.get("t_end")))
+            except FileNotFoundError:
+                rec.state, rec.note = "missing", "no run.mcap (logging off?)"
+                continue
+            except Exception as err:  # noqa: BLE001 - a bad recording must not stop the report
+                rec.state, rec.note = "error", f"unreadable run.mcap: {type(err).__name__}: {_one_line(err)}"
+                continue
+            if len(frame) == 0:
+                rec.state, rec.note = "error", "run.mcap holds no samples"
+                continue
+            note = "plotted"
+            if not getattr(run, "complete", True):
+                extra = _one_line(getattr(run, "note", "") or "")
+                note += " (recording incomplete" + (f": {extra}" if extra else "") + ")"
+            rec.state, rec.note = "plotted", note
+            runs[ctrl] = frame
+            chosen[ctrl] = job
+            break
+    return runs, chosen, records
+
+
+def _rel(job: Job, root: Path) -> str:
+    try:
+        rel = job.path.relative_to(root).as_posix()
+    except ValueError:
+        rel = job.path.as_posix()
+    return rel or "."
+
+
+def _md_code(text: str) -> str:
+    text = _one_line(text)
+    return f"`` {text} ``" if "`" in text else f"`{text}`"
+
+
+def build_report(
+    sweep_dir: str | os.PathLike,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    loader: Callable[[Path], Any] | None = None,
+    formats: Sequence[str] = ("png", "pdf"),
+    group_by: Sequence[str] | str = ("controller",),
+) -> Path:
+    """Write Table 1, the figures and ``report.md`` for a sweep; return report.md's path.
+
+    ``out_dir`` defaults to ``sweep_dir/report``.  ``loader(path)`` reads a
+    ``run.mcap`` into an object with ``.signals()`` (and optionally
+    ``.complete``/``.note``); it defaults to :func:`nhmr_exp.recording.read_run`.
+    Figures overlay one run per controller: the first completed run with a
+    readable recording, or failing that any run (a diverged run is plotted up
+    to its end time).  Jobs without a recording are listed as such.
+    """
+    root = Path(sweep_dir)
+    jobs = find_jobs(root)
+    out = Path(out_dir) if out_dir is not None else root / "report"
+    _mkdir(out)
+
+    frame = metrics_frame(jobs)
+    table = table1(frame, group_by=group_by)
+    table_files = write_tables(table, out)
+
+    load_error = ""
+    if loader is None and any((j.path / "run.mcap").is_file() for j in jobs):
+        try:
+            from nhmr_exp.recording import read_run as loader  # lazy: needs mcap
+        except ImportError as err:
+            loader = None
+            load_error = f"recording reader unavailable ({_one_line(err)})"
+    runs, chosen, records = _choose_runs(jobs, loader, load_error)
+
+    # Figures, one set per reduction (normally all runs share one).
+    by_reduction: dict[str, list[str]] = {}
+    for ctrl in runs:
+        red = str(chosen[ctrl].metrics.get("reduction") or "y_theta")
+        by_reduction.setdefault(red, []).append(ctrl)
+    figure_sets: list[tuple[str, Path, list[Path]]] = []
+    if runs:
+        from nhmr_exp import plots  # lazy: matplotlib
+
+        for red, ctrls in by_reduction.items():
+            fig_dir = out if len(by_reduction) == 1 else out / f"figures_{red}"
+            _mkdir(fig_dir)
+            diverged = [c for c in ctrls if chosen[c].status == "diverged"]
+            files = plots.make_figures(
+                {c: runs[c] for c in ctrls}, fig_dir, reduction=red, formats=formats, diverged=diverged
+            )
+            figure_sets.append((red, fig_dir, files))
+
+    text = _report_markdown(root, out, jobs, records, table, table_files, runs, chosen, figure_sets)
+    return _write_text(out / "report.md", text)
+
+
+def _report_markdown(
+    root: Path,
+    out: Path,
+    jobs: Sequence[Job],
+    records: Mapping[int, _Recording],
+    table: pd.DataFrame,
+    table_files: Sequence[Path],
+    runs: Mapping[str, pd.DataFrame],
+    chosen: Mapping[str, Job],
+    figure_sets: Sequence[tuple[str, Path, list[Path]]],
+) -> str:
+    counts: dict[str, int] = {}
+    for j in jobs:
+        counts[j.status] = counts.get(j.status, 0) + 1
+    order = [s for s in STATUSES if s in counts] + sorted(s for s in counts if s not in STATUSES)
+    summary = ", ".join(f"{counts[s]} {s}" for s in order)
+
+    L: list[str] = [
+        "# Sweep report: RBF fractional-order sliding mode control of a nonholonomic wheeled robot",
+        "",
+        f"Sweep folder: {_md_code(str(root))} — {len(jobs)} job{'s' if len(jobs) != 1 else ''} ({summary}).",
+        "",
+        "This report reproduces Table 1 of the paper (L² norm of the position tracking error, eq. 29) "
+        "next to the published values, and its figures of tracking errors, reference tracking, "
+        "the x–y path and the wheel torques, overlaying one run per controller. "
+        "Means are taken over the completed runs only; diverged and failed runs are counted and listed below.",
+        "",
+        "## Jobs",
+        "",
+    ]
+    for i, job in enumerate(jobs):
+        rec = records[i]
+        line = f"- {_md_code(_rel(job, root))} — {_md_escape(controller_label(job.controller))}"
+        if job.controller in CONTROLLER_LABELS:
+            line += f" ({_md_code(job.controller)})"
+        params = job.metrics.get("sweep_params") or {}
+        if isinstance(params, Mapping) and params:
+            line += ", " + ", ".join(f"{k}={v}" for k, v in params.items())
+        line += f": **{_md_escape(job.status)}**"
+        reason = _one_line(job.metrics.get("reason") or "")
+        if reason:
+            line += f" — {_md_escape(reason)}"
+        if rec.state == "missing":
+            line += f"; {rec.note} — no figures from this job"
+        elif rec.state == "error":
+            line += f"; {_md_escape(rec.note)} — no figures from this job"
+        elif rec.state == "plotted":
+            line += f"; recording {_md_escape(rec.note)}"
+        L.append(line)
+
+    L += ["", "## Table 1", "", table1_markdown(table).rstrip("\n"), ""]
+    L.append("Files: " + ", ".join(f"[{p.name}]({_link(p, out)})" for p in table_files) + ".")
+    L += ["", "## Figures", ""]
+    if not runs:
+        L.append("No figures: no job has a readable recording (run.mcap).")
+    else:
+        from nhmr_exp.plots import FIGURES
+
+        shown = ", ".join(
+            f"{_md_escape(controller_label(c))} ← {_md_code(_rel(chosen[c], root))} ({chosen[c].status})"
+            for c in sorted(runs, key=controller_sort_key)
+        )
+        L.append(f"Runs plotted: {shown}.")
+        missing = sorted({j.controller for j in jobs} - set(runs), key=controller_sort_key)
+        if missing:
+            L.append("")
+            L.append(
+                "Not plotted (no readable recording): "
+                + ", ".join(_md_escape(controller_label(c)) for c in missing)
+                + "."
+            )
+        for red, fig_dir, files in figure_sets:
+            if len(figure_sets) > 1:
+                L += ["", f"### Reduction {_md_code(red)}"]
+            existing = {p.name for p in files if p.is_file()}
+            for k, (stem, caption) in enumerate(FIGURES.items(), start=1):
+                names = [n for n in sorted(existing) if Path(n).stem == stem]
+                if not names:
+                    continue
+                L.append("")
+                png = [n for n in names if n.endswith(".png")]
+                others = [n for n in names if not n.endswith(".png")]
+                if png:
+                    L.append(f"![fig{k}]({_link(fig_dir / png[0], out)})")
+                    L.append("")
+                links = " ".join(
+                    f"[{Path(n).suffix.lstrip('.').upper()}]({_link(fig_dir / n, out)})" for n in others
+                )
+                L.append(f"*Figure {k}: {caption}*" + (f" ({links})" if links else ""))
+    return "\n".join(L) + "\n"
+
+
+def _link(path: Path, base: Path) -> str:
+    try:
+        return path.relative_to(base).as_posix()
+    except ValueError:
+        return path.as_posix()

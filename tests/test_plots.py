@@ -1,0 +1,137 @@
+"""Tests of nhmr_exp.plots on synthetic signals."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from nhmr_exp import plots
+from nhmr_exp.plots import FIGURES, controller_colors, make_figures
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+STEMS = [
+    "fig1_position_errors",
+    "fig2_velocity_errors",
+    "fig3_v1_tracking",
+    "fig4_v2_tracking",
+    "fig5_nu1_tracking",
+    "fig6_nu2_tracking",
+    "fig7_xy_path",
+    "fig8_wheel_torques",
+]
+
+
+def synthetic_run(scale: float, *, t_end: float = 20.0, n: int = 801, diverge: bool = False) -> pd.DataFrame:
+    t = np.linspace(0.0, t_end, n)
+    yd, thd = 0.5 * np.sin(0.5 * t), 0.3 * np.cos(0.5 * t)
+    e1, e2 = scale * np.exp(-t) * np.cos(3 * t), 0.8 * scale * np.exp(-0.7 * t) * np.sin(2 * t)
+    if diverge:
+        e1 = e1 + 1e-3 * np.exp(2.0 * t)
+    cols = {
+        "time": t, "x": 0.5 * t, "y": yd - e1, "theta": thd - e2,
+        "v1": yd - e1, "v2": thd - e2, "nu1": 0.25 * np.cos(0.5 * t) - np.gradient(e1, t),
+        "nu2": -0.15 * np.sin(0.5 * t) - np.gradient(e2, t),
+        "vd1": yd, "vd2": thd, "vd_dot1": 0.25 * np.cos(0.5 * t), "vd_dot2": -0.15 * np.sin(0.5 * t),
+        "eta1": e1, "eta2": e2, "eta_dot1": np.gradient(e1, t), "eta_dot2": np.gradient(e2, t),
+        "tau_right": 2 * np.exp(-t) + 0.1 * np.sin(5 * t), "tau_left": -2 * np.exp(-t) + 0.1,
+    }
+    frame = pd.DataFrame(cols)
+    if diverge:
+        frame.loc[frame.index[-1], "eta1"] = np.inf  # non-finite tail must not break the plot
+    return frame
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {
+        "fosmc_rbf": synthetic_run(0.1),
+        "smc_rbf": synthetic_run(1.0),
+        "fosmc_rbf_nochi": synthetic_run(0.5),
+        "my_variant": synthetic_run(0.3),
+    }
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == PNG_SIGNATURE
+    width, height = struct.unpack(">II", data[16:24])  # IHDR
+    return width, height
+
+
+def test_make_figures_writes_8_figures_in_every_format(runs, tmp_path):
+    import matplotlib.pyplot as plt
+
+    open_before = plt.get_fignums()
+    paths = make_figures(runs, tmp_path / "figs", formats=("png", "pdf"))
+    assert [p.name for p in paths] == [f"{s}.{ext}" for s in STEMS for ext in ("png", "pdf")]
+    assert list(FIGURES) == STEMS
+    for p in paths:
+        assert p.is_file() and p.stat().st_size > 1000
+        head = p.read_bytes()[:8]
+        assert head == PNG_SIGNATURE if p.suffix == ".png" else head.startswith(b"%PDF-")
+    assert sorted(x.name for x in (tmp_path / "figs").iterdir()) == sorted(p.name for p in paths)  # no temp files
+    assert plt.get_fignums() == open_before  # nothing left open in pyplot's registry
+
+
+def test_png_is_paper_sized_at_200_dpi(runs, tmp_path):
+    paths = make_figures(runs, tmp_path, formats=("png",))
+    assert len(paths) == 8
+    w, h = _png_size(tmp_path / "fig1_position_errors.png")
+    assert w == round(3.5 * 200)  # one column wide
+    assert h >= 2 * 2.6 * 200  # two stacked panels
+    w3, h3 = _png_size(tmp_path / "fig3_v1_tracking.png")
+    assert w3 == 700 and 2.6 * 200 <= h3 < h
+
+
+def test_formats_are_validated_and_runs_required(runs, tmp_path):
+    with pytest.raises(ValueError, match="bmpx"):
+        make_figures(runs, tmp_path, formats=("bmpx",))
+    with pytest.raises(ValueError):
+        make_figures({}, tmp_path)
+    paths = make_figures(runs, tmp_path / "svg", formats=(".SVG",))
+    assert [p.suffix for p in paths] == [".svg"] * 8
+    assert paths[0].read_text(encoding="utf-8").lstrip().startswith("<?xml")
+
+
+def test_diverged_and_incomplete_runs_do_not_break_figures(tmp_path):
+    runs = {
+        "fosmc_rbf": synthetic_run(0.1),
+        "fosmc_rbf_nochi": synthetic_run(0.5, t_end=6.0, n=241, diverge=True),
+        "smc_rbf": synthetic_run(1.0).drop(columns=["tau_left", "x"]),  # signals not recorded
+    }
+    paths = make_figures(runs, tmp_path, formats=("png",), diverged=["fosmc_rbf_nochi"])
+    assert len(paths) == 8 and all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_clip_keeps_range_of_well_behaved_curves():
+    limits = []
+    normal = [np.array([-0.4, 1.0, 0.0])]
+    assert plots._clip(lambda lo, hi: limits.append((lo, hi)), normal, [np.array([0.0, 1e6])])
+    lo, hi = limits[0]
+    assert -0.6 < lo < -0.4 and 1.0 < hi < 1.2
+    assert not plots._clip(lambda lo, hi: limits.append((lo, hi)), normal, [np.array([0.0, 1.5])])
+    assert len(limits) == 1
+
+
+def test_colors_are_fixed_per_controller_and_distinct():
+    a = controller_colors(["fosmc_rbf", "smc_rbf"])
+    b = controller_colors(["zeta", "fosmc_rbf_nochi", "fosmc_rbf", "alpha", "smc_rbf"])
+    assert a["fosmc_rbf"] == b["fosmc_rbf"] and a["smc_rbf"] == b["smc_rbf"]
+    assert len(set(b.values())) == len(b)
+
+
+@pytest.mark.parametrize(
+    ("reduction", "v1", "nu2"),
+    [("y_theta", "$y$ [m]", r"$\dot{\theta}$ [rad/s]"), ("v_omega", "$s$ [m]", r"$\omega$ [rad/s]")],
+)
+def test_axis_labels_follow_the_reduction(reduction, v1, nu2):
+    specs = plots._specs(reduction)
+    assert specs["fig3_v1_tracking"][0].ylabel == v1
+    assert specs["fig6_nu2_tracking"][0].ylabel == nu2
+    assert specs["fig1_position_errors"][0].ylabel.endswith("[m]")
+    assert specs["fig1_position_errors"][1].ylabel.endswith("[rad]")
+    assert specs["fig3_v1_tracking"][0].reference == "vd1"
