@@ -630,13 +630,22 @@ def _md_code(text: str) -> str:
     return f"`` {text} ``" if "`" in text else f"`{text}`"
 
 
+def default_group_by(frame: pd.DataFrame) -> list[str]:
+    """``controller`` plus every ``param.*`` column (but ``param.seed``) with more than one value."""
+    keys = ["controller"]
+    for col in frame.columns:
+        if col.startswith("param.") and col != "param.seed" and frame[col].nunique(dropna=False) > 1:
+            keys.append(col)
+    return keys
+
+
 def build_report(
     sweep_dir: str | os.PathLike,
     out_dir: str | os.PathLike | None = None,
     *,
     loader: Callable[[Path], Any] | None = None,
     formats: Sequence[str] = ("png", "pdf"),
-    group_by: Sequence[str] | str = ("controller",),
+    group_by: Sequence[str] | str | None = None,
 ) -> Path:
     """Write Table 1, the figures and ``report.md`` for a sweep; return report.md's path.
 
@@ -646,6 +655,10 @@ def build_report(
     Figures overlay one run per controller: the first completed run with a
     readable recording, or failing that any run (a diverged run is plotted up
     to its end time).  Jobs without a recording are listed as such.
+
+    ``group_by=None`` groups the table rows by controller and by every swept
+    parameter that varies across the jobs, except ``seed`` (seeds are
+    aggregated into mean +- std).
     """
     root = Path(sweep_dir)
     jobs = find_jobs(root)
@@ -653,6 +666,8 @@ def build_report(
     _mkdir(out)
 
     frame = metrics_frame(jobs)
+    if group_by is None:
+        group_by = default_group_by(frame)
     table = table1(frame, group_by=group_by)
     table_files = write_tables(table, out)
 

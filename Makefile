@@ -1,0 +1,38 @@
+# nhmr-exp — `make help` lists the targets. Everything installs into .venv (Python 3.11+).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+PYTEST_FLAGS ?=
+
+.DEFAULT_GOAL := help
+.PHONY: help setup run test test-slow test-all bench clean
+
+help: ## Show this help
+	@awk 'BEGIN {FS = ":.*## "} /^[a-zA-Z_-]+:.*## / {printf "  \033[36m%-10s\033[0m %s\n", $$1, $$2}' $(MAKEFILE_LIST)
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "nhmr-exp needs Python >= 3.11, found " + sys.version.split()[0])'
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	@touch $(STAMP)
+
+setup: $(STAMP) ## Create .venv and install the project with its test extras (run/test do this for you)
+
+run: $(STAMP) ## Reproduce Table 1 and Figures 1-6 of the paper (nhmr-exp paper), report under runs/paper/
+	$(BIN)/nhmr-exp paper
+
+test: $(STAMP) ## Run the test suite (fast tests; slow ones are in test-slow)
+	$(BIN)/python -m pytest $(PYTEST_FLAGS)
+
+test-slow: $(STAMP) ## Run only the tests marked slow (CI runs them too)
+	$(BIN)/python -m pytest -m slow $(PYTEST_FLAGS) || test $$? -eq 5
+
+test-all: $(STAMP) ## Run every test
+	$(BIN)/python -m pytest -m '' $(PYTEST_FLAGS)
+
+bench: $(STAMP) ## Print benchmark figures for this machine (medians)
+	$(BIN)/nhmr-exp bench
+
+clean: ## Remove the virtualenv, caches and run outputs
+	rm -rf $(VENV) .pytest_cache runs build dist *.egg-info

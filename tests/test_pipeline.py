@@ -1,0 +1,137 @@
+"""End-to-end: the CLI writes MCAP logs and metrics, sweeps, reports and inspects."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from nhmr_exp.experiment import CHANNELS
+
+SHORT = ["sim=short", "sim.duration=0.5", "sim.steady_state_from=0.25"]
+
+
+def _metrics(folder: Path) -> dict:
+    return json.loads((folder / "metrics.json").read_text())
+
+
+def test_single_run_writes_mcap_and_metrics(cli, tmp_path):
+    res = cli("run", *SHORT, "controller=fosmc_rbf", "hydra.run.dir=out/one")
+    assert res.exit_code == 0, res.output
+    folder = tmp_path / "out" / "one"
+    m = _metrics(folder)
+    assert m["status"] == "completed"
+    assert m["controller"] == "fosmc_rbf"
+    for key in ("l2.eta1", "l2.eta2", "peak_tau.right", "peak_tau.left", "energy", "chattering.right"):
+        assert np.isfinite(m["metrics"][key]), key
+    assert "sim.duration=0.5" in m["overrides"]
+    with open(folder / "run.mcap", "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.statistics is not None
+    topics = {ch.topic for ch in summary.channels.values()}
+    assert topics == set(CHANNELS)
+    counts = summary.statistics.channel_message_counts
+    assert set(counts.values()) == {501}  # 0.5 s at 1 ms, both ends included
+    # resolved config and provenance in the metadata
+    from nhmr_exp.recording import read_run
+
+    log = read_run(folder / "run.mcap")
+    assert "duration: 0.5" in log.metadata["config"]["yaml"]
+    assert log.metadata["provenance"]["git_commit"]
+    assert log.metadata["status"]["status"] == "completed"
+
+
+def test_mcap_round_trip_equals_simulation(cli, tmp_path):
+    """Decoded MCAP messages equal what the simulation produced, sample by sample."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from nhmr_exp import schema
+    from nhmr_exp.experiment import build
+    from nhmr_exp.paths import CONF_DIR
+    from nhmr_exp.recording import read_run
+    from nhmr_exp.simulate import simulate
+
+    overrides = SHORT + ["controller=fosmc_rbf_nochi", "seed=3"]
+    res = cli("run", *overrides, "hydra.run.dir=out/rt")
+    assert res.exit_code == 0, res.output
+    schema.register()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=overrides)
+    exp = build(cfg)
+    result = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+                      disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
+                      measurement=exp.measurement, rng=np.random.default_rng(exp.seed))
+    sig = read_run(tmp_path / "out" / "rt" / "run.mcap").signals()
+    for fields in CHANNELS.values():
+        for f in fields:
+            np.testing.assert_array_equal(sig[f], result[f], err_msg=f)
+    np.testing.assert_array_equal(sig["time"], result.time)
+
+
+def test_multirun_joblib_and_report(cli, tmp_path):
+    res = cli("sweep", *SHORT, "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf",
+              "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output
+    sweep = tmp_path / "sw"
+    jobs = sorted(p.parent for p in sweep.glob("*/metrics.json"))
+    assert len(jobs) == 3
+    assert {_metrics(j)["controller"] for j in jobs} == {"smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf"}
+    report = sweep / "report"
+    import pandas as pd
+
+    table = pd.read_csv(report / "table1.csv")
+    assert list(table["controller"]) == ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf"]
+    for stem in ("fig1_position_errors", "fig2_velocity_errors", "fig3_v1_tracking", "fig4_v2_tracking",
+                 "fig5_nu1_tracking", "fig6_nu2_tracking", "fig7_xy_path", "fig8_wheel_torques"):
+        for ext in ("png", "pdf"):
+            f = report / f"{stem}.{ext}"
+            assert f.is_file() and f.stat().st_size > 1000, f
+    md = (report / "report.md").read_text()
+    assert "fig1_position_errors.png" in md and "0.1548" in md
+    # the report can be rebuilt from the job folders alone
+    (report / "table1.csv").unlink()
+    res = cli("report", str(sweep))
+    assert res.exit_code == 0, res.output
+    assert (report / "table1.csv").is_file()
+
+
+def test_inspect_prints_counts(cli, tmp_path):
+    assert cli("run", *SHORT, "hydra.run.dir=out/i").exit_code == 0
+    res = cli("inspect", "out/i/run.mcap")
+    assert res.exit_code == 0, res.output
+    assert "complete" in res.output
+    for topic in CHANNELS:
+        assert topic in res.output
+    assert "501 messages" in res.output
+    res = cli("inspect", "out/i/run.mcap", "--json")
+    info = json.loads(res.output)
+    assert info["channels"]["/error"]["messages"] == 501
+
+
+def test_log_decimation_and_off(cli, tmp_path):
+    assert cli("run", *SHORT, "log=decimated", "hydra.run.dir=out/d").exit_code == 0
+    with open(tmp_path / "out/d/run.mcap", "rb") as fh:
+        counts = make_reader(fh).get_summary().statistics.channel_message_counts
+    assert set(counts.values()) == {51}
+    assert cli("run", *SHORT, "log=off", "hydra.run.dir=out/o").exit_code == 0
+    assert not (tmp_path / "out/o/run.mcap").exists()
+    assert _metrics(tmp_path / "out/o")["status"] == "completed"
+
+
+def test_default_run_dirs_do_not_collide(cli, tmp_path):
+    a = cli("run", *SHORT, "log=off")
+    b = cli("run", *SHORT, "log=off")
+    assert a.exit_code == b.exit_code == 0
+    runs = list((tmp_path / "runs" / "single").iterdir())
+    assert len(runs) == 2
+
+
+def test_cfg_job_flag_passes_through(cli):
+    res = cli("run", "--cfg", "job", "controller=smc_rbf", quiet=False)
+    assert res.exit_code == 0, res.output
+    assert "nhmr_exp.controllers.smc_rbf.SMCRBF" in res.output
