@@ -1,0 +1,61 @@
+"""Helpers for the closed-loop regression tests (also the golden-file regenerator).
+
+Regenerate the golden values after an intended change of behaviour with::
+
+    .venv/bin/python tests/closed_loop.py --write
+
+and say why in the commit message.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+GOLDEN = Path(__file__).resolve().parent / "golden" / "paper_table1.json"
+VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
+KEYS = ("l2.eta1", "l2.eta2", "l2.eta_dot1", "l2.eta_dot2", "rms_ss.eta1", "rms_ss.eta2",
+        "peak_tau", "energy")
+
+
+def run_variant(controller: str, extra: list[str] | None = None):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from nhmr_exp import schema
+    from nhmr_exp.experiment import build
+    from nhmr_exp.metrics import compute_metrics
+    from nhmr_exp.paths import CONF_DIR
+    from nhmr_exp.simulate import simulate
+
+    schema.register()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"controller={controller}"] + list(extra or []))
+    exp = build(cfg)
+    res = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+                   disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
+                   measurement=exp.measurement, rng=np.random.default_rng(exp.seed))
+    return res, compute_metrics(res, steady_state_from=exp.steady_state_from)
+
+
+def main(argv: list[str]) -> int:
+    out = {}
+    for v in VARIANTS:
+        res, m = run_variant(v)
+        out[v] = {"status": res.status, **{k: m[k] for k in KEYS}}
+        print(v, json.dumps(out[v]))
+    if "--write" in argv:
+        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+        GOLDEN.write_text(json.dumps({"scenario": "default config (conf/config.yaml), 20 s",
+                                      "rtol": 1e-3, "values": out}, indent=2) + "\n")
+        print(f"wrote {GOLDEN}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    raise SystemExit(main(sys.argv[1:]))
