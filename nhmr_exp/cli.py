@@ -72,11 +72,38 @@ def _compose_error_line(exc: BaseException) -> str:
     text = lines[0]
     if "Available options" in str(exc):
         idx = next(i for i, ln in enumerate(lines) if ln.startswith("Available options"))
-        opts = [ln for ln in lines[idx + 1:] if not ln.startswith(("Set the environment", "Full key"))]
+        opts = []
+        for ln in lines[idx + 1:]:
+            if ln.startswith(("Set the environment", "Full key", "Config search path", "provider=")):
+                break
+            opts.append(ln)
         text = f"{text.rstrip('.')}; available: {', '.join(opts)}"
     cause = exc.__cause__
     if cause is not None and str(cause).strip() and str(cause).strip().splitlines()[0] not in text:
         text += f" ({str(cause).strip().splitlines()[0]})"
+    return text
+
+
+def _unknown_key_hint(text: str, base_overrides: List[str]) -> str:
+    """Append the allowed keys to Hydra's "Could not override 'a.b'" message."""
+    import re
+
+    from hydra import compose
+    from omegaconf import DictConfig, OmegaConf
+
+    m = re.search(r"Could not override '([^']+)'", text)
+    if not m or "not in" not in text:
+        return text
+    key = m.group(1)
+    parent, _, leaf = key.rpartition(".")
+    try:
+        cfg = compose(config_name="config", overrides=base_overrides)
+        node = OmegaConf.select(cfg, parent) if parent else cfg
+    except Exception:
+        return text
+    if isinstance(node, DictConfig):
+        allowed = ", ".join(k for k in node.keys() if k != "_target_")
+        return f"{key}: unknown key under {parent or 'the root'}; allowed: {allowed}"
     return text
 
 
@@ -126,8 +153,10 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
                 except ConfigError as exc:
                     errors.append(f"{' '.join(combo) or '(defaults)'}: {exc}" if multirun else str(exc))
                 except Exception as exc:
-                    errors.append(f"{' '.join(combo) or '(defaults)'}: {_compose_error_line(exc)}"
-                                  if multirun else _compose_error_line(exc))
+                    line = _compose_error_line(exc)
+                    if "Could not override" in line:
+                        line = _unknown_key_hint(line, [o for o in combo if "=" in o and "." not in o.split("=")[0]])
+                    errors.append(f"{' '.join(combo) or '(defaults)'}: {line}" if multirun else line)
     finally:
         GlobalHydra.instance().clear()
     if not errors:

@@ -83,6 +83,25 @@ def _root_cause(exc: BaseException) -> BaseException:
     return exc
 
 
+def _keyword_names(cls) -> list[str]:
+    """Keyword parameters a class accepts, following ``**kwargs`` up the MRO."""
+    names: list[str] = []
+    for klass in getattr(cls, "__mro__", [cls]):
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        params = inspect.signature(init).parameters.values()
+        has_var_kw = False
+        for p in params:
+            if p.kind is p.VAR_KEYWORD:
+                has_var_kw = True
+            elif p.name != "self" and p.kind is not p.VAR_POSITIONAL and p.name not in names:
+                names.append(p.name)
+        if not has_var_kw:
+            break
+    return names
+
+
 def _instantiate(group: str, node) -> Any:
     """``instantiate`` one group with clear one-line errors."""
     from hydra.errors import InstantiationException
@@ -98,8 +117,7 @@ def _instantiate(group: str, node) -> Any:
         if isinstance(cause, TypeError) and "unexpected keyword argument" in text:
             bad = text.split("'")[1] if "'" in text else "?"
             try:
-                sig = inspect.signature(get_class(node._target_))
-                allowed = ", ".join(p for p in sig.parameters if p not in ("self", "args", "kwargs", "gains"))
+                allowed = ", ".join(_keyword_names(get_class(node._target_)))
             except Exception:  # pragma: no cover - best effort
                 allowed = "see the class docstring"
             raise ConfigError(f"{group}.{bad}: unknown key for {node._target_}; allowed: {allowed}") from None

@@ -1,0 +1,82 @@
+"""Bad input: one line naming the key, the value and what is allowed; exit code 2; no traceback."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+BAD = [
+    # (override, text the message must contain)
+    ("controller=foo", "available: fosmc_rbf, fosmc_rbf_nochi, smc_rbf"),
+    ("sim.dtt=0.001", "sim.dtt: unknown key under sim; allowed: dt, duration"),
+    ("robot.mass=3", "robot.mass: unknown key under robot; allowed: reduction, m, inertia"),
+    ("+controller.bogus=1", "controller.bogus: unknown key"),
+    ("sim.dt=abc", "sim.dt=abc"),
+    ("gains.alpha=1.5", "controller.alpha=1.5: must lie in the open interval (0, 1)"),
+    ("gains.alpha=0", "controller.alpha=0"),
+    ("sim.dt=0", "sim.dt=0.0: must be > 0"),
+    ("sim.dt=0.0007", "must divide sim.duration=2.0 into a whole number of steps"),
+    ("sim.duration=-1", "sim.duration=-1.0: must be > 0"),
+    ("gains.k1=[-1,2]", "controller.k1=[-1, 2]: every entry must be > 0"),
+    ("gains.lam=[0,1]", "controller.lam=[0, 1]: every entry must be > 0"),
+    ("gains.rbf.n_nodes=0", "controller.rbf.n_nodes=0: must be >= 1"),
+    ("gains.rbf.width=-1", "controller.rbf.width=-1: every width must be > 0"),
+    ("trajectory.theta0=0.0", "y_theta singularity margin sim.sin_min=0.05"),
+    ("gains.memory_s=100", "controller.memory_s=100: longer than the run"),
+    ("gains.memory_s=0.0001", "controller.memory_s=0.0001: shorter than one step"),
+    ("log.decimation=0", "log.decimation=0: must be an integer >= 1"),
+    ("seed=-1", "seed=-1: must be an integer >= 0"),
+    ("gains.definition=riemann", "controller.definition='riemann': must be one of caputo, gl, ramped"),
+    ("gains.switching=sgn", "controller.switching='sgn': must be one of sign, sat, tanh"),
+    ("robot.m=0", "robot.m=0.0: must be a finite number > 0"),
+    ("trajectory=circle", "use robot=vomega"),
+]
+
+
+@pytest.mark.parametrize("override,expected", BAD, ids=[b[0] for b in BAD])
+def test_bad_value_is_one_clear_line(cli, tmp_path, override, expected):
+    res = cli("run", override, "sim=short")
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.output
+    assert lines[0].startswith("error: ")
+    assert expected in lines[0]
+    assert "Traceback" not in res.output
+    # nothing ran: no run folder was created
+    assert not (tmp_path / "runs").exists()
+
+
+def test_one_invalid_job_in_a_sweep(cli, tmp_path):
+    res = cli("sweep", "gains.alpha=0.5,1.5", "sim=short", "log=off", "hydra.sweep.dir=sw")
+    assert res.exit_code == 1, res.output
+    ok = json.loads((tmp_path / "sw/0/metrics.json").read_text())
+    bad = json.loads((tmp_path / "sw/1/metrics.json").read_text())
+    assert ok["status"] == "completed"
+    assert bad["status"] == "failed" and "controller.alpha=1.5" in bad["reason"]
+    assert "1 completed, 1 failed" in res.output
+    md = (tmp_path / "sw/report/report.md").read_text()
+    assert "failed" in md
+
+
+def test_all_jobs_invalid_stops_before_running(cli, tmp_path):
+    res = cli("sweep", "gains.alpha=1.5,2.5", "sim=short", "hydra.sweep.dir=sw")
+    assert res.exit_code == 2
+    assert not (tmp_path / "sw").exists()
+
+
+def test_report_on_a_folder_that_is_not_a_sweep(cli, tmp_path):
+    (tmp_path / "empty").mkdir()
+    res = cli("report", "empty")
+    assert res.exit_code == 2
+    assert res.output.startswith("error: ") and "empty" in res.output
+    res = cli("report", "missing")
+    assert res.exit_code == 2 and "missing" in res.output
+
+
+def test_inspect_on_a_file_that_is_not_mcap(cli, tmp_path):
+    (tmp_path / "notes.mcap").write_text("hello\n")
+    res = cli("inspect", "notes.mcap")
+    assert res.exit_code == 2
+    assert res.output.startswith("error: ") and "notes.mcap" in res.output
+    assert cli("inspect", "nope.mcap").exit_code == 2
