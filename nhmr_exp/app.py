@@ -31,7 +31,7 @@ def debug_enabled() -> bool:
 
 def task(cfg: DictConfig) -> float:
     """Run one job into Hydra's output dir; return the sweep objective."""
-    from nhmr_exp.experiment import ConfigError, objective, run_job
+    from nhmr_exp.experiment import ConfigError, completed_record, objective, run_job
 
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
@@ -40,6 +40,12 @@ def task(cfg: DictConfig) -> float:
     multirun = hc.mode == RunMode.MULTIRUN
     tag = f"job {hc.job.num}" if multirun else "run"
     label = choices.get("controller", "?")
+    if os.environ.get("NHMR_RESUME", "") == "1":
+        done = completed_record(out_dir, cfg)
+        if done is not None:
+            print(f"[{tag} {label}] skipped: already completed with the same config ({out_dir})",
+                  file=sys.stderr, flush=True)
+            return objective(done)
     try:
         record = run_job(cfg, out_dir, choices=choices, overrides=overrides,
                          progress=lambda msg: print(f"[{tag} {label}] {msg}", file=sys.stderr, flush=True))

@@ -200,10 +200,18 @@ def _sweep_summary(sweep_dir: Path) -> dict[str, int]:
     return counts
 
 
-def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str) -> Optional[Path]:
+def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
+            resume: Optional[Path] = None) -> Optional[Path]:
     flags, overrides = _split(args)
     if debug:
         os.environ["NHMR_DEBUG"] = "1"
+    if resume is not None:
+        if not (resume / "multirun.yaml").is_file() and not any(resume.glob("*/metrics.json")):
+            _err(f"--resume {resume}: not a sweep folder (no multirun.yaml or job folders)")
+        if _has(overrides, "hydra.sweep.dir"):
+            _err("--resume DIR sets hydra.sweep.dir itself; do not pass both")
+        overrides = overrides + [f"hydra.sweep.dir={resume}"]
+        os.environ["NHMR_RESUME"] = "1"
     info_only = any(f in ("--cfg", "-c", "--info", "--help", "-h", "--hydra-help", "--version") for f in flags)
     if not info_only:
         _validate(overrides, multirun=multirun)
@@ -221,6 +229,8 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str) -
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if code:
             raise typer.Exit(code)
+    finally:
+        os.environ.pop("NHMR_RESUME", None)
     return out
 
 
@@ -244,9 +254,12 @@ def sweep(
     ctx: typer.Context,
     debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
     report: bool = typer.Option(True, "--report/--no-report", help="Build the report when the sweep ends."),
+    resume: Optional[Path] = typer.Option(
+        None, "--resume", help="Re-run a sweep into its folder DIR: jobs already completed with the same "
+        "resolved config are skipped, the others run again. Pass the same overrides as the first time."),
 ) -> None:
     """A Hydra multirun (same as `run -m`), e.g. `nhmr-exp sweep controller=smc_rbf,fosmc_rbf seed=0,1,2`."""
-    out = _launch(list(ctx.args), multirun=True, debug=debug, default_dir="sweeps")
+    out = _launch(list(ctx.args), multirun=True, debug=debug, default_dir="sweeps", resume=resume)
     if out is not None:
         _finish_sweep(out, build=report)
 

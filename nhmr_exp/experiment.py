@@ -332,6 +332,8 @@ def run_job(
         atomic_write_text(metrics_path, json.dumps(_json_safe(record), indent=2) + "\n")
         raise
     record["reduction"] = exp.robot.reduction
+    # a first record: if the process is killed, the folder still says what happened
+    atomic_write_text(metrics_path, json.dumps(_json_safe(dict(record, status="running")), indent=2) + "\n")
     rng = np.random.default_rng(exp.seed)
     prov = provenance()
     writer = None
@@ -395,6 +397,20 @@ def run_job(
                 writer.close()
         atomic_write_text(metrics_path, json.dumps(_json_safe(record), indent=2) + "\n")
     return record
+
+
+def completed_record(out_dir: Path, cfg: DictConfig) -> dict | None:
+    """The job's metrics record if it already completed with the same resolved config (resume)."""
+    path = Path(out_dir) / "metrics.json"
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if rec.get("status") != "completed":
+        return None
+    if rec.get("config_hash") != config_hash(OmegaConf.to_yaml(cfg, resolve=True)):
+        return None
+    return rec
 
 
 def objective(record: Mapping) -> float:

@@ -186,6 +186,11 @@ def _read_metrics(file: Path) -> dict:
         data = json.loads(file.read_text(encoding="utf-8"))
         if not isinstance(data, dict):
             raise ValueError("top level is not a JSON object")
+        if data.get("status") == "running":
+            # run_job writes "running" first and the final record last: a job still "running"
+            # was killed (SIGKILL, crashed worker) or is running now
+            data = dict(data, status="incomplete",
+                        reason="no final metrics: the job was killed or is still running")
         return data
     except (OSError, ValueError) as err:  # JSONDecodeError is a ValueError
         msg = err.strerror if isinstance(err, OSError) and err.strerror else _one_line(err)

@@ -1,0 +1,138 @@
+"""Fault injection: divergence inside a sweep, SIGINT, SIGKILL, resume, determinism across processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import QUIET
+
+SHORT = ["sim=short", "log=off"]
+
+
+def _metrics(folder: Path) -> dict:
+    return json.loads((folder / "metrics.json").read_text())
+
+
+def _spawn(args, cwd):
+    env = dict(os.environ)
+    env.pop("NHMR_RESUME", None)
+    return subprocess.Popen([sys.executable, "-m", "nhmr_exp.cli", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_messages(path: Path, n_min: int, timeout: float = 60.0) -> None:
+    from nhmr_exp.recording import read_run
+
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if path.exists():
+            try:
+                log = read_run(path)
+                if log.message_counts() and min(log.message_counts().values()) >= n_min:
+                    return
+            except Exception:
+                pass
+        time.sleep(0.2)
+    raise AssertionError(f"{path} did not reach {n_min} messages per channel")
+
+
+def test_diverging_gains_inside_a_sweep(cli, tmp_path):
+    # K1 dt / M_bar >> 2: the sampled-data loop is unstable and blows up
+    res = cli("sweep", *SHORT, "gains.k1=[50,50],[100000,100000]", "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output  # diverged is a result, not a failure of the tool
+    ok, bad = _metrics(tmp_path / "sw/0"), _metrics(tmp_path / "sw/1")
+    assert ok["status"] == "completed"
+    assert bad["status"] == "diverged"
+    assert bad["t_end"] < 2.0 and bad["reason"]
+    table = (tmp_path / "sw/report/table1.md").read_text()
+    assert "diverged" in table and "nan" not in table.lower()
+    assert "1 completed, 1 diverged" in res.output
+
+
+def test_sigint_finishes_the_mcap_and_exits_nonzero(tmp_path):
+    from nhmr_exp.recording import read_run
+
+    proc = _spawn(["run", "sim.duration=120", "hydra.run.dir=out", *QUIET], tmp_path)
+    try:
+        _wait_for_messages(tmp_path / "out/run.mcap", 2000)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    m = _metrics(tmp_path / "out")
+    assert m["status"] == "interrupted" and "SIGINT" in m["reason"]
+    assert 1.0 < m["t_end"] < 120.0
+    log = read_run(tmp_path / "out/run.mcap")
+    assert log.complete
+    assert log.metadata["status"]["status"] == "interrupted"
+    n = log.message_counts()["/error"]
+    assert abs(n - (round(m["t_end"] * 1000) + 1)) <= 1
+
+
+def test_sigkill_leaves_a_readable_log(cli, tmp_path):
+    proc = _spawn(["run", "sim.duration=120", "hydra.run.dir=out", *QUIET], tmp_path)
+    try:
+        _wait_for_messages(tmp_path / "out/run.mcap", 3000)
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    res = cli("inspect", "out/run.mcap")
+    assert res.exit_code == 0, res.output
+    assert "INCOMPLETE" in res.output
+    from nhmr_exp.recording import read_run
+
+    log = read_run(tmp_path / "out/run.mcap")
+    assert not log.complete and log.message_counts()["/error"] >= 3000
+    assert _metrics(tmp_path / "out")["status"] == "running"
+    res = cli("report", "out")
+    assert res.exit_code == 0, res.output
+    md = (tmp_path / "out/report/report.md").read_text()
+    assert "incomplete" in md
+
+
+def test_resume_skips_completed_jobs(cli, tmp_path):
+    args = [*SHORT, "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf"]
+    assert cli("sweep", *args, "hydra.sweep.dir=sw").exit_code == 0
+    sw = tmp_path / "sw"
+    before0 = (sw / "0/metrics.json").read_text()
+    # job 1 "crashed" (killed worker), job 2 never wrote its final record
+    rec = _metrics(sw / "1")
+    rec["status"] = "running"
+    (sw / "1/metrics.json").write_text(json.dumps(rec))
+    (sw / "2/metrics.json").unlink()
+    res = cli("sweep", *args, "--resume", "sw")
+    assert res.exit_code == 0, res.output
+    assert res.output.count("skipped: already completed") == 1
+    assert (sw / "0/metrics.json").read_text() == before0
+    assert _metrics(sw / "1")["status"] == "completed"
+    assert _metrics(sw / "2")["status"] == "completed"
+    # a changed config is not skipped
+    res = cli("sweep", *args, "gains.k2=[0.6,0.6]", "--resume", "sw")
+    assert res.exit_code == 0 and "skipped" not in res.output
+
+
+def test_resume_needs_a_sweep_folder(cli, tmp_path):
+    (tmp_path / "nothing").mkdir()
+    res = cli("sweep", *SHORT, "--resume", "nothing")
+    assert res.exit_code == 2 and "not a sweep folder" in res.output
+
+
+def test_same_config_and_seed_bit_identical_across_processes(tmp_path):
+    outs = []
+    for name in ("a", "b"):
+        proc = _spawn(["run", *SHORT, "disturbance=noise", "seed=7", f"hydra.run.dir={name}", *QUIET], tmp_path)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+        outs.append(_metrics(tmp_path / name))
+    assert outs[0]["metrics"] == outs[1]["metrics"]
+    assert outs[0]["config_hash"] == outs[1]["config_hash"]
