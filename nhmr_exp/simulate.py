@@ -339,7 +339,10 @@ def simulate(
         tbc[0][k], tbc[1][k] = tau_bar
         tbc[2][k], tbc[3][k] = tau
         if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
-            status, reason, k_done = "diverged", f"non-finite torque at t={t[k]:.6g} s", k + 1
+            if k == 0:
+                raise FloatingPointError("controller returned a non-finite torque at t=0 s")
+            # drop sample k: its control (and possibly the controller logs) are not finite
+            status, reason, k_done = "diverged", f"non-finite torque at t={t[k]:.6g} s", k
             break
         if max(abs(tau[0]), abs(tau[1])) > sim.tau_max:
             status, k_done = "diverged", k + 1

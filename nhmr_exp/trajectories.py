@@ -110,7 +110,7 @@ class FigureEight(Trajectory):
 
     ``theta_d = atan2(y', x')`` (continuous), ``s_d = int |p'| dt``; the
     speed and curvature have closed forms, the arc length (an elliptic
-    integral) is integrated by Gauss-Legendre quadrature between the requested times.
+    integral) is integrated by composite Gauss-Legendre quadrature.
     """
 
     reduction = "v_omega"
@@ -138,8 +138,11 @@ class FigureEight(Trajectory):
         xd, yd, xdd, ydd, xddd, yddd = self._derivs(t)
         sp2 = xd**2 + yd**2
         sp = np.sqrt(sp2)
-        # heading: the unwrapped atan2 of the velocity (velocity never vanishes)
-        theta = np.unwrap(np.arctan2(yd, xd)) if t.size > 1 else np.arctan2(yd, xd)
+        # heading: the continuous branch of atan2 of the velocity.  The velocity
+        # direction is (cos wt, cos 2wt): the heading stays in [-5pi/4, pi/4]
+        # (pi/4 at t = 0), so the branch cut at pi/2 = -3pi/2 is never crossed
+        # and theta_d(t) does not depend on which times are requested.
+        theta = np.mod(np.arctan2(yd, xd) + 1.5 * np.pi, 2.0 * np.pi) - 1.5 * np.pi
         cross = xd * ydd - yd * xdd
         thd = cross / sp2
         # d/dt (cross / sp2)
@@ -147,16 +150,25 @@ class FigureEight(Trajectory):
         dsp2 = 2 * (xd * xdd + yd * ydd)
         thdd = (dcross * sp2 - cross * dsp2) / sp2**2
         spd = (xd * xdd + yd * ydd) / sp
-        # arc length: 8-point Gauss-Legendre on each interval between the sorted
-        # times (the speed is smooth: exact to round-off for short intervals)
-        order = np.argsort(t)
-        ts = np.concatenate([[0.0], t[order]])
-        lo, hi = ts[:-1], ts[1:]
+        # arc length: composite 8-point Gauss-Legendre between the sorted
+        # requested times and knots every 0.3/omega (round-off accurate on
+        # every panel, whatever the spacing of the requested times)
+        h_max = 0.3 / self.omega
+        t_flat = t.ravel()
+        lo_t = min(float(t_flat.min()), 0.0) if t_flat.size else 0.0
+        hi_t = max(float(t_flat.max()), 0.0) if t_flat.size else 0.0
+        k_lo = math.floor(lo_t / h_max)
+        knots = np.arange(k_lo, math.ceil(hi_t / h_max) + 1) * h_max  # includes 0
+        allt = np.concatenate([t_flat, knots])
+        order = np.argsort(allt, kind="stable")
+        ts = allt[order]
         xg, wg = np.polynomial.legendre.leggauss(8)
-        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        mid, half = 0.5 * (ts[1:] + ts[:-1]), 0.5 * (ts[1:] - ts[:-1])
         nodes = mid[:, None] + half[:, None] * xg[None, :]
-        pieces = (self._speed(nodes) * wg[None, :]).sum(axis=1) * half
-        s_d = np.empty_like(t)
-        s_d[order] = np.cumsum(pieces)
+        cum = np.concatenate([[0.0], np.cumsum((self._speed(nodes) * wg[None, :]).sum(axis=1) * half)])
+        i_zero = int(np.flatnonzero(order == t_flat.size - k_lo)[0])  # position of the knot t = 0
+        s_all = np.empty_like(allt)
+        s_all[order] = cum - cum[i_zero]
+        s_d = s_all[:t_flat.size].reshape(t.shape)
         vd = np.stack([s_d, theta], axis=-1)
         return vd, np.stack([sp, thd], axis=-1), np.stack([spd, thdd], axis=-1)
