@@ -153,7 +153,8 @@ def build(cfg: DictConfig) -> Experiment:
     try:
         sim = SimSettings(dt=float(s.dt), duration=float(s.duration), integrator=str(s.integrator),
                           substeps=int(s.substeps), rtol=float(s.rtol), atol=float(s.atol),
-                          tau_max=float(s.tau_max), sin_min=float(s.sin_min), state_max=float(s.state_max))
+                          tau_max=float(s.tau_max), sin_min=float(s.sin_min), state_max=float(s.state_max),
+                          engine=str(s.engine))
     except ValueError as exc:
         raise ConfigError(_first_line(exc)) from None
     ssf = float(s.steady_state_from)
@@ -167,6 +168,13 @@ def build(cfg: DictConfig) -> Experiment:
         _check(smin > sim.sin_min,
                f"trajectory: min |sin theta_d| = {smin:.3g} on [0, {sim.duration:g}] s comes within the "
                f"y_theta singularity margin sim.sin_min={sim.sin_min:g}; keep theta_d away from 0 and pi")
+    if sim.engine == "fast":
+        from nhmr_exp.simulate import resolve_engine
+
+        try:
+            resolve_engine(sim, controller)
+        except ValueError as exc:
+            raise ConfigError(_first_line(exc)) from None
     mem = getattr(controller, "memory_s", None)
     if mem is not None:
         _check(mem <= sim.duration, f"controller.memory_s={mem!r}: longer than the run (sim.duration={sim.duration:g} s)")
@@ -374,7 +382,11 @@ def run_job(
             except KeyboardInterrupt:
                 record.update(status="interrupted", reason="interrupted (second signal) during the simulation")
                 raise
-        record.update(status=result.status, reason=result.reason, t_end=result.t_end)
+        record.update(status=result.status, reason=result.reason, t_end=result.t_end,
+                      engine=result.info.get("engine", ""))
+        if exp.sim.engine == "auto" and record["engine"] == "reference":
+            log.info("sim.engine=auto: %s has no compiled loop, ran the reference loop",
+                     type(exp.controller).__name__)
         if stop.signum is not None and result.status == "interrupted":
             record["reason"] = f"{signal.Signals(stop.signum).name} received; " + result.reason
         record["metrics"] = compute_metrics(result, steady_state_from=exp.steady_state_from)
@@ -392,7 +404,8 @@ def run_job(
         if writer is not None:
             try:
                 writer.add_metadata("status", {"status": record["status"], "reason": record["reason"],
-                                               "t_end": repr(record["t_end"])})
+                                               "t_end": repr(record["t_end"]),
+                                               "engine": str(record.get("engine", ""))})
             finally:
                 writer.close()
         atomic_write_text(metrics_path, json.dumps(_json_safe(record), indent=2) + "\n")

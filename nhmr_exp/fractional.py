@@ -240,7 +240,11 @@ class GLDerivative:
         initial: Sequence | None = None,
         memory_s: float | None = None,
         ramp_s: float = 0.5,
+        method: str = "direct",
+        block: int = 128,
     ) -> None:
+        if method not in ("direct", "fft"):
+            raise ValueError(f"method={method!r}: must be 'direct' or 'fft'")
         if definition not in DEFINITIONS:
             raise ValueError(f"definition={definition!r}: must be one of {', '.join(DEFINITIONS)}")
         if not (order > 0):
@@ -256,8 +260,15 @@ class GLDerivative:
             if self.L < 1:
                 raise ValueError(f"memory_s={memory_s!r}: shorter than one step dt={dt}")
         self.window = min(self.L + 1, self.n_max)
-        self._w_rev = gl_weights(self.order, self.window)[::-1].copy()
+        w = gl_weights(self.order, self.window)
+        self._w_rev = w[::-1].copy()
         self._scale = self.dt ** (-self.order)
+        self.method = method
+        self._far = None
+        if method == "fft":
+            self._far = FarField(w[None, :], n_max=self.n_max, width=width, block=block)
+            self._B = self._far.block
+            self._w_near_rev = w[: self._B][::-1].copy()
         self._hist = np.zeros((self.n_max, width))
         self._k = 0
         self._poly: list[np.ndarray] = []
@@ -288,5 +299,76 @@ class GLDerivative:
                 row -= c * tp
                 tp *= t
         self._k = k + 1
+        if self._far is not None:
+            if k and k % self._B == 0:
+                self._far.block_done(self._hist, k)
+            m = min(k + 1, self._B, self.window)
+            near = self._w_near_rev[self._w_near_rev.size - m:] @ self._hist[k + 1 - m:k + 1]
+            return self._scale * (near + self._far.acc[0, k])
         m = min(k + 1, self.window)
         return self._scale * (self._w_rev[self.window - m:] @ self._hist[k + 1 - m:k + 1])
+
+
+class FarField:
+    """Exact far-history part of online GL sums by blocked FFT convolution.
+
+    The online sum ``y_k = sum_{j=0}^{k} w_j f_{k-j}`` is split by lag: lags
+    ``j < B`` are summed directly by the caller at every step; lags
+    ``B 2^{s-1} <= j < B 2^s`` (segment ``s = 1, 2, ...``) are handled in
+    input blocks of ``P_s = B 2^{s-1}`` samples.  When a block of segment
+    ``s`` is complete (at a multiple of ``P_s``), its convolution with the
+    segment's weights is computed by one zero-padded FFT of length
+    ``2 P_s`` and added to the accumulator ``acc`` for every future output it
+    touches; because the segment's first lag equals its block size, those
+    outputs all lie in the future.  Every (sample, lag) pair is counted
+    exactly once, so nothing is truncated: the result equals the direct sum
+    up to FFT round-off (~1e-15 of the sum of |terms|).
+
+    Cost: each segment does O(n log P_s) work over a run of n samples and
+    there are log2(n / B) segments, i.e. O(n log^2 n) in all, against
+    O(n^2) for the direct sum.
+
+    Parameters
+    ----------
+    weights : ndarray, shape (n_orders, n_w)
+        Weights (already scaled, e.g. by dt^-gamma) of each order; lags
+        beyond ``n_w`` are zero (short memory).
+    n_max : int
+        Number of samples of the run.
+    width : int
+        Signal components.
+    block : int
+        B, the number of lags summed directly (a power of two is best).
+    """
+
+    def __init__(self, weights: np.ndarray, *, n_max: int, width: int = 2, block: int = 128) -> None:
+        w = np.atleast_2d(np.asarray(weights, dtype=float))
+        self.n_orders, n_w = w.shape
+        self.block = int(block)
+        if self.block < 1:
+            raise ValueError(f"block={block!r}: must be >= 1")
+        self.n_max = int(n_max)
+        self.acc = np.zeros((self.n_orders, self.n_max, width))
+        self.segments: list[tuple[int, int, int, np.ndarray]] = []  # (P, L, nfft, W_f)
+        P = self.block
+        while P < min(n_w, self.n_max):
+            L = P
+            seg = w[:, L:min(L + P, n_w)]
+            nfft = 2 * P
+            self.segments.append((P, L, nfft, np.fft.rfft(seg, nfft, axis=1)))
+            P *= 2
+
+    def block_done(self, hist: np.ndarray, k_end: int) -> None:
+        """Samples ``hist[:k_end]`` are final (``k_end`` a multiple of the block):
+        add the contributions of every segment block that ends at ``k_end``."""
+        for P, L, nfft, Wf in self.segments:
+            if k_end % P:
+                break  # P doubles: later segments cannot end here either
+            m0 = k_end - P
+            start = m0 + L
+            if start >= self.n_max:
+                continue
+            X = np.fft.rfft(hist[m0:k_end], nfft, axis=0)          # (nfft/2+1, width)
+            y = np.fft.irfft(Wf[:, :, None] * X[None], nfft, axis=1)  # (n_orders, nfft, width)
+            stop = min(start + 2 * P - 1, self.n_max)
+            self.acc[:, start:stop] += y[:, : stop - start]

@@ -156,6 +156,16 @@ class Robot:
             if ch.h is not None:
                 _check_nonneg(f"robot.changes[{i}].h", ch.h)
 
+    def schedule(self, t: np.ndarray) -> tuple[list[RobotParams], np.ndarray]:
+        """Parameters over a time grid: the distinct parameter sets in force
+        (``[params at 0, after change 1, ...]``) and, per time, the index of
+        the set in force (vectorised :meth:`params_at`)."""
+        t = np.asarray(t, dtype=float)
+        sets = [self.params_at(0.0)] + [self.params_at(ch.time) for ch in self.changes]
+        times = np.array([ch.time for ch in self.changes], dtype=float)
+        idx = np.searchsorted(times - 1e-12, t, side="right") if times.size else np.zeros(t.size, dtype=int)
+        return sets, idx
+
     def params_at(self, t: float) -> RobotParams:
         """Plant parameters in force at time ``t`` [s]."""
         p = self.params
@@ -183,13 +193,31 @@ def make_robot(
     friction_eps: float = 0.1,
     reduction: str = "y_theta",
     changes: Sequence[dict] = (),
+    mass_scale: float = 1.0,
+    inertia_scale: float = 1.0,
+    h_scale: float = 1.0,
 ) -> Robot:
-    """Keyword-only factory used by the configs (``_target_``)."""
+    """Keyword-only factory used by the configs (``_target_``).
+
+    ``mass_scale``, ``inertia_scale`` and ``h_scale`` (> 0, default 1) model a
+    plant/nominal *mismatch*: the true ``m``, ``I`` and ``h`` of the plant are
+    the configured values times these factors, at ``t = 0`` and in every entry
+    of ``changes`` alike (a payload change from 10 to 12 kg becomes 12 to
+    14.4 kg at ``mass_scale=1.2``).  The controllers use no model of m, I, h,
+    so the factors change only the plant.
+    """
+    ms = _check_positive("robot.mass_scale", mass_scale)
+    js = _check_positive("robot.inertia_scale", inertia_scale)
+    hs = _check_positive("robot.h_scale", h_scale)
+    # validate the configured values first, so that an error names the value as written
+    m, inertia = _check_positive("robot.m", m), _check_positive("robot.inertia", inertia)
+    h = _check_nonneg("robot.h", h)
     params = RobotParams(
-        m=m, inertia=inertia, r=r, b=b, h=h,
+        m=m * ms, inertia=inertia * js, r=r, b=b, h=h * hs,
         friction_viscous=friction_viscous, friction_coulomb=friction_coulomb,
         friction_eps=friction_eps,
     )
+    scales = {"m": ms, "inertia": js, "h": hs}
     chs = []
     for i, c in enumerate(changes):
         c = dict(c)
@@ -198,6 +226,9 @@ def make_robot(
             raise ValueError(
                 f"robot.changes[{i}]={c!r}: needs 'time' and any of 'm', 'inertia', 'h'"
             )
+        for key, factor in scales.items():
+            if c.get(key) is not None:
+                c[key] = float(c[key]) * factor
         chs.append(ParameterChange(**c))
     return Robot(params=params, reduction=reduction, changes=tuple(chs))
 

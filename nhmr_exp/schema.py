@@ -26,6 +26,7 @@ class SimConf:
     sin_min: float = 0.05
     state_max: float = 1.0e6
     steady_state_from: float = 10.0
+    engine: str = "auto"
 
 
 @dataclass

@@ -31,6 +31,7 @@ from nhmr_exp.disturbances import Disturbance, MeasurementNoise, NoDisturbance
 from nhmr_exp.trajectories import Trajectory
 
 INTEGRATORS = ("rk4", "rk45")
+ENGINES = ("auto", "fast", "reference")
 
 #: every signal of a result, in order: name -> (unit, description)
 SIGNALS: dict[str, tuple[str, str]] = {
@@ -96,6 +97,10 @@ class SimSettings:
         Divergence limit on |sin theta| (y_theta reduction only).
     state_max : float
         Divergence limit on |state entries|.
+    engine : {"auto", "fast", "reference"}
+        ``reference``: the Python loop below; ``fast``: the compiled loop of
+        :mod:`nhmr_exp.fast` (RK4 only, the built-in RBF sliding mode
+        controllers); ``auto``: fast where supported, else reference.
     """
 
     dt: float = 1e-3
@@ -107,6 +112,7 @@ class SimSettings:
     tau_max: float = 1e6
     sin_min: float = 0.05
     state_max: float = 1e6
+    engine: str = "auto"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and self.dt > 0):
@@ -118,6 +124,8 @@ class SimSettings:
             raise ValueError(
                 f"sim.dt={self.dt!r}: must divide sim.duration={self.duration!r} into a whole number of steps"
             )
+        if self.engine not in ENGINES:
+            raise ValueError(f"sim.engine={self.engine!r}: must be one of {', '.join(ENGINES)}")
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"sim.integrator={self.integrator!r}: must be one of {', '.join(INTEGRATORS)}")
         if int(self.substeps) != self.substeps or self.substeps < 1:
@@ -293,6 +301,17 @@ def simulate(
     noise = measurement.sample(n_rec, rng)
     z = initial_state(trajectory, reduction, initial, rng)
 
+    engine = resolve_engine(sim, controller)
+    if engine == "fast":
+        from nhmr_exp import fast
+
+        sig, status, reason, k_done, k_block = fast.run(
+            robot=robot, controller=controller, t=t, vd=vd, vdd=vdd, td=td, noise=noise, z0=z, sim=sim,
+            on_block=on_block, block_steps=block_steps, should_stop=should_stop)
+        sig["vd_ddot1"][:], sig["vd_ddot2"][:] = vddd[:, 0], vddd[:, 1]
+        return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction,
+                       controller, engine)
+
     controller.reset(dt=dt, n_steps=n_rec)
     sig = {name: np.zeros(n_rec) for name in SIGNALS}
     sig["time"][:] = t
@@ -314,7 +333,8 @@ def simulate(
     v1c, v2c = sig["v1"], sig["v2"]
     tbc = (sig["tau_bar1"], sig["tau_bar2"], sig["tau_right"], sig["tau_left"])
     status, reason = "completed", ""
-    p_cur = robot.params_at(0.0)
+    p_sets, p_idx = robot.schedule(t)
+    p_cur = p_sets[0]
     geom = p_cur
     k_done = n_rec  # number of valid recorded samples
     k_block = 0
@@ -351,8 +371,7 @@ def simulate(
             break
         if k == n:
             break
-        if robot.changes:
-            p_cur = robot.params_at(t[k])
+        p_cur = p_sets[p_idx[k]]
         try:
             if sim.integrator == "rk4":
                 z_new = _rk4(z, tau, p_cur, reduction, td[k], dt / sim.substeps, sim.substeps)
@@ -381,11 +400,32 @@ def simulate(
             if should_stop is not None and should_stop():
                 status, reason, k_done = "interrupted", f"stopped by request at t={t[k + 1]:.6g} s", k + 1
                 break
+    return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, engine)
+
+
+def resolve_engine(sim: SimSettings, controller) -> str:
+    """The loop that will run: ``fast`` or ``reference``."""
+    if sim.engine == "reference" or sim.integrator != "rk4":
+        if sim.engine == "fast":
+            raise ValueError(f"sim.engine='fast' needs sim.integrator='rk4', got {sim.integrator!r}")
+        return "reference"
+    from nhmr_exp import fast
+
+    ok = fast.supports(controller)
+    if sim.engine == "fast" and not ok:
+        raise ValueError(
+            f"sim.engine='fast': the compiled loop does not implement {type(controller).__name__}; "
+            "use sim.engine=auto or reference")
+    return "fast" if ok else "reference"
+
+
+def _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, engine):
     if k_done < n_rec:
         sig = {name: arr[:k_done].copy() for name, arr in sig.items()}
     if on_block is not None and k_block < k_done:
         on_block(sig, k_block, k_done)
     return SimulationResult(
-        signals=sig, status=status, reason=reason, t_end=float(sig["time"][-1]), dt=dt,
+        signals=sig, status=status, reason=reason, t_end=float(sig["time"][-1]), dt=sim.dt,
         duration=sim.duration, reduction=reduction, controller=type(controller).__name__,
+        info={"engine": engine},
     )

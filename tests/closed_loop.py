@@ -17,6 +17,14 @@ import numpy as np
 
 GOLDEN = Path(__file__).resolve().parent / "golden" / "paper_table1.json"
 VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
+#: relative tolerances per variant.  The variants without the compensator are smooth in
+#: their round-off (a 1-ulp change of eta(0) moves their metrics by ~1e-11); the proposed
+#: controller chatters (chi tends to a unit-vector term as delta -> 0) and a 1-ulp change of
+#: eta(0) moves its energy and steady-state RMS by up to ~3e-3 (measured), so its golden
+#: values are checked at 2e-2.
+RTOL = {"smc_rbf": 1e-6, "fosmc_rbf_nochi": 1e-6, "fosmc_rbf": 2e-2}
+RTOL_NOTE = ("per-variant rtol: the proposed controller's chattering makes its metrics sensitive "
+             "at the 1e-3 level to round-off; see tests/closed_loop.py")
 KEYS = ("l2.eta1", "l2.eta2", "l2.eta_dot1", "l2.eta_dot2", "rms_ss.eta1", "rms_ss.eta2",
         "peak_tau", "energy")
 
@@ -50,8 +58,9 @@ def main(argv: list[str]) -> int:
         print(v, json.dumps(out[v]))
     if "--write" in argv:
         GOLDEN.parent.mkdir(parents=True, exist_ok=True)
-        GOLDEN.write_text(json.dumps({"scenario": "default config (conf/config.yaml), 20 s",
-                                      "rtol": 1e-3, "values": out}, indent=2) + "\n")
+        GOLDEN.write_text(json.dumps({
+            "scenario": "default config (conf/config.yaml), 20 s, sim.engine=auto",
+            "note": RTOL_NOTE, "rtol": RTOL, "values": out}, indent=2) + "\n")
         print(f"wrote {GOLDEN}")
     return 0
 

@@ -44,8 +44,8 @@ def test_proposed_within_paper_order_of_magnitude_with_feasible_torque(table):
 
 def test_matches_golden_values(table):
     golden = json.loads(GOLDEN.read_text())
-    rtol = golden["rtol"]
     for v in VARIANTS:
+        rtol = golden["rtol"][v]
         res, m = table[v]
         g = golden["values"][v]
         assert res.status == g["status"]

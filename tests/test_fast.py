@@ -1,0 +1,136 @@
+"""The compiled loop (nhmr_exp.fast) and the exact blocked-FFT memory against the references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from closed_loop import run_variant
+from nhmr_exp.fractional import FarField, GLDerivative, gl_weights
+
+FIVE = ["sim.duration=5.0", "sim.steady_state_from=2.5"]
+
+
+@pytest.mark.parametrize("order", [0.5, 1.5, 2.5])
+@pytest.mark.parametrize("memory_s,block", [(None, 128), (None, 1), (None, 16), (0.3, 128), (0.05, 128), (0.777, 64)])
+@pytest.mark.parametrize("definition", ["gl", "ramped"])
+def test_blocked_fft_memory_equals_direct_sum(order, memory_s, block, definition):
+    rng = np.random.default_rng(1)
+    n = 3001  # not a multiple of any block
+    f = np.cumsum(rng.standard_normal((n, 2)), axis=0) * 1e-3 + 0.1
+    a = GLDerivative(order=order, dt=1e-3, n_max=n, definition=definition, memory_s=memory_s)
+    b = GLDerivative(order=order, dt=1e-3, n_max=n, definition=definition, memory_s=memory_s,
+                     method="fft", block=block)
+    ra = np.array([a.push(x) for x in f])
+    rb = np.array([b.push(x) for x in f])
+    scale = np.abs(ra).max()
+    assert np.max(np.abs(ra - rb)) <= 1e-9 * scale
+
+
+def test_far_field_counts_every_lag_once():
+    """With all-ones input, acc + near part reproduces the cumulative weight sums exactly."""
+    n, B = 1000, 8
+    w = gl_weights(1.5, n)
+    far = FarField(w[None], n_max=n, width=1, block=B)
+    hist = np.ones((n, 1))
+    out = np.empty(n)
+    for k in range(n):
+        if k and k % B == 0:
+            far.block_done(hist, k)
+        out[k] = w[: min(k + 1, B)].sum() + far.acc[0, k, 0]
+    np.testing.assert_allclose(out, np.cumsum(w), rtol=0, atol=1e-12)
+
+
+def _compare(controller, extra, *, tight=True):
+    rf, mf = run_variant(controller, ["sim.engine=fast"] + FIVE + extra)
+    rr, mr = run_variant(controller, ["sim.engine=reference"] + FIVE + extra)
+    assert rf.info["engine"] == "fast" and rr.info["engine"] == "reference"
+    assert rf.status == rr.status and rf.reason == rr.reason
+    assert rf.time.size == rr.time.size
+    if tight:
+        for k in rr.signals:
+            scale = max(np.max(np.abs(rr[k])), 1e-12)
+            assert np.max(np.abs(rf[k] - rr[k])) <= 1e-6 * scale, k
+        for k, v in mr.items():
+            assert mf[k] == pytest.approx(v, rel=1e-9, abs=1e-300, nan_ok=True), k
+    return (rf, mf), (rr, mr)
+
+
+@pytest.mark.parametrize("definition", ["ramped", "caputo", "gl"])
+def test_fast_equals_reference_without_compensator(definition):
+    _compare("fosmc_rbf_nochi", [f"gains.definition={definition}"])
+
+
+def test_fast_equals_reference_integer_surface():
+    _compare("smc_rbf", [])
+
+
+def test_fast_equals_reference_proposed_in_a_smooth_configuration():
+    """With tanh switching and a slowly decaying delta, chi is smooth and so is the comparison."""
+    _compare("fosmc_rbf", ["gains.switching=tanh", "gains.compensator.beta=1e-6"])
+
+
+@pytest.mark.parametrize("extra", [
+    ["robot=vomega", "trajectory=circle"],
+    ["measurement.std_v=[1e-7,1e-7]", "measurement.std_nu=[1e-6,1e-6]", "gains.switching=sat"],
+    ["sim.substeps=3", "gains.memory_s=1.5", "gains.switching=tanh"],
+])
+def test_fast_equals_reference_other_settings(extra):
+    _compare("fosmc_rbf_nochi", extra)
+
+
+def test_fast_equals_reference_on_divergence():
+    (rf, _), (rr, _) = _compare("smc_rbf", ["sim.tau_max=0.7"])
+    assert rf.status == "diverged" and "sim.tau_max" in rf.reason
+
+
+def test_proposed_controller_agrees_within_its_own_round_off_sensitivity():
+    """The default proposed controller chatters: a 1-ulp change of eta(0) moves its metrics by
+    ~1e-3 (tests/closed_loop.py), so fast and reference agree to that level, not to round-off."""
+    (rf, mf), (rr, mr) = _compare("fosmc_rbf", [], tight=False)
+    for k in ("l2.eta1", "l2.eta2", "peak_tau", "energy"):
+        assert mf[k] == pytest.approx(mr[k], rel=2e-2), k
+
+
+def test_auto_falls_back_for_unknown_controllers_and_rk45():
+    from nhmr_exp.controllers import FOSMCRBF
+    from nhmr_exp.simulate import SimSettings, resolve_engine
+
+    class Custom(FOSMCRBF):
+        pass
+
+    assert resolve_engine(SimSettings(), FOSMCRBF()) == "fast"
+    assert resolve_engine(SimSettings(), Custom()) == "reference"
+    assert resolve_engine(SimSettings(integrator="rk45"), FOSMCRBF()) == "reference"
+    with pytest.raises(ValueError, match="sim.engine='fast'"):
+        resolve_engine(SimSettings(engine="fast"), Custom())
+
+
+def test_fast_on_block_and_interrupt():
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from nhmr_exp import schema
+    from nhmr_exp.experiment import build
+    from nhmr_exp.paths import CONF_DIR
+    from nhmr_exp.simulate import simulate
+
+    schema.register()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["sim=short", "sim.engine=fast"])
+    exp = build(cfg)
+    ranges = []
+    calls = {"n": 0}
+
+    def stop():
+        calls["n"] += 1
+        return calls["n"] >= 2
+
+    res = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+                   disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
+                   rng=np.random.default_rng(0), on_block=lambda s, a, b: ranges.append((a, b)),
+                   block_steps=300, should_stop=stop)
+    assert res.status == "interrupted" and res.info["engine"] == "fast"
+    assert ranges == [(0, 300), (300, 600)]
+    assert res.time.size == 600
