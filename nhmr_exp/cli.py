@@ -107,24 +107,47 @@ def _unknown_key_hint(text: str, base_overrides: List[str]) -> str:
     return text
 
 
-def _expand(overrides: List[str], limit: int = 2000) -> list[list[str]]:
-    """Cartesian product of sweep overrides (a,b / range / choice) for pre-validation."""
+def _expand(overrides: List[str]) -> list[list[str]]:
+    """Job configs to pre-validate for a sweep: the first value of every sweep axis, plus one
+    combination per other value of each *group* axis (e.g. ``controller=a,b,c``).
+
+    Composing a config costs ~0.4 s, so value axes (``gains.alpha=0.3,0.5``, ``seed=range(100)``)
+    are not enumerated here: a bad value there fails its own job, which is recorded as failed
+    while the others run.
+    """
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     parsed = OverridesParser.create().parse_overrides(overrides)
-    axes = []
-    for ov in parsed:
+    first: list[str] = []
+    group_axes: list[tuple[int, list[str]]] = []
+    for i, ov in enumerate(parsed):
         if ov.is_sweep_override():
             key = ov.get_key_element()
-            axes.append([f"{key}={v}" for v in ov.sweep_string_iterator()])
+            values = [f"{key}={v}" for v in ov.sweep_string_iterator()]
+            first.append(values[0])
+            if "." not in key.lstrip("+~") and "/" not in key:
+                group_axes.append((i, values[1:]))
+            elif key.startswith(("hydra/",)):
+                group_axes.append((i, values[1:]))
         else:
-            axes.append([ov.input_line])
-    out = []
-    for combo in itertools.product(*axes):
-        out.append(list(combo))
-        if len(out) >= limit:
-            break
-    return out
+            first.append(ov.input_line)
+    combos = [first]
+    for i, values in group_axes:
+        for v in values:
+            combo = list(first)
+            combo[i] = v
+            combos.append(combo)
+    return combos
+
+
+def _n_jobs(overrides: List[str]) -> int:
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    n = 1
+    for ov in OverridesParser.create().parse_overrides(overrides):
+        if ov.is_sweep_override():
+            n *= len(list(ov.sweep_string_iterator()))
+    return n
 
 
 def _validate(overrides: List[str], *, multirun: bool) -> None:
@@ -139,6 +162,7 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
     schema.register()
     try:
         combos = _expand(overrides) if multirun else [overrides]
+        complete = not multirun or len(combos) == _n_jobs(overrides)
     except Exception as exc:
         _err(f"cannot parse overrides: {_compose_error_line(exc)}")
     errors: list[str] = []
@@ -161,7 +185,7 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
         GlobalHydra.instance().clear()
     if not errors:
         return
-    if not multirun or len(errors) == len(combos):
+    if not multirun or (complete and len(errors) == len(combos)):
         _err(errors[0])
     for e in errors:
         typer.echo(f"warning: invalid job, it will be recorded as failed: {e}", err=True)
@@ -363,6 +387,19 @@ def inspect(
     if config and "config" in md:
         typer.echo("config:")
         typer.echo(md["config"].get("yaml", ""))
+
+
+@app.command()
+def bench(
+    quick: bool = typer.Option(False, "--quick", help="Fewer repetitions and a smaller sweep."),
+    as_json: bool = typer.Option(False, "--json", help="Also print the figures as JSON."),
+) -> None:
+    """Benchmarks for this machine: simulation speed, horizons, kernels, MCAP, whole runs, sweeps."""
+    from nhmr_exp.bench import run_benchmarks
+
+    figures = run_benchmarks(quick=quick, out=typer.echo)
+    if as_json:
+        typer.echo(json.dumps(figures, indent=2))
 
 
 def main() -> None:

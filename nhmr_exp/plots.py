@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from nhmr_exp.report import atomic_write, controller_label, controller_sort_key
 
-__all__ = ["FIGURES", "controller_colors", "make_figures"]
+__all__ = ["FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "make_figures", "param_figure"]
 
 #: File stem → one-line caption, in figure order.
 FIGURES: dict[str, str] = {
@@ -37,6 +37,18 @@ FIGURES: dict[str, str] = {
     "fig6_nu2_tracking": "tracking of the angular velocity θ̇ (ν2) and its reference.",
     "fig7_xy_path": "x–y path of the robot (o = start).",
     "fig8_wheel_torques": "wheel torques τ_right(t), τ_left(t).",
+}
+
+#: Figures of robustness and sensitivity sweeps (drawn only for such sweeps): stem -> caption.
+STUDY_FIGURES: dict[str, str] = {
+    "robustness_box": "distribution of L²[η1], L²[η2] and peak |τ| over the completed runs, per variant "
+                      "(boxes: quartiles, whiskers: 1.5 IQR, dots: outliers), grouped by disturbance amplitude "
+                      "when it is swept and pooled over every other condition and seed.",
+    "l2_vs_disturbance_scale": "L²[η1], L²[η2] and peak |τ| against the disturbance amplitude "
+                               "(mean over the completed runs, pooled over seeds and the other conditions; bars: 95 % t-interval).",
+    "sensitivity_alpha": "L²[η1], L²[η2] and peak |τ| against the fractional order α (mean over seeds, bars: 95 % "
+                         "t-interval); smc_rbf has no α: its line is the integer-order surface S = η̇ + λη at every α.",
+    "sensitivity_nodes": "L²[η1], L²[η2] and peak |τ| against the number N of RBF nodes (mean over seeds, bars: 95 % t-interval).",
 }
 
 PANEL_SIZE = (3.5, 2.6)  # inches per panel
@@ -372,4 +384,166 @@ def make_figures(
             finally:
                 fig.clear()
                 del fig
+    return written
+
+
+# --------------------------------------------------------------------------
+# Robustness and sensitivity figures (one point or box per many runs)
+# --------------------------------------------------------------------------
+
+_QUANTITY_AXES = {
+    "L2_eta1": r"$L^2[\eta_1]$ [m]",
+    "L2_eta2": r"$L^2[\eta_2]$ [rad]",
+    "peak_tau": r"peak $|\tau|$ [N$\cdot$m]",
+}
+
+
+def _maybe_log_y(ax, arrays: Sequence[np.ndarray]) -> None:
+    """Log y-axis when the positive values span more than a factor 30."""
+    vals = [np.asarray(a, dtype=float) for a in arrays]
+    vals = [v[np.isfinite(v) & (v > 0)] for v in vals]
+    vals = [v for v in vals if v.size]
+    if vals:
+        both = np.concatenate(vals)
+        if both.max() > 30.0 * both.min():
+            ax.set_yscale("log")
+
+
+def _num_sort(values) -> list:
+    def key(v):
+        try:
+            return (0, float(v), "")
+        except (TypeError, ValueError):
+            return (1, 0.0, str(v))
+    return sorted(values, key=key)
+
+
+def box_figure(
+    runs: pd.DataFrame,
+    out_dir: str | os.PathLike,
+    *,
+    stem: str = "robustness_box",
+    group_label: str = "disturbance amplitude (disturbance.scale)",
+    formats: Sequence[str] = ("png", "pdf"),
+) -> list[Path]:
+    """Box plots of ``L2_eta1``, ``L2_eta2``, ``peak_tau`` (one panel each), one box per
+    variant (``controller`` column); if ``runs`` has a ``group`` column, the boxes are
+    grouped by its values (numeric order) along x.  Returns the written paths."""
+    if not len(runs):
+        raise ValueError("box_figure: no runs to plot")
+    fmts = _check_formats(formats)
+    out = Path(out_dir)
+    order = sorted(runs["controller"].astype(str).unique(), key=controller_sort_key)
+    colors = controller_colors(order)
+    grouped = "group" in runs.columns and runs["group"].nunique() > 1
+    groups = _num_sort(runs["group"].unique()) if grouped else [None]
+    n_boxes = len(groups) * len(order)
+    width = max(PANEL_SIZE[0], 0.28 * n_boxes + 1.2)
+    from matplotlib.patches import Patch
+
+    written: list[Path] = []
+    with matplotlib.rc_context(_RC):
+        fig = _new_figure(len(_QUANTITY_AXES), len(order))
+        fig.set_size_inches(width, fig.get_size_inches()[1])
+        axes = fig.subplots(len(_QUANTITY_AXES), 1, sharex=True, squeeze=False)[:, 0]
+        for ax, (q, ylabel) in zip(axes, _QUANTITY_AXES.items()):
+            arrays = []
+            for gi, g in enumerate(groups):
+                for ci, ctrl in enumerate(order):
+                    sel = runs["controller"].astype(str) == ctrl
+                    if g is not None:
+                        sel &= runs["group"] == g
+                    v = pd.to_numeric(runs.loc[sel, q], errors="coerce").to_numpy(dtype=float)
+                    v = v[np.isfinite(v)]
+                    if not v.size:
+                        continue
+                    arrays.append(v)
+                    pos = gi * (len(order) + 1) + ci
+                    bp = ax.boxplot(v, positions=[pos], widths=0.7, patch_artist=True, manage_ticks=False,
+                                    flierprops={"marker": ".", "markersize": 2.5, "markeredgecolor": colors[ctrl]},
+                                    medianprops={"color": "black", "linewidth": 0.9})
+                    for box in bp["boxes"]:
+                        box.set_facecolor(colors[ctrl])
+                        box.set_alpha(0.75)
+            ax.set_ylabel(ylabel)
+            _maybe_log_y(ax, arrays)
+        if grouped:
+            centres = [gi * (len(order) + 1) + (len(order) - 1) / 2 for gi in range(len(groups))]
+            axes[-1].set_xticks(centres, [str(g) for g in groups])
+            axes[-1].set_xlabel(group_label)
+        else:
+            axes[-1].set_xticks(range(len(order)), order)
+        axes[-1].set_xlim(-0.8, n_boxes + len(groups) - 1.2)
+        handles = [Patch(facecolor=colors[c], alpha=0.75, label=controller_label(c)) for c in order]
+        fig.legend(handles=handles, loc="outside upper center", ncols=1, frameon=False)
+        try:
+            written += _save(fig, out, stem, fmts)
+        finally:
+            fig.clear()
+    return written
+
+
+def param_figure(
+    summary: pd.DataFrame,
+    out_dir: str | os.PathLike,
+    *,
+    stem: str,
+    xlabel: str,
+    logx: bool = False,
+    formats: Sequence[str] = ("png", "pdf"),
+) -> list[Path]:
+    """``L2_eta1``, ``L2_eta2`` and ``peak_tau`` (one panel each) against a swept parameter.
+
+    ``summary`` has one row per (controller, value) with ``<q>_mean``, ``<q>_ci_low``,
+    ``<q>_ci_high`` (as made by :func:`nhmr_exp.report.param_summary`): one line per
+    variant through the means, with the confidence interval as error bars where it
+    exists.  Values where every run diverged are marked × on the x-axis.
+    """
+    if not len(summary):
+        raise ValueError("param_figure: nothing to plot")
+    fmts = _check_formats(formats)
+    out = Path(out_dir)
+    order = sorted(summary["controller"].astype(str).unique(), key=controller_sort_key)
+    colors = controller_colors(order)
+    written: list[Path] = []
+    # dodge the variants a little along x so that their error bars do not hide each other
+    values = np.unique(summary["value"].to_numpy(dtype=float))
+    if logx and values.size > 1 and values.min() > 0:
+        step = 0.012 * math.log10(values.max() / values.min())
+        dodge = {c: 10.0 ** ((i - (len(order) - 1) / 2) * step) for i, c in enumerate(order)}
+    else:
+        step = 0.012 * (values.max() - values.min()) if values.size > 1 else 0.0
+        dodge = {c: (i - (len(order) - 1) / 2) * step for i, c in enumerate(order)}
+    with matplotlib.rc_context(_RC):
+        fig = _new_figure(len(_QUANTITY_AXES), len(order))
+        axes = fig.subplots(len(_QUANTITY_AXES), 1, sharex=True, squeeze=False)[:, 0]
+        for ax, (q, ylabel) in zip(axes, _QUANTITY_AXES.items()):
+            arrays = []
+            for ctrl in order:
+                sub = summary[summary["controller"].astype(str) == ctrl].sort_values("value")
+                x = sub["value"].to_numpy(dtype=float)
+                x = x * dodge[ctrl] if (logx and values.size > 1 and values.min() > 0) else x + dodge[ctrl]
+                y = sub[f"{q}_mean"].to_numpy(dtype=float)
+                lo = sub[f"{q}_ci_low"].to_numpy(dtype=float)
+                hi = sub[f"{q}_ci_high"].to_numpy(dtype=float)
+                ok = np.isfinite(y)
+                arrays.append(y)
+                err = np.vstack([np.where(np.isfinite(lo), y - lo, 0.0), np.where(np.isfinite(hi), hi - y, 0.0)])
+                ax.errorbar(x[ok], y[ok], yerr=err[:, ok], color=colors[ctrl], marker="o", markersize=3,
+                            capsize=2, elinewidth=0.7, label=controller_label(ctrl))
+                if (~ok).any():
+                    ax.plot(x[~ok], np.zeros((~ok).sum()), linestyle="none", marker="x", color=colors[ctrl],
+                            markersize=5, transform=ax.get_xaxis_transform())
+            ax.set_ylabel(ylabel)
+            _maybe_log_y(ax, arrays)
+        if logx:
+            axes[-1].set_xscale("log")
+            axes[-1].set_xticks(values, [f"{v:g}" for v in values])
+            axes[-1].minorticks_off()
+        axes[-1].set_xlabel(xlabel)
+        _legend(fig)
+        try:
+            written += _save(fig, out, stem, fmts)
+        finally:
+            fig.clear()
     return written

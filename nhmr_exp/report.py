@@ -702,7 +702,7 @@ def ranking_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = Non
     for comp in ("L2_eta1", "L2_eta2"):
         v = l2[comp]
         sub_all[f"_{comp}"] = np.where(status == "completed", v, np.where(status == "diverged", np.inf, np.nan))
-    # a completed run without an L2 value cannot be compared either
+    # (a completed run without an L2 value is NaN: its seed is excluded)
     sub_all["_seed"] = sub_all["seed"].astype(str)
 
     def tally(sub: pd.DataFrame) -> dict[str, int]:
@@ -733,8 +733,9 @@ def ranking_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = Non
         counts = {c: sum(r[c] for r in rows) for c in ("n_compared", "n_excluded", "holds_eta1", "holds_eta2", "holds_both")}
         rows.append({**total, **counts})
     table = pd.DataFrame(rows, columns=[*keys, "n_compared", "n_excluded", "holds_eta1", "holds_eta2", "holds_both"])
+    n = table["n_compared"].astype(float).replace(0.0, np.nan)
     for c in ("holds_eta1", "holds_eta2", "holds_both"):
-        table[f"{c}_frac"] = np.where(table["n_compared"] > 0, table[c] / table["n_compared"].where(table["n_compared"] > 0, 1), np.nan)
+        table[f"{c}_frac"] = table[c].astype(float) / n
     return table
 
 
@@ -763,6 +764,21 @@ def extra_outputs(frame: pd.DataFrame) -> dict[str, Any]:
             if len(values) > 1:
                 figures[param] = stem
     return {"robustness": is_robustness_sweep(frame), "figures": figures}
+
+
+def fixed_params_text(frame: pd.DataFrame) -> str:
+    """One line naming the overrides that every job of the sweep shares ('' if none), and the seeds."""
+    fixed = []
+    for col in frame.columns:
+        if col.startswith("param.") and col != "param.seed" and frame[col].nunique(dropna=False) == 1:
+            fixed.append(f"{col.removeprefix('param.')}={frame[col].iloc[0]}")
+    seeds = sorted({str(s) for s in frame["seed"].dropna()}, key=_num_key) if "seed" in frame.columns else []
+    parts = []
+    if seeds:
+        parts.append(f"Seeds: {len(seeds)} ({', '.join(seeds) if len(seeds) <= 12 else seeds[0] + ' … ' + seeds[-1]}).")
+    if fixed:
+        parts.append("Same in every job: " + ", ".join(_md_code(f) for f in fixed) + ".")
+    return " ".join(parts)
 
 
 def _cond_header(key: str) -> str:
@@ -839,9 +855,11 @@ def write_robustness(frame: pd.DataFrame, out_dir: str | os.PathLike) -> tuple[p
     out = Path(out_dir)
     _mkdir(out)
     rob = robustness_table(frame)
+    fixed = fixed_params_text(frame)
     files = [
         _write_text(out / "robustness.csv", rob.to_csv(index=False, lineterminator="\n")),
-        _write_text(out / "robustness.md", "# Robustness\n\n" + robustness_markdown(rob)),
+        _write_text(out / "robustness.md", "# Robustness\n\n" + (fixed + "\n\n" if fixed else "")
+                    + robustness_markdown(rob)),
     ]
     rank = ranking_table(frame)
     if rank is not None:
@@ -1024,8 +1042,45 @@ def build_report(
             )
             figure_sets.append((red, fig_dir, files))
 
-    text = _report_markdown(root, out, jobs, records, table, table_files, runs, chosen, figure_sets)
+    studies = _study_outputs(frame, out, formats)
+    text = _report_markdown(root, out, jobs, records, table, table_files, runs, chosen, figure_sets, studies)
     return _write_text(out / "report.md", text)
+
+
+@dataclass
+class _Studies:
+    """Robustness tables and study figures written for this sweep (empty for a Table-1 sweep)."""
+
+    robustness: pd.DataFrame | None = None
+    ranking: pd.DataFrame | None = None
+    table_files: Sequence[Path] = ()
+    figures: Sequence[tuple[str, list[Path]]] = ()  # (stem, files)
+    fixed: str = ""  # the overrides shared by every job, and the seeds
+
+
+def _study_outputs(frame: pd.DataFrame, out: Path, formats: Sequence[str]) -> _Studies:
+    """Write the robustness tables and the study figures the sweep calls for (:func:`extra_outputs`)."""
+    what = extra_outputs(frame)
+    studies = _Studies()
+    if not what["robustness"] and not what["figures"]:
+        return studies
+    from nhmr_exp import plots  # lazy: matplotlib
+
+    figures: list[tuple[str, list[Path]]] = []
+    if what["robustness"]:
+        studies.robustness, studies.ranking, studies.table_files = write_robustness(frame, out)
+        studies.fixed = fixed_params_text(frame)
+        box_runs = _robust_runs(frame)
+        if len(box_runs):
+            figures.append(("robustness_box", plots.box_figure(box_runs, out, formats=formats)))
+    for param, stem in what["figures"].items():
+        summary = param_summary(frame, param)
+        if summary[[f"{q}_mean" for q in ROBUST_QUANTITIES]].notna().any().any():
+            _, xlabel, logx = SENSITIVITY_PARAMS[param]
+            figures.append((stem, plots.param_figure(summary, out, stem=stem, xlabel=xlabel, logx=logx,
+                                                     formats=formats)))
+    studies.figures = figures
+    return studies
 
 
 def _report_markdown(
@@ -1038,6 +1093,7 @@ def _report_markdown(
     runs: Mapping[str, pd.DataFrame],
     chosen: Mapping[str, Job],
     figure_sets: Sequence[tuple[str, Path, list[Path]]],
+    studies: _Studies | None = None,
 ) -> str:
     counts: dict[str, int] = {}
     for j in jobs:
@@ -1080,6 +1136,8 @@ def _report_markdown(
 
     L += ["", "## Table 1", "", table1_markdown(table).rstrip("\n"), ""]
     L.append("Files: " + ", ".join(f"[{p.name}]({_link(p, out)})" for p in table_files) + ".")
+    if studies is not None:
+        L += _studies_markdown(studies, out)
     L += ["", "## Figures", ""]
     if not runs:
         L.append("No figures: no job has a readable recording (run.mcap).")
@@ -1118,6 +1176,33 @@ def _report_markdown(
                 )
                 L.append(f"*Figure {k}: {caption}*" + (f" ({links})" if links else ""))
     return "\n".join(L) + "\n"
+
+
+def _studies_markdown(studies: _Studies, out: Path) -> list[str]:
+    L: list[str] = []
+    if studies.robustness is not None:
+        L += ["", "## Robustness (Monte-Carlo over seeds)", ""]
+        if studies.fixed:
+            L += [studies.fixed, ""]
+        L.append(robustness_markdown(studies.robustness).rstrip("\n"))
+    if studies.ranking is not None:
+        L += ["", "## How often the paper's ranking holds", "", ranking_markdown(studies.ranking).rstrip("\n")]
+    if studies.table_files:
+        L += ["", "Files: " + ", ".join(f"[{p.name}]({_link(p, out)})" for p in studies.table_files) + "."]
+    if studies.figures:
+        from nhmr_exp.plots import STUDY_FIGURES
+
+        L += ["", "## Robustness and sensitivity figures"]
+        for stem, files in studies.figures:
+            names = sorted(p.name for p in files if p.is_file())
+            png = [n for n in names if n.endswith(".png")]
+            others = [n for n in names if not n.endswith(".png")]
+            L.append("")
+            if png:
+                L += [f"![{stem}]({_link(out / png[0], out)})", ""]
+            links = " ".join(f"[{Path(n).suffix.lstrip('.').upper()}]({_link(out / n, out)})" for n in others)
+            L.append(f"*{stem}: {STUDY_FIGURES.get(stem, '')}*" + (f" ({links})" if links else ""))
+    return L
 
 
 def _link(path: Path, base: Path) -> str:

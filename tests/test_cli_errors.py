@@ -60,9 +60,17 @@ def test_one_invalid_job_in_a_sweep(cli, tmp_path):
 
 
 def test_all_jobs_invalid_stops_before_running(cli, tmp_path):
-    res = cli("sweep", "gains.alpha=1.5,2.5", "sim=short", "hydra.sweep.dir=sw")
+    res = cli("sweep", "controller=fosmc_rbf,smc_rbf", "gains.k1=[-1,1]", "sim=short", "hydra.sweep.dir=sw")
     assert res.exit_code == 2
+    assert "controller.k1=[-1, 1]" in res.output
     assert not (tmp_path / "sw").exists()
+
+
+def test_invalid_values_on_a_value_axis_fail_their_jobs_only(cli, tmp_path):
+    res = cli("sweep", "gains.alpha=1.5,0.5", "sim=short", "log=off", "hydra.sweep.dir=sw")
+    assert res.exit_code == 1
+    assert json.loads((tmp_path / "sw/0/metrics.json").read_text())["status"] == "failed"
+    assert json.loads((tmp_path / "sw/1/metrics.json").read_text())["status"] == "completed"
 
 
 def test_report_on_a_folder_that_is_not_a_sweep(cli, tmp_path):

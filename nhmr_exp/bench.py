@@ -1,0 +1,227 @@
+"""Benchmarks (``nhmr-exp bench`` / ``make bench``): figures for this machine.
+
+Every figure is a median over repeated runs, printed with the spread
+(min-max).  Nothing here is a pass/fail test: targets are printed beside the
+measurement so that a reader can judge.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+
+def _median(fn: Callable[[], object], repeat: int) -> tuple[float, float, float]:
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts), min(ts), max(ts)
+
+
+def _fmt(t: tuple[float, float, float], unit: str = "s") -> str:
+    med, lo, hi = t
+    if unit == "ms":
+        return f"{med * 1e3:9.2f} ms  ({lo * 1e3:.2f}-{hi * 1e3:.2f})"
+    return f"{med:9.3f} s   ({lo:.3f}-{hi:.3f})"
+
+
+def _experiment(overrides):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from nhmr_exp import schema
+    from nhmr_exp.experiment import build
+    from nhmr_exp.paths import CONF_DIR
+
+    schema.register()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    return build(cfg)
+
+
+def _sim(exp):
+    from nhmr_exp.simulate import simulate
+
+    return simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+                    disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
+                    measurement=exp.measurement, rng=np.random.default_rng(exp.seed))
+
+
+def _cli(args, cwd) -> float:
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", *args], cwd=cwd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"nhmr-exp {' '.join(args)} failed: {proc.stderr.strip().splitlines()[-1:]}")
+    return time.perf_counter() - t0
+
+
+def run_benchmarks(*, quick: bool = False, out=print) -> dict:
+    """Run every benchmark; print a line per figure; return the figures as a dict."""
+    from nhmr_exp.experiment import CHANNELS
+    from nhmr_exp.fractional import GLDerivative
+    from nhmr_exp.recording import RunWriter
+
+    rep = 3 if quick else 7
+    res: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+                 "quick": quick}
+    out(f"nhmr-exp bench on {res['machine']}  (medians over {rep} runs, min-max in brackets)")
+
+    # -- compile cost of the compiled loop -----------------------------------------------
+    cold_env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="nhmr-numba-"))
+    t_cold = _subprocess_sim_time(cold_env)
+    t_warm = _subprocess_sim_time(dict(os.environ))
+    res["first_run_compile_s"] = t_cold
+    res["cached_run_s"] = t_warm
+    out(f"compiled loop, first run in a fresh numba cache: {t_cold:7.2f} s ; with the cache: {t_warm:6.2f} s "
+        "(one 20 s simulation in a new process, imports excluded)")
+
+    # -- the default paper scenario -----------------------------------------------------------
+    exp = _experiment([])
+    n_steps = exp.sim.n_steps
+    _sim(exp)  # warm up (compile / load cache)
+    t_fast = _median(lambda: _sim(exp), rep)
+    res["sim20_fast_s"] = t_fast[0]
+    out(f"paper scenario 20 s, fosmc_rbf, fast loop      {_fmt(t_fast)}  = {t_fast[0] / n_steps * 1e6:.2f} us/step, "
+        f"{exp.sim.duration / t_fast[0]:.0f}x real time   [target <= 0.1 s, <= 5 us/step]")
+    exp_ref = _experiment(["sim.engine=reference"])
+    t_ref = _median(lambda: _sim(exp_ref), 1 if quick else 3)
+    res["sim20_reference_s"] = t_ref[0]
+    out(f"paper scenario 20 s, fosmc_rbf, reference loop {_fmt(t_ref)}  = {t_ref[0] / n_steps * 1e6:.1f} us/step "
+        f"(fast is {t_ref[0] / t_fast[0]:.0f}x faster)")
+
+    # -- horizons ----------------------------------------------------------------------------
+    for horizon in (60.0, 200.0):
+        e = _experiment([f"sim.duration={horizon}"])
+        _sim(e)
+        t = _median(lambda: _sim(e), max(1, rep // 2))
+        res[f"sim{int(horizon)}_fast_s"] = t[0]
+        out(f"horizon {horizon:5.0f} s, fast loop                  {_fmt(t)}  = {t[0] / t_fast[0]:.1f}x the 20 s run "
+            f"({horizon / 20:.0f}x the work){'   [target <= 15x]' if horizon == 200 else ''}")
+
+    # -- fractional operator alone -------------------------------------------------------------
+    out("fractional operator alone (one order, 2 components), per push:")
+    rng = np.random.default_rng(0)
+    for n in (20_001, 60_001, 200_001):
+        f = np.cumsum(rng.standard_normal((n, 2)), axis=0) * 1e-3
+        row = {}
+        for method in ("direct", "fft"):
+            if method == "direct" and n > 60_001 and quick:
+                continue
+            op = GLDerivative(order=2.5, dt=1e-3, n_max=n, definition="gl", method=method)
+            t0 = time.perf_counter()
+            for k in range(n):
+                op.push(f[k])
+            row[method] = time.perf_counter() - t0
+        res[f"gl_push_{n}"] = row
+        txt = "  ".join(f"{m}: {v:6.2f} s ({v / n * 1e6:5.1f} us/push)" for m, v in row.items())
+        out(f"  history {n:7d} samples   {txt}")
+
+    # -- RBF layer and plant step alone (Python reference implementations) ------------------
+    from nhmr_exp import robot as rb
+
+    ctl = exp.controller
+    y = rng.standard_normal(ctl.rbf.n_in) * 0.1
+    s = np.array([0.01, -0.02])
+
+    def rbf_step():
+        for _ in range(1000):
+            xi = ctl.rbf.features(y)
+            ctl.rbf.output(xi)
+            ctl.rbf.update(xi, s, 1e-3)
+
+    t = _median(rbf_step, rep)
+    out(f"RBF layer (N={ctl.rbf.n_nodes}, {ctl.rbf.n_in} inputs): features+output+update, NumPy  "
+        f"{t[0] / 1000 * 1e6:6.2f} us/call")
+    res["rbf_us"] = t[0] / 1000 * 1e6
+    p = exp.robot.params
+    z = np.array([0.0, 0.0, 1.5, 0.0, 0.1, 0.05])
+    tau = np.array([0.1, 0.2])
+    td = np.array([1.0, 1.0, 0.5])
+
+    def plant_step():
+        for _ in range(1000):
+            from nhmr_exp.simulate import _rk4
+
+            _rk4(z, tau, p, "y_theta", td, 1e-3, 1)
+
+    t = _median(plant_step, rep)
+    out(f"plant RK4 step (4 rhs calls), Python                       {t[0] / 1000 * 1e6:6.2f} us/step")
+    res["plant_us"] = t[0] / 1000 * 1e6
+
+    # -- MCAP writing alone ---------------------------------------------------------------------
+    result = _sim(exp)
+    sig = result.signals
+    n_msg = len(CHANNELS) * sig["time"].size
+
+    def write_mcap():
+        with tempfile.TemporaryDirectory() as d:
+            with RunWriter(Path(d) / "run.mcap", channels=CHANNELS) as w:
+                for k0 in range(0, sig["time"].size, 1000):
+                    k1 = min(k0 + 1000, sig["time"].size)
+                    w.write_block(sig["time"][k0:k1], {tp: {f: sig[f][k0:k1] for f in fl}
+                                                      for tp, fl in CHANNELS.items()})
+
+    t = _median(write_mcap, max(1, rep // 2))
+    res["mcap_write_s"] = t[0]
+    res["mcap_msgs_per_s"] = n_msg / t[0]
+    out(f"MCAP writing alone, {n_msg} messages ({len(CHANNELS)} channels x {sig['time'].size})  {_fmt(t)}  "
+        f"= {n_msg / t[0]:,.0f} messages/s; adds {t[0] / t_fast[0] * 100:.0f} % to the fast simulation "
+        "[target <= 50 %]")
+
+    # -- whole processes ---------------------------------------------------------------------------
+    with tempfile.TemporaryDirectory() as d:
+        quiet = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
+        _cli(["run", "hydra.run.dir=warm", *quiet], d)  # warm the numba cache and the file system
+        t_on = statistics.median(_cli(["run", f"hydra.run.dir=on{i}", *quiet], d) for i in range(min(rep, 3)))
+        t_off = statistics.median(_cli(["run", "log=off", f"hydra.run.dir=off{i}", *quiet], d)
+                                  for i in range(min(rep, 3)))
+        res["process_log_on_s"], res["process_log_off_s"] = t_on, t_off
+        out(f"whole `nhmr-exp run` process: MCAP full rate {t_on:6.2f} s, log=off {t_off:6.2f} s "
+            f"(start-up, compose, simulate, metrics; MCAP costs {t_on - t_off:.2f} s)")
+
+        # -- sweep speed-up ------------------------------------------------------------------------
+        n_jobs = 8 if quick else 24
+        grid = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", f"seed=range(0,{n_jobs // 3})", "log=off", *quiet]
+        times = {}
+        for workers in (1, 2):
+            times[workers] = _cli(["sweep", "--no-report", *grid, "hydra/launcher=joblib",
+                                   f"hydra.launcher.n_jobs={workers}", f"hydra.sweep.dir=sw{workers}"], d)
+        res["sweep"] = {"jobs": n_jobs, "1": times[1], "2": times[2]}
+        per_job = (times[1] - t_off) / n_jobs
+        out(f"{n_jobs}-job sweep (joblib): 1 worker {times[1]:6.2f} s, 2 workers {times[2]:6.2f} s, "
+            f"speed-up {times[1] / times[2]:.2f}x [target >= 1.7x]; ~{per_job:.2f} s per job on 1 worker "
+            f"(of which {t_fast[0]:.3f} s simulation)")
+    return res
+
+
+def _subprocess_sim_time(env) -> float:
+    code = (
+        "import time, numpy as np\n"
+        "from nhmr_exp.bench import _experiment, _sim\n"
+        "e = _experiment([])\n"
+        "t = time.perf_counter(); _sim(e); print(time.perf_counter() - t)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.strip().splitlines()[-1:])
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
+if __name__ == "__main__":
+    quick = "--quick" in sys.argv
+    figures = run_benchmarks(quick=quick)
+    if "--json" in sys.argv:
+        print(json.dumps(figures, indent=2))
