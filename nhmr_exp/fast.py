@@ -301,7 +301,7 @@ def supports(controller) -> bool:
             and type(controller.rbf) is RBFNetwork)
 
 
-def run(*, robot, controller, t, vd, vdd, td, noise, z0, sim, on_block, block_steps, should_stop,
+def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, block_steps, should_stop,
         block: int = 128):
     """Run the compiled loop; returns ``(sig, status, reason, k_done)`` like the reference loop.
 
@@ -310,7 +310,7 @@ def run(*, robot, controller, t, vd, vdd, td, noise, z0, sim, on_block, block_st
     """
     from nhmr_exp.controllers.base import FractionalSurfaceMixin
     from nhmr_exp.fractional import FarField, gl_weights, smooth_ramp
-    from nhmr_exp.simulate import SIGNALS
+    from nhmr_exp.simulate import allocate_signals
 
     n_rec = t.size
     n = n_rec - 1
@@ -360,8 +360,7 @@ def run(*, robot, controller, t, vd, vdd, td, noise, z0, sim, on_block, block_st
     bad = np.zeros(1)
     z = np.array(z0, dtype=float)
     switching = {"sign": 0, "sat": 1, "tanh": 2}[ctl.switching]
-    sig = {name: np.zeros(n_rec) for name in SIGNALS}
-    sig["time"][:] = t
+    sig = allocate_signals(ctl, t, vd, vdd, vddd, td)
 
     def fill(k0, k1):
         sl = slice(k0, k1)
@@ -372,17 +371,6 @@ def run(*, robot, controller, t, vd, vdd, td, noise, z0, sim, on_block, block_st
             sig[name][sl] = ETA[sl, i]
         sig["tau_bar1"][sl], sig["tau_bar2"][sl] = TAUB[sl, 0], TAUB[sl, 1]
         sig["tau_right"][sl], sig["tau_left"][sl] = TAU[sl, 0], TAU[sl, 1]
-
-    for name, (key, col) in {
-        "s1": ("s", 0), "s2": ("s", 1), "frac1_1": ("frac1", 0), "frac1_2": ("frac1", 1),
-        "frac2_1": ("frac2", 0), "frac2_2": ("frac2", 1), "chi1": ("chi", 0), "chi2": ("chi", 1),
-    }.items():
-        sig[name] = log[key][:, col]
-    for name in ("w_hat_norm", "mu_hat", "delta"):
-        sig[name] = log[name]
-    sig["vd1"][:], sig["vd2"][:] = vd[:, 0], vd[:, 1]
-    sig["vd_dot1"][:], sig["vd_dot2"][:] = vdd[:, 0], vdd[:, 1]
-    sig["dist_x"][:], sig["dist_y"][:], sig["dist_theta"][:] = td[:, 0], td[:, 1], td[:, 2]
 
     B = wn1.size if fractional else block
     chunk = B if fractional else max(block_steps, 1)

@@ -306,27 +306,13 @@ def simulate(
         from nhmr_exp import fast
 
         sig, status, reason, k_done, k_block = fast.run(
-            robot=robot, controller=controller, t=t, vd=vd, vdd=vdd, td=td, noise=noise, z0=z, sim=sim,
-            on_block=on_block, block_steps=block_steps, should_stop=should_stop)
-        sig["vd_ddot1"][:], sig["vd_ddot2"][:] = vddd[:, 0], vddd[:, 1]
+            robot=robot, controller=controller, t=t, vd=vd, vdd=vdd, vddd=vddd, td=td, noise=noise, z0=z,
+            sim=sim, on_block=on_block, block_steps=block_steps, should_stop=should_stop)
         return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction,
                        controller, engine)
 
     controller.reset(dt=dt, n_steps=n_rec)
-    sig = {name: np.zeros(n_rec) for name in SIGNALS}
-    sig["time"][:] = t
-    sig["vd1"][:], sig["vd2"][:] = vd[:, 0], vd[:, 1]
-    sig["vd_dot1"][:], sig["vd_dot2"][:] = vdd[:, 0], vdd[:, 1]
-    sig["vd_ddot1"][:], sig["vd_ddot2"][:] = vddd[:, 0], vddd[:, 1]
-    sig["dist_x"][:], sig["dist_y"][:], sig["dist_theta"][:] = td[:, 0], td[:, 1], td[:, 2]
-    log = controller.log
-    for name, (key, col) in {
-        "s1": ("s", 0), "s2": ("s", 1), "frac1_1": ("frac1", 0), "frac1_2": ("frac1", 1),
-        "frac2_1": ("frac2", 0), "frac2_2": ("frac2", 1), "chi1": ("chi", 0), "chi2": ("chi", 1),
-    }.items():
-        sig[name] = log[key][:, col]
-    for name in ("w_hat_norm", "mu_hat", "delta"):
-        sig[name] = log[name]
+    sig = allocate_signals(controller, t, vd, vdd, vddd, td)
 
     state_cols = [sig["x"], sig["y"], sig["theta"], sig["arc"], sig["nu1"], sig["nu2"]]
     eta_c = (sig["eta1"], sig["eta2"], sig["eta_dot1"], sig["eta_dot2"])
@@ -401,6 +387,27 @@ def simulate(
                 status, reason, k_done = "interrupted", f"stopped by request at t={t[k + 1]:.6g} s", k + 1
                 break
     return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, engine)
+
+
+def allocate_signals(controller, t, vd, vdd, vddd, td) -> dict[str, np.ndarray]:
+    """The result arrays of :data:`SIGNALS` for a run on grid ``t``: open-loop signals filled
+    in, the controller's own logs (allocated by its ``reset``) shared as views, the rest zero."""
+    n_rec = t.size
+    sig = {name: np.zeros(n_rec) for name in SIGNALS}
+    sig["time"][:] = t
+    sig["vd1"][:], sig["vd2"][:] = vd[:, 0], vd[:, 1]
+    sig["vd_dot1"][:], sig["vd_dot2"][:] = vdd[:, 0], vdd[:, 1]
+    sig["vd_ddot1"][:], sig["vd_ddot2"][:] = vddd[:, 0], vddd[:, 1]
+    sig["dist_x"][:], sig["dist_y"][:], sig["dist_theta"][:] = td[:, 0], td[:, 1], td[:, 2]
+    log = controller.log
+    for name, (key, col) in {
+        "s1": ("s", 0), "s2": ("s", 1), "frac1_1": ("frac1", 0), "frac1_2": ("frac1", 1),
+        "frac2_1": ("frac2", 0), "frac2_2": ("frac2", 1), "chi1": ("chi", 0), "chi2": ("chi", 1),
+    }.items():
+        sig[name] = log[key][:, col]
+    for name in ("w_hat_norm", "mu_hat", "delta"):
+        sig[name] = log[name]
+    return sig
 
 
 def resolve_engine(sim: SimSettings, controller) -> str:
