@@ -28,8 +28,15 @@ app = typer.Typer(
 )
 
 EXTRA = {"allow_extra_args": True, "ignore_unknown_options": True}
-HYDRA_FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--info", "--config-path", "-cp",
+HYDRA_FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp",
                           "--config-name", "-cn", "--config-dir", "-cd", "--experimental-rerun"}
+#: flags whose value is optional (Hydra's --info [all|config|...])
+HYDRA_FLAGS_OPTIONAL_VALUE = {"--info": {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"},
+                              "-i": {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}}
+#: flags that change which config is composed: pre-validation is left to Hydra then
+CONFIG_SOURCE_FLAGS = {"--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd"}
+INFO_FLAGS = {"--cfg", "-c", "--info", "-i", "--help", "-h", "--hydra-help", "--version", "--shell-completion",
+              "-sc"}
 HYDRA_FLAGS = {"--resolve", "--help", "-h", "--hydra-help", "--version", "--shell-completion", "-sc",
                "--run", "-r", "--multirun", "-m"}
 
@@ -47,14 +54,23 @@ def _stamp() -> str:
 def _split(args: List[str]) -> tuple[list[str], list[str]]:
     """Separate Hydra flags from overrides."""
     flags, overrides = [], []
-    it = iter(args)
-    for a in it:
+    args = list(args)
+    i = 0
+    while i < len(args):
+        a = args[i]
+        i += 1
+        name = a.split("=", 1)[0]
         if a in HYDRA_FLAGS_WITH_VALUE:
             flags.append(a)
-            nxt = next(it, None)
-            if nxt is not None:
-                flags.append(nxt)
-        elif a in HYDRA_FLAGS or a.startswith("--"):
+            if i < len(args):
+                flags.append(args[i])
+                i += 1
+        elif a in HYDRA_FLAGS_OPTIONAL_VALUE:
+            flags.append(a)
+            if i < len(args) and args[i] in HYDRA_FLAGS_OPTIONAL_VALUE[a]:
+                flags.append(args[i])
+                i += 1
+        elif a in HYDRA_FLAGS or name in HYDRA_FLAGS_WITH_VALUE or a.startswith("--"):
             flags.append(a)
         else:
             overrides.append(a)
@@ -107,37 +123,55 @@ def _unknown_key_hint(text: str, base_overrides: List[str]) -> str:
     return text
 
 
-def _expand(overrides: List[str]) -> list[list[str]]:
-    """Job configs to pre-validate for a sweep: the first value of every sweep axis, plus one
-    combination per other value of each *group* axis (e.g. ``controller=a,b,c``).
+def _is_group(key: str) -> bool:
+    from nhmr_exp.paths import CONF_DIR
 
-    Composing a config costs ~0.4 s, so value axes (``gains.alpha=0.3,0.5``, ``seed=range(100)``)
-    are not enumerated here: a bad value there fails its own job, which is recorded as failed
-    while the others run.
-    """
+    key = key.lstrip("+~").split("@")[0]
+    return key.startswith("hydra/") or (CONF_DIR / key).is_dir()
+
+
+def _axes(overrides: List[str]) -> tuple[list[str], list[tuple[int, list[str]]], bool]:
+    """First value of every override, the group axes (index, other values), and whether every
+    sweep axis could be enumerated (interval()/tag()/glob() sweeps cannot be here)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     parsed = OverridesParser.create().parse_overrides(overrides)
     first: list[str] = []
     group_axes: list[tuple[int, list[str]]] = []
+    enumerable = True
     for i, ov in enumerate(parsed):
         if ov.is_sweep_override():
             key = ov.get_key_element()
-            values = [f"{key}={v}" for v in ov.sweep_string_iterator()]
+            try:
+                values = [f"{key}={v}" for v in ov.sweep_string_iterator()]
+            except Exception:  # e.g. interval() for optuna, glob() needs the config loader
+                enumerable = False
+                first.append(None)
+                continue
             first.append(values[0])
-            if "." not in key.lstrip("+~") and "/" not in key:
-                group_axes.append((i, values[1:]))
-            elif key.startswith(("hydra/",)):
+            if _is_group(key):
                 group_axes.append((i, values[1:]))
         else:
             first.append(ov.input_line)
-    combos = [first]
+    return first, group_axes, enumerable
+
+
+def _expand(overrides: List[str]) -> tuple[list[list[str]], bool]:
+    """Job configs to pre-validate for a sweep: the first value of every sweep axis, plus one
+    combination per other value of each *group* axis (e.g. ``controller=a,b,c``).
+
+    Composing a config costs ~0.4 s, so value axes (``gains.alpha=0.3,0.5``, ``seed=range(100)``)
+    are not enumerated here: a bad value there fails its own job, which is recorded as failed
+    while the others run.  Returns the combinations and whether they are all the sweep's jobs.
+    """
+    first, group_axes, enumerable = _axes(overrides)
+    combos = [[o for o in first if o is not None]]
     for i, values in group_axes:
         for v in values:
             combo = list(first)
             combo[i] = v
-            combos.append(combo)
-    return combos
+            combos.append([o for o in combo if o is not None])
+    return combos, enumerable and len(combos) == _n_jobs(overrides)
 
 
 def _n_jobs(overrides: List[str]) -> int:
@@ -146,12 +180,21 @@ def _n_jobs(overrides: List[str]) -> int:
     n = 1
     for ov in OverridesParser.create().parse_overrides(overrides):
         if ov.is_sweep_override():
-            n *= len(list(ov.sweep_string_iterator()))
+            try:
+                n *= len(list(ov.sweep_string_iterator()))
+            except Exception:
+                return -1
     return n
 
 
 def _validate(overrides: List[str], *, multirun: bool) -> None:
-    """Compose and build every job's config; one-line errors, exit 2 when nothing can run."""
+    """Compose and build the jobs' configs before Hydra starts.
+
+    A bad value stops a single run with one line and exit 2.  In a sweep, a config that cannot
+    be composed at all (unknown group option, key or type) stops the sweep with exit 2 (Hydra
+    would abort it anyway); a job whose values are invalid is reported and recorded as failed
+    while the others run, unless every job is invalid.
+    """
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
@@ -160,27 +203,42 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
     from nhmr_exp.paths import CONF_DIR
 
     schema.register()
-    try:
-        combos = _expand(overrides) if multirun else [overrides]
-        complete = not multirun or len(combos) == _n_jobs(overrides)
-    except Exception as exc:
-        _err(f"cannot parse overrides: {_compose_error_line(exc)}")
     errors: list[str] = []
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            if multirun:
+                try:
+                    first, _, _ = _axes(overrides)
+                    base = compose(config_name="config", overrides=[o for o in first if o is not None],
+                                   return_hydra_config=True)
+                    grid = dict(base.hydra.sweeper.get("params") or {})
+                    sweeper = str(base.hydra.sweeper.get("_target_", ""))
+                except Exception as exc:
+                    _err(_describe_compose_error(exc, overrides))
+                if sweeper.endswith("BasicSweeper"):
+                    for o in overrides:
+                        if any(f"{fn}(" in o.split("=", 1)[-1] for fn in ("interval", "tag")):
+                            _err(f"{o}: interval()/tag() sweeps need an optimising sweeper "
+                                 "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()")
+                # an experiment bundle's own grid counts like sweep overrides
+                extra = [f"{k}={v}" for k, v in grid.items() if not _has(overrides, str(k))]
+                try:
+                    combos, complete = _expand(overrides + extra)
+                except Exception as exc:
+                    _err(f"cannot parse overrides: {_compose_error_line(exc)}")
+            else:
+                combos, complete = [overrides], True
             for combo in combos:
+                label = f"{' '.join(combo) or '(defaults)'}: " if multirun else ""
                 try:
                     cfg = compose(config_name="config", overrides=combo)
-                    if not _sweeps_in_config(cfg) or not multirun:
-                        build(cfg)
-                except ConfigError as exc:
-                    errors.append(f"{' '.join(combo) or '(defaults)'}: {exc}" if multirun else str(exc))
                 except Exception as exc:
-                    line = _compose_error_line(exc)
-                    if "Could not override" in line:
-                        line = _unknown_key_hint(line, [o for o in combo if "=" in o and "." not in o.split("=")[0]])
-                    errors.append(f"{' '.join(combo) or '(defaults)'}: {line}" if multirun else line)
+                    _err(label + _describe_compose_error(exc, combo))
+                try:
+                    build(cfg)
+                except ConfigError as exc:
+                    errors.append(f"{label}{exc}")
     finally:
         GlobalHydra.instance().clear()
     if not errors:
@@ -191,12 +249,11 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
         typer.echo(f"warning: invalid job, it will be recorded as failed: {e}", err=True)
 
 
-def _sweeps_in_config(cfg) -> bool:
-    """True if the composed config carries a sweep grid (experiment bundles) that changes the job."""
-    try:
-        return bool(cfg.hydra.sweeper.params)
-    except Exception:
-        return False
+def _describe_compose_error(exc: BaseException, combo: List[str]) -> str:
+    line = _compose_error_line(exc)
+    if "Could not override" in line:
+        line = _unknown_key_hint(line, [o for o in combo if "=" in o and "." not in o.split("=")[0]])
+    return line
 
 
 def _hydra(argv: List[str]) -> None:
@@ -236,8 +293,9 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
             _err("--resume DIR sets hydra.sweep.dir itself; do not pass both")
         overrides = overrides + [f"hydra.sweep.dir={resume}"]
         os.environ["NHMR_RESUME"] = "1"
-    info_only = any(f in ("--cfg", "-c", "--info", "--help", "-h", "--hydra-help", "--version") for f in flags)
-    if not info_only:
+    info_only = any(f.split("=", 1)[0] in INFO_FLAGS for f in flags)
+    custom_source = any(f.split("=", 1)[0] in CONFIG_SOURCE_FLAGS for f in flags)
+    if not info_only and not custom_source:
         _validate(overrides, multirun=multirun)
     out: Optional[Path] = None
     key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
@@ -246,7 +304,8 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
         overrides = overrides + [f"{key}={out}"]
     elif _has(overrides, key):
         out = Path(next(o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0].lstrip("+~") == key))
-    argv = (["--multirun"] if multirun else []) + flags + overrides
+    # overrides before flags: an optional-valued flag (--info) must not swallow an override
+    argv = (["--multirun"] if multirun else []) + overrides + flags
     try:
         _hydra(argv)
     except SystemExit as exc:

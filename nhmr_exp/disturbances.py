@@ -34,6 +34,9 @@ class Disturbance:
         """Componentwise bound of |T_d| (Assumption 2), shape (3,)."""
         raise NotImplementedError
 
+    def check(self, dt: float) -> None:
+        """Raise ValueError if the disturbance cannot be sampled at period ``dt`` [s]."""
+
 
 class NoDisturbance(Disturbance):
     """T_d = 0."""
@@ -112,11 +115,7 @@ class BandLimitedNoise(Disturbance):
         if n < 2:
             return np.zeros((n, 3))
         dt = float(t[1] - t[0])
-        nyq = 0.5 / dt
-        if self.cutoff_hz >= nyq:
-            raise ValueError(
-                f"disturbance.cutoff_hz={self.cutoff_hz}: must be below the Nyquist frequency {nyq:g} Hz"
-            )
+        self.check(dt)
         # run the filter in for 5 time constants so the output is stationary at t = 0
         n_warm = int(5.0 / (self.cutoff_hz * dt)) + 1
         white = rng.standard_normal((n + n_warm, 3))
@@ -130,6 +129,14 @@ class BandLimitedNoise(Disturbance):
 
     def bound(self):
         return self.clip * self.std
+
+    def check(self, dt):
+        nyq = 0.5 / dt
+        if self.cutoff_hz >= nyq:
+            raise ValueError(
+                f"disturbance.cutoff_hz={self.cutoff_hz:g}: must be below the Nyquist frequency "
+                f"1/(2 sim.dt) = {nyq:g} Hz"
+            )
 
 
 class Sum(Disturbance):
@@ -152,6 +159,10 @@ class Sum(Disturbance):
 
     def bound(self):
         return self.scale * sum((p.bound() for p in self.parts), np.zeros(3))
+
+    def check(self, dt):
+        for p in self.parts:
+            p.check(dt)
 
 
 class MeasurementNoise:

@@ -8,6 +8,7 @@ one way: :func:`build` turns a composed config into the numerical objects,
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -29,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from nhmr_exp.disturbances import Disturbance, MeasurementNoise
 from nhmr_exp.robot import Robot
-from nhmr_exp.simulate import InitialCondition, SimSettings, SimulationResult, simulate
+from nhmr_exp.simulate import InitialCondition, SimSettings, simulate
 from nhmr_exp.trajectories import Trajectory
 
 log = logging.getLogger("nhmr_exp")
@@ -179,6 +180,10 @@ def build(cfg: DictConfig) -> Experiment:
     if mem is not None:
         _check(mem <= sim.duration, f"controller.memory_s={mem!r}: longer than the run (sim.duration={sim.duration:g} s)")
         _check(mem >= sim.dt, f"controller.memory_s={mem!r}: shorter than one step (sim.dt={sim.dt:g} s)")
+    try:
+        disturbance.check(sim.dt)
+    except ValueError as exc:
+        raise ConfigError(_first_line(exc)) from None
     ini = cfg.initial
     for key in ("offset", "nu0", "offset_std"):
         val = list(ini[key])
@@ -187,6 +192,13 @@ def build(cfg: DictConfig) -> Experiment:
     _check(all(float(v) >= 0 for v in ini.offset_std), f"initial.offset_std={list(ini.offset_std)!r}: must be >= 0")
     initial = InitialCondition(offset=tuple(map(float, ini.offset)), nu0=tuple(map(float, ini.nu0)),
                                offset_std=tuple(map(float, ini.offset_std)), x0=float(ini.x0), y0=float(ini.y0))
+    if robot.reduction == "y_theta":
+        from nhmr_exp.simulate import initial_state
+
+        th0 = float(initial_state(trajectory, robot.reduction, initial)[2])
+        _check(abs(math.sin(th0)) > sim.sin_min,
+               f"initial.offset={list(initial.offset)!r}: puts theta(0) = {th0:.4g} rad within the y_theta "
+               f"singularity margin sim.sin_min={sim.sin_min:g}")
     try:
         measurement = MeasurementNoise(std_v=list(cfg.measurement.std_v), std_nu=list(cfg.measurement.std_nu))
     except ValueError as exc:
@@ -206,8 +218,18 @@ def build(cfg: DictConfig) -> Experiment:
 # provenance and files
 # ---------------------------------------------------------------------------
 
+@functools.lru_cache(maxsize=1)
+def _provenance_cached() -> tuple[tuple[str, str], ...]:
+    return tuple(_provenance().items())
+
+
 def provenance() -> dict[str, str]:
-    """Git commit and dirty flag of the source tree, package versions, platform."""
+    """Git commit and dirty flag of the source tree, package versions, platform
+    (computed once per process: a sweep worker runs many jobs)."""
+    return dict(_provenance_cached())
+
+
+def _provenance() -> dict[str, str]:
     from importlib import metadata
 
     out: dict[str, str] = {"python": platform.python_version(), "platform": platform.platform()}
@@ -343,25 +365,9 @@ def run_job(
     # a first record: if the process is killed, the folder still says what happened
     atomic_write_text(metrics_path, json.dumps(_json_safe(dict(record, status="running")), indent=2) + "\n")
     rng = np.random.default_rng(exp.seed)
-    prov = provenance()
-    writer = None
-    if exp.log_mcap:
-        from nhmr_exp.recording import RunWriter
-
-        writer = RunWriter(
-            out_dir / "run.mcap", channels=CHANNELS, decimation=exp.log_decimation, profile="nhmr-exp",
-            metadata={
-                "config": {"yaml": resolved, "config_hash": record["config_hash"]},
-                "provenance": prov,
-                "run": {"seed": str(exp.seed), "controller": record["controller"],
-                        "controller_class": type(exp.controller).__name__,
-                        "reduction": exp.robot.reduction, "overrides": json.dumps(list(overrides)),
-                        "status": "running"},
-            },
-        )
-        record["mcap"] = "run.mcap"
     block_steps = max(1, int(round(exp.log_block_s / exp.sim.dt)))
     last_report = [time.perf_counter()]
+    writer = None
 
     def on_block(sig, k0, k1):
         if writer is not None:
@@ -371,43 +377,57 @@ def run_job(
             last_report[0] = time.perf_counter()
             progress(f"t = {sig['time'][k1 - 1]:.1f} / {exp.sim.duration:g} s")
 
-    result: SimulationResult | None = None
+    # Whatever happens below, the final record is written (finally), with the status that
+    # describes what happened: completed/diverged (the loop's), interrupted, or failed.
     try:
+        if exp.log_mcap:
+            from nhmr_exp.recording import RunWriter
+
+            writer = RunWriter(
+                out_dir / "run.mcap", channels=CHANNELS, decimation=exp.log_decimation, profile="nhmr-exp",
+                metadata={
+                    "config": {"yaml": resolved, "config_hash": record["config_hash"]},
+                    "provenance": provenance(),
+                    "run": {"seed": str(exp.seed), "controller": record["controller"],
+                            "controller_class": type(exp.controller).__name__,
+                            "reduction": exp.robot.reduction, "overrides": json.dumps(list(overrides))},
+                },
+            )
+            record["mcap"] = "run.mcap"
         with _StopFlag() as stop:
-            try:
-                result = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                                  disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                                  measurement=exp.measurement, rng=rng, on_block=on_block,
-                                  block_steps=block_steps, should_stop=stop)
-            except KeyboardInterrupt:
-                record.update(status="interrupted", reason="interrupted (second signal) during the simulation")
-                raise
-        record.update(status=result.status, reason=result.reason, t_end=result.t_end,
-                      engine=result.info.get("engine", ""))
+            result = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+                              disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
+                              measurement=exp.measurement, rng=rng, on_block=on_block,
+                              block_steps=block_steps, should_stop=stop)
+            metrics = compute_metrics(result, steady_state_from=exp.steady_state_from)
+            reason = result.reason
+            if stop.signum is not None and result.status == "interrupted":
+                reason = f"{signal.Signals(stop.signum).name} received; " + reason
+            record.update(status=result.status, reason=reason, t_end=result.t_end,
+                          engine=result.info.get("engine", ""), metrics=metrics)
         if exp.sim.engine == "auto" and record["engine"] == "reference":
             log.info("sim.engine=auto: %s has no compiled loop, ran the reference loop",
                      type(exp.controller).__name__)
-        if stop.signum is not None and result.status == "interrupted":
-            record["reason"] = f"{signal.Signals(stop.signum).name} received; " + result.reason
-        record["metrics"] = compute_metrics(result, steady_state_from=exp.steady_state_from)
     except KeyboardInterrupt:
-        raise
-    except ConfigError as exc:
-        # late validation (e.g. inside the controller's first step)
-        record.update(status="failed", reason=str(exc))
+        # a second SIGINT/SIGTERM, or one outside the simulation loop
+        record.update(status="interrupted", reason="interrupted by a signal before the run could finish",
+                      metrics={})
         raise
     except Exception as exc:  # a bug or a numerical failure: record it, keep the log
-        record.update(status="failed", reason=f"{type(exc).__name__}: {_first_line(exc)}")
+        record.update(status="failed", reason=f"{type(exc).__name__}: {_first_line(exc)}", metrics={})
         raise
     finally:
         record["wall_time_s"] = time.perf_counter() - t_wall
         if writer is not None:
             try:
-                writer.add_metadata("status", {"status": record["status"], "reason": record["reason"],
-                                               "t_end": repr(record["t_end"]),
-                                               "engine": str(record.get("engine", ""))})
-            finally:
-                writer.close()
+                try:
+                    writer.add_metadata("status", {"status": record["status"], "reason": record["reason"],
+                                                   "t_end": repr(record["t_end"]),
+                                                   "engine": str(record.get("engine", ""))})
+                finally:
+                    writer.close()
+            except Exception as exc:  # the log is damaged, the record must still be written
+                record["log_error"] = f"{type(exc).__name__}: {_first_line(exc)}"
         atomic_write_text(metrics_path, json.dumps(_json_safe(record), indent=2) + "\n")
     return record
 
@@ -419,7 +439,7 @@ def completed_record(out_dir: Path, cfg: DictConfig) -> dict | None:
         rec = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    if rec.get("status") != "completed":
+    if rec.get("status") != "completed" or not rec.get("metrics"):
         return None
     if rec.get("config_hash") != config_hash(OmegaConf.to_yaml(cfg, resolve=True)):
         return None
@@ -428,7 +448,7 @@ def completed_record(out_dir: Path, cfg: DictConfig) -> dict | None:
 
 def objective(record: Mapping) -> float:
     """Scalar returned to Hydra sweepers: L2[eta1] + L2[eta2] (inf unless completed)."""
-    if record.get("status") != "completed":
+    m = record.get("metrics") or {}
+    if record.get("status") != "completed" or "l2.eta1" not in m:
         return float("inf")
-    m = record["metrics"]
     return float(m["l2.eta1"] + m["l2.eta2"])

@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from nhmr_exp.robot import rhs_scalar
+
 try:  # numba is a dependency, but keep the reference path usable without it
     from numba import njit
 
@@ -43,40 +45,19 @@ except ImportError:  # pragma: no cover
 OK, DONE, NONFINITE_TAU, TAU_MAX, NONFINITE_STATE, STATE_MAX, SINGULAR = range(7)
 
 
-@njit(cache=True, fastmath=False)
+#: the plant of nhmr_exp.robot, compiled (one source for both loops); numpy's error model
+#: turns a division by zero into inf/nan, which the kernel reports as a non-finite state
+_rhs6 = njit(cache=True, fastmath=False, error_model="numpy")(rhs_scalar)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _rhs(z, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta, out):
-    th, n1, n2 = z[2], z[4], z[5]
-    s = math.sin(th)
-    c = math.cos(th)
-    if ytheta:
-        xd = n1 * c / s
-        yd = n1
-        u = n1 / s
-    else:
-        xd = n1 * c
-        yd = n1 * s
-        u = n1
-    wr = (u + b * n2) / r
-    wl = (u - b * n2) / r
-    fr = fv * wr + fc * math.tanh(wr / eps)
-    fl = fv * wl + fc * math.tanh(wl / eps)
-    if ytheta:
-        g1 = (tau_r + tau_l - fr - fl) / (r * s) - (-m * c * n2 / s**3 * n1 + m * h * n2 / s * n2) - (c / s * fx + fy)
-        g2 = b * (tau_r - tau_l - fr + fl) / r - (-m * h * n2 / s * n1) - ft
-        d1 = g1 * s * s / m
-    else:
-        g1 = (tau_r + tau_l - fr - fl) / r - m * h * n2 * n2 - (c * fx + s * fy)
-        g2 = b * (tau_r - tau_l - fr + fl) / r + m * h * n2 * n1 - ft
-        d1 = g1 / m
-    out[0] = xd
-    out[1] = yd
-    out[2] = n2
-    out[3] = u
-    out[4] = d1
-    out[5] = g2 / I
+    d = _rhs6(z[2], z[4], z[5], tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta)
+    for i in range(6):
+        out[i] = d[i]
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _kernel(k0, k1, n_last, z, dt, h_sub, substeps,
             vd, vdd, td, noise, pm, pI, ph, geo, ytheta,
             fractional, compensator, switching, bl, lam, k1g, k2g,
@@ -118,10 +99,11 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps,
         e2 = vd[k, 1] - mv2
         ed1 = vdd[k, 0] - nu1
         ed2 = vdd[k, 1] - nu2
-        ETA[k, 0] = e1
-        ETA[k, 1] = e2
-        ETA[k, 2] = ed1
-        ETA[k, 3] = ed2
+        # the recorded (true) tracking error; the controller sees the measured one
+        ETA[k, 0] = vd[k, 0] - v1
+        ETA[k, 1] = vd[k, 1] - v2
+        ETA[k, 2] = vdd[k, 0] - n1
+        ETA[k, 3] = vdd[k, 1] - n2
         # ---- sliding surface ------------------------------------------------
         if fractional:
             if k == 0 and definition == 1:  # caputo: Taylor polynomial from the measured start
@@ -303,7 +285,9 @@ def supports(controller) -> bool:
 
 def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, block_steps, should_stop,
         block: int = 128):
-    """Run the compiled loop; returns ``(sig, status, reason, k_done)`` like the reference loop.
+    """Run the compiled loop; returns ``(sig, status, reason, k_done, k_block)``: the signals, the
+    status and reason of the reference loop, the number of valid samples and the end of the
+    last block already handed to ``on_block``.
 
     ``sig`` is the dict of signal arrays of :data:`nhmr_exp.simulate.SIGNALS`
     (full length; the caller truncates to ``k_done``).

@@ -42,13 +42,6 @@ import numpy as np
 
 REDUCTIONS = ("y_theta", "v_omega")
 
-#: names of the reduced coordinates per reduction (for labels and logs)
-REDUCED_NAMES = {
-    "y_theta": (("y", "m"), ("theta", "rad")),
-    "v_omega": (("s", "m"), ("theta", "rad")),
-}
-
-
 def _check_positive(name: str, value: float) -> float:
     value = float(value)
     if not math.isfinite(value) or value <= 0.0:
@@ -408,32 +401,42 @@ def rhs(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str
     T_d : ndarray, shape (3,)
         External disturbance of eq. (1) [N, N, N m].
     """
-    th, n1, n2 = z[2], z[4], z[5]
-    s, c = math.sin(th), math.cos(th)
-    m, I, h, r, b = p.m, p.inertia, p.h, p.r, p.b
-    if reduction == "y_theta":
-        xd, yd = n1 * c / s, n1
+    return np.array(rhs_scalar(z[2], z[4], z[5], tau[0], tau[1], p.m, p.inertia, p.h, p.r, p.b,
+                               p.friction_viscous, p.friction_coulomb, p.friction_eps,
+                               T_d[0], T_d[1], T_d[2], reduction == "y_theta"))
+
+
+def rhs_scalar(th, n1, n2, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta):
+    """The arithmetic of :func:`rhs` on plain floats; returns the 6 derivatives.
+
+    Shared by the reference loop and the compiled loop (:mod:`nhmr_exp.fast`
+    compiles this very function with numba), so the plant is written once.
+    """
+    s = math.sin(th)
+    c = math.cos(th)
+    if ytheta:
+        xd = n1 * c / s
+        yd = n1
         u = n1 / s
     else:
-        xd, yd = n1 * c, n1 * s
+        xd = n1 * c
+        yd = n1 * s
         u = n1
     # wheel friction torques
     wr = (u + b * n2) / r
     wl = (u - b * n2) / r
-    fv, fc, eps = p.friction_viscous, p.friction_coulomb, p.friction_eps
     fr = fv * wr + fc * math.tanh(wr / eps)
     fl = fv * wl + fc * math.tanh(wl / eps)
-    fx, fy, ft = T_d[0], T_d[1], T_d[2]
-    if reduction == "y_theta":
+    if ytheta:
         # P^T B (tau - tau_f) - V_bar nu - P^T T_d ; M_bar = diag(m/s^2, I)
-        g1 = (tau[0] + tau[1] - fr - fl) / (r * s) - (-m * c * n2 / s**3 * n1 + m * h * n2 / s * n2) - (c / s * fx + fy)
-        g2 = b * (tau[0] - tau[1] - fr + fl) / r - (-m * h * n2 / s * n1) - ft
+        g1 = (tau_r + tau_l - fr - fl) / (r * s) - (-m * c * n2 / s**3 * n1 + m * h * n2 / s * n2) - (c / s * fx + fy)
+        g2 = b * (tau_r - tau_l - fr + fl) / r - (-m * h * n2 / s * n1) - ft
         d1 = g1 * s * s / m
     else:
-        g1 = (tau[0] + tau[1] - fr - fl) / r - m * h * n2 * n2 - (c * fx + s * fy)
-        g2 = b * (tau[0] - tau[1] - fr + fl) / r + m * h * n2 * n1 - ft
+        g1 = (tau_r + tau_l - fr - fl) / r - m * h * n2 * n2 - (c * fx + s * fy)
+        g2 = b * (tau_r - tau_l - fr + fl) / r + m * h * n2 * n1 - ft
         d1 = g1 / m
-    return np.array([xd, yd, n2, u, d1, g2 / I])
+    return xd, yd, n2, u, d1, g2 / I
 
 
 def rhs_reference(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str,
@@ -445,10 +448,3 @@ def rhs_reference(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, redu
     qd = qdot_from_nu(q, nu, reduction)
     u = qd[0] * math.cos(q[2]) + qd[1] * math.sin(q[2])
     return np.concatenate([qd, [u], nud])
-
-
-def reduced_position(z: np.ndarray, reduction: str) -> tuple[float, float]:
-    """The reduced position v: ``[y, theta]`` (y_theta) or ``[s, theta]`` (v_omega)."""
-    if reduction == "y_theta":
-        return z[1], z[2]
-    return z[3], z[2]

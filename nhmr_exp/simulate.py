@@ -50,7 +50,7 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "vd_dot2": ("rad/s", "reference velocity"),
     "vd_ddot1": ("m/s^2", "reference acceleration"),
     "vd_ddot2": ("rad/s^2", "reference acceleration"),
-    "eta1": ("m", "position tracking error eta = v_d - v"),
+    "eta1": ("m", "true position tracking error eta = v_d - v (the controller sees it plus sensor noise)"),
     "eta2": ("rad", "position tracking error"),
     "eta_dot1": ("m/s", "velocity tracking error"),
     "eta_dot2": ("rad/s", "velocity tracking error"),
@@ -267,8 +267,9 @@ def simulate(
     initial : InitialCondition
     measurement : MeasurementNoise, optional
     rng : numpy.random.Generator
-        The run's only source of randomness (disturbance noise, measurement
-        noise, random initial offset), in that order of use.
+        The run's only source of randomness; three independent child
+        streams (``rng.spawn(3)``) drive the disturbance, the measurement
+        noise and the random initial offset.
     on_block : callable, optional
         ``on_block(signals, k0, k1)`` is called with the full signal arrays
         after samples ``k0:k1`` are final (every ``block_steps`` steps and at
@@ -296,10 +297,13 @@ def simulate(
     t = np.arange(n_rec) * dt
     vd, vdd, vddd = trajectory.evaluate(t)
     td = np.zeros((n_rec, 3))
-    td[:n] = disturbance.sample(t[:n] + 0.5 * dt, rng)
+    # independent streams: the disturbance, the sensor noise and the initial offset do not
+    # shift each other when one of them changes (horizon, dt, noise on/off)
+    rng_dist, rng_meas, rng_init = rng.spawn(3)
+    td[:n] = disturbance.sample(t[:n] + 0.5 * dt, rng_dist)
     td[n] = td[n - 1]
-    noise = measurement.sample(n_rec, rng)
-    z = initial_state(trajectory, reduction, initial, rng)
+    noise = measurement.sample(n_rec, rng_meas)
+    z = initial_state(trajectory, reduction, initial, rng_init)
 
     engine = resolve_engine(sim, controller)
     if engine == "fast":
@@ -338,8 +342,9 @@ def simulate(
         nu_m = np.array([z[4] + nz[2], z[5] + nz[3]])
         eta = np.array([vd[k, 0] - mv1, vd[k, 1] - mv2])
         eta_dot = np.array([vdd[k, 0] - nu_m[0], vdd[k, 1] - nu_m[1]])
-        eta_c[0][k], eta_c[1][k] = eta
-        eta_c[2][k], eta_c[3][k] = eta_dot
+        # the recorded (true) tracking error; the controller sees the measured one
+        eta_c[0][k], eta_c[1][k] = vd[k, 0] - v1, vd[k, 1] - v2
+        eta_c[2][k], eta_c[3][k] = vdd[k, 0] - z[4], vdd[k, 1] - z[5]
         tau_bar = controller.step(eta, eta_dot, nu_m)
         tau = rb.wheel_torques(tau_bar, mv2, geom, reduction)
         tbc[0][k], tbc[1][k] = tau_bar
@@ -363,7 +368,11 @@ def simulate(
                 z_new = _rk4(z, tau, p_cur, reduction, td[k], dt / sim.substeps, sim.substeps)
             else:
                 z_new = _rk45(z, tau, p_cur, reduction, td[k], dt, sim.rtol, sim.atol)
-        except (FloatingPointError, ZeroDivisionError, OverflowError) as exc:
+        except (ZeroDivisionError, OverflowError):
+            # plain-float arithmetic of the plant; the compiled loop gets inf/nan here instead
+            status, reason, k_done = "diverged", f"non-finite state at t={t[k + 1]:.6g} s", k + 1
+            break
+        except FloatingPointError as exc:  # RK45 failure
             status, reason, k_done = "diverged", f"integration failed at t={t[k]:.6g} s: {exc}", k + 1
             break
         if not np.all(np.isfinite(z_new)):
