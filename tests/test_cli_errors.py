@@ -31,6 +31,7 @@ BAD = [
     ("gains.switching=sgn", "controller.switching='sgn': must be one of sign, sat, tanh"),
     ("robot.m=0", "robot.m=0.0: must be a finite number > 0"),
     ("trajectory=circle", "use robot=vomega"),
+    ("sim.dt=0.1", "disturbance.cutoff_hz=5: must be below the Nyquist frequency"),
 ]
 
 
@@ -88,3 +89,27 @@ def test_inspect_on_a_file_that_is_not_mcap(cli, tmp_path):
     assert res.exit_code == 2
     assert res.output.startswith("error: ") and "notes.mcap" in res.output
     assert cli("inspect", "nope.mcap").exit_code == 2
+
+
+def test_unknown_option_inside_a_sweep_stops_it(cli, tmp_path):
+    res = cli("sweep", "controller=smc_rbf,bogus", "sim=short", "hydra.sweep.dir=sw")
+    assert res.exit_code == 2
+    assert "controller=bogus" in res.output and "available: fosmc_rbf" in res.output
+    assert not (tmp_path / "sw").exists()
+
+
+def test_interval_sweep_needs_an_optimising_sweeper(cli, tmp_path):
+    res = cli("sweep", "gains.alpha=interval(0.2,0.8)", "sim=short")
+    assert res.exit_code == 2 and "hydra/sweeper=optuna" in res.output
+
+
+def test_hydra_info_flag_does_not_swallow_overrides(tmp_path):
+    # a fresh process: Hydra prints --info through logging, which earlier in-process runs reconfigure
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "run", "--info", "controller=smc_rbf"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "Hydra" in proc.stdout + proc.stderr
+    assert "smc_rbf" in proc.stdout + proc.stderr

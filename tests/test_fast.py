@@ -134,3 +134,22 @@ def test_fast_on_block_and_interrupt():
     assert res.status == "interrupted" and res.info["engine"] == "fast"
     assert ranges == [(0, 300), (300, 600)]
     assert res.time.size == 600
+
+
+def test_recorded_error_is_the_true_error_under_sensor_noise():
+    """The controller sees noisy measurements; the recorded eta (and so the L2 of eq. 29) is v_d - v."""
+    for engine in ("fast", "reference"):
+        res, _ = run_variant("fosmc_rbf_nochi", [f"sim.engine={engine}", "sim=short",
+                                                 "measurement.std_v=[1e-4,1e-4]", "measurement.std_nu=[1e-3,1e-3]"])
+        np.testing.assert_array_equal(res["eta1"], res["vd1"] - res["v1"])
+        np.testing.assert_array_equal(res["eta_dot2"], res["vd_dot2"] - res["nu2"])
+
+
+def test_random_streams_do_not_shift_each_other():
+    """The random initial offset does not depend on the horizon or on the sensor noise."""
+    base = ["initial.offset_std=[0.02,0.02]", "seed=5", "sim=short"]
+    a, _ = run_variant("smc_rbf", base)
+    b, _ = run_variant("smc_rbf", base + ["sim.duration=1.0", "sim.steady_state_from=0.5"])
+    c, _ = run_variant("smc_rbf", base + ["measurement.std_v=[1e-6,1e-6]"])
+    assert a["eta1"][0] == b["eta1"][0] == c["eta1"][0]
+    assert a["eta1"][0] != 0.05  # the random part is there
