@@ -331,8 +331,8 @@ class FarField:
     Parameters
     ----------
     weights : ndarray, shape (n_orders, n_w)
-        Weights (already scaled, e.g. by dt^-gamma) of each order; lags
-        beyond ``n_w`` are zero (short memory).
+        GL weights of each order (unscaled: the caller multiplies the sum by
+        dt^-gamma); lags beyond ``n_w`` are zero (short memory).
     n_max : int
         Number of samples of the run.
     width : int
@@ -367,7 +367,7 @@ class FarField:
             m0 = k_end - P
             start = m0 + L
             if start >= self.n_max:
-                continue
+                break  # later segments start even later
             X = np.fft.rfft(hist[m0:k_end], nfft, axis=0)          # (nfft/2+1, width)
             y = np.fft.irfft(Wf[:, :, None] * X[None], nfft, axis=1)  # (n_orders, nfft, width)
             stop = min(start + 2 * P - 1, self.n_max)

@@ -30,10 +30,10 @@ from nhmr_exp.neural import RBFNetwork, make_centres
 SWITCHING = ("sign", "sat", "tanh")
 
 
-def _vec2(name: str, value, *, positive: bool = True, allow_zero: bool = False) -> np.ndarray:
+def _vec2(name: str, value, *, allow_zero: bool = False) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
     ok = np.all(np.isfinite(arr)) and (np.all(arr >= 0) if allow_zero else np.all(arr > 0))
-    if positive and not ok:
+    if not ok:
         allowed = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name}={value!r}: every entry must be {allowed} (a number or 2 numbers)")
     return arr
@@ -70,8 +70,6 @@ class NeuralSlidingModeController:
         beta > 0 of eq. (16) [1/s].
     """
 
-    #: True for the fractional-order surface (7), False for S = eta_dot + lam eta
-    fractional: bool = False
     #: whether the adaptive compensator chi (16) and phi_hat (20) are on
     compensator: bool = False
     #: number of network inputs
@@ -232,9 +230,6 @@ class NeuralSlidingModeController:
         self.rbf.update(xi, s, dt)                            # (19)
         self._k = k + 1
         return tau_bar
-
-    def describe(self) -> str:
-        return type(self).__name__
 
 
 class FractionalSurfaceMixin:

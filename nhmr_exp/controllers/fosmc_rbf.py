@@ -28,7 +28,6 @@ class FOSMCRBF(FractionalSurfaceMixin, NeuralSlidingModeController):
         See :class:`~nhmr_exp.controllers.base.NeuralSlidingModeController`.
     """
 
-    fractional = True
     compensator = True
 
     def __init__(self, *, alpha: float = 0.5, definition: str = "ramped",

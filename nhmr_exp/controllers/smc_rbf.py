@@ -18,7 +18,6 @@ from nhmr_exp.controllers.base import NeuralSlidingModeController
 class SMCRBF(NeuralSlidingModeController):
     """Integer-order RBF sliding mode controller (stand-in for [32])."""
 
-    fractional = False
     compensator = False
     n_in = 4
 
