@@ -541,6 +541,10 @@ def param_figure(
             axes[-1].set_xticks(values, [f"{v:g}" for v in values])
             axes[-1].minorticks_off()
         axes[-1].set_xlabel(xlabel)
+        if any(not np.isfinite(summary[f"{q}_mean"].to_numpy(dtype=float)).all() for q in _QUANTITY_AXES):
+            from matplotlib.lines import Line2D
+
+            axes[0].add_line(Line2D([], [], linestyle="none", marker="x", color="0.3", label="on the x-axis: every run diverged"))
         _legend(fig)
         try:
             written += _save(fig, out, stem, fmts)

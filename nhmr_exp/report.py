@@ -364,7 +364,7 @@ def table1(frame: pd.DataFrame, *, group_by: Sequence[str] | str = ("controller"
     rows.sort(
         key=lambda r: (
             controller_sort_key(r["controller"]) if "controller" in r else (0, ""),
-            tuple(_natural_key(r[k]) for k in keys if k != "controller"),
+            tuple(_num_key(r[k]) for k in keys if k != "controller"),
         )
     )
     with_std = any(r["n"] > 1 for r in rows)

@@ -44,7 +44,7 @@ def _jobs(sweep: Path) -> dict[int, dict]:
 
 def test_submitit_local_sweep_writes_the_sweep_layout_and_its_report(cli, tmp_path):
     res = cli("sweep", "experiment=robustness", "seed=0,1", "disturbance.scale=1.0", "robot.mass_scale=1.2",
-              *TINY, "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=5", "hydra.sweep.dir=sw")
+              "robot.inertia_scale=1.0", "robot.h_scale=1.0", *TINY, "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=5", "hydra.sweep.dir=sw")
     assert res.exit_code == 0, res.output
     sweep = tmp_path / "sw"
     jobs = _jobs(sweep)
@@ -99,7 +99,7 @@ def test_slurm_preset_composes_with_its_knobs():
     assert (launcher.partition, launcher.timeout_min, launcher.cpus_per_task) == ("cpu", 30, 2)
     assert launcher.mem_gb == 2 and launcher.max_num_timeout == 0 and launcher.array_parallelism == 128
     assert OmegaConf.select(cfg, "hydra.launcher.submitit_folder") == "/scratch/me/sweep/.submitit/%j"
-    assert cfg.hydra.sweep.subdir == "${hydra.job.num}"  # one folder per job number, as with every launcher
+    assert OmegaConf.to_container(cfg.hydra.sweep)["subdir"] == "${hydra.job.num}"  # one folder per job number, as with every launcher
 
 
 def test_slurm_preset_is_typed_by_the_plugin_schema():
@@ -171,6 +171,8 @@ def test_slurm_launcher_builds_the_sbatch_script_from_the_preset(tmp_path, monke
 # --------------------------------------------------------------------------
 
 
+# optuna 2.10 imports its SQLAlchemy models even for an in-memory study (SQLAlchemy 1.4 then warns about 2.0)
+@pytest.mark.filterwarnings("ignore::DeprecationWarning:optuna")
 def test_tune_gains_runs_optuna_on_the_task_objective(cli, tmp_path):
     pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="needs the `tune` (or `test`) extra")
     res = cli("sweep", "experiment=tune_gains", "hydra.sweeper.n_trials=3", "hydra.sweeper.n_jobs=1",
@@ -189,3 +191,19 @@ def test_tune_gains_runs_optuna_on_the_task_objective(cli, tmp_path):
     assert all(math.isfinite(v) for v in values)
     assert best.best_value == pytest.approx(min(values), rel=1e-12)
     assert (sweep / "report" / "table1.md").is_file()
+
+
+# --------------------------------------------------------------------------
+# Ray (optional `ray` extra, not installed by `test`): the same sweep layout through hydra/launcher=ray
+# --------------------------------------------------------------------------
+
+
+def test_ray_launcher_sweep_if_installed(cli, tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="needs the `ray` extra")
+    res = cli("sweep", "controller=smc_rbf,fosmc_rbf", *TINY, "hydra/launcher=ray",
+              "+hydra.launcher.ray.init.num_cpus=2", "+hydra.launcher.ray.init.include_dashboard=false",
+              "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output
+    jobs = _jobs(tmp_path / "sw")
+    assert sorted(jobs) == [0, 1] and {j["status"] for j in jobs.values()} == {"completed"}
+    assert (tmp_path / "sw" / "report" / "table1.md").is_file()

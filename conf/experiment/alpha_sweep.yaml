@@ -4,7 +4,7 @@
 # Full size: 3 variants x 11 alphas x 3 seeds = 99 runs. The report adds sensitivity_alpha.png|.pdf.
 defaults:
   - override /controller: fosmc_rbf
-  - override /log: off
+  - override /log: "off"
 hydra:
   sweeper:
     params:

@@ -3,7 +3,7 @@
 # Full size: 3 variants x 8 node counts x 3 seeds = 72 runs. The report adds sensitivity_nodes.png|.pdf.
 defaults:
   - override /controller: fosmc_rbf
-  - override /log: off
+  - override /log: "off"
 hydra:
   sweeper:
     params:

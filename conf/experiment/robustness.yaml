@@ -4,7 +4,7 @@
 # the reduced size used on a laptop). The report adds robustness.md|.csv, ranking.md|.csv and the box / amplitude figures.
 defaults:
   - override /controller: fosmc_rbf
-  - override /log: off           # metrics.json only; add log=decimated to keep (decimated) MCAP logs
+  - override /log: "off"         # metrics.json only; add log=decimated to keep (decimated) MCAP logs
 initial:
   offset_std: [0.02, 0.02]       # [m, rad] seeded random addition to eta(0) = [0.05, 0.05]
 robot:                           # plant/nominal mismatch: true m, I, h = configured value x scale (payload change too)

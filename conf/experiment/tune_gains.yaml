@@ -5,12 +5,12 @@
 defaults:
   - override /hydra/sweeper: optuna
   - override /controller: fosmc_rbf
-  - override /log: off
+  - override /log: "off"
 hydra:
   sweeper:
     direction: minimize
     study_name: tune_gains
-    storage: null                  # e.g. sqlite:///tune.db to keep the study (then n_jobs trials per batch still apply)
+    storage: null                  # in memory; sqlite:///tune.db keeps the study (needs sqlalchemy<2, see docs)
     n_trials: 12                   # total runs
     n_jobs: 2                      # trials per batch (one launcher call); use with hydra/launcher=joblib to run them in parallel
     sampler:
