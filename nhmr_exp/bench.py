@@ -194,16 +194,20 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
 
         # -- sweep speed-up ------------------------------------------------------------------------
         n_jobs = 8 if quick else 24
-        grid = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", f"seed=range(0,{n_jobs // 3})", "log=off", *quiet]
-        times = {}
-        for workers in (1, 2):
-            times[workers] = _cli(["sweep", "--no-report", *grid, "hydra/launcher=joblib",
-                                   f"hydra.launcher.n_jobs={workers}", f"hydra.sweep.dir=sw{workers}"], d)
-        res["sweep"] = {"jobs": n_jobs, "1": times[1], "2": times[2]}
-        per_job = (times[1] - t_off) / n_jobs
-        out(f"{n_jobs}-job sweep (joblib): 1 worker {times[1]:6.2f} s, 2 workers {times[2]:6.2f} s, "
-            f"speed-up {times[1] / times[2]:.2f}x [target >= 1.7x]; ~{per_job:.2f} s per job on 1 worker "
-            f"(of which {t_fast[0]:.3f} s simulation)")
+        grid = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", f"seed=range(0,{n_jobs // 3})", *quiet]
+        res["sweep"] = {"jobs": n_jobs}
+        for label, extra in (("MCAP full rate", []), ("log=off", ["log=off"])):
+            times = {}
+            for workers in (1, 2):
+                times[workers] = _cli(["sweep", "--no-report", *grid, *extra, "hydra/launcher=joblib",
+                                       f"hydra.launcher.n_jobs={workers}",
+                                       f"hydra.sweep.dir=sw{workers}{len(extra)}"], d)
+            res["sweep"][label] = {"1": times[1], "2": times[2]}
+            out(f"{n_jobs}-job sweep (joblib), {label:14s}: 1 worker {times[1]:6.2f} s, 2 workers {times[2]:6.2f} s, "
+                f"speed-up {times[1] / times[2]:.2f}x [target >= 1.7x]; {times[1] / n_jobs:.2f} s per job on 1 worker "
+                f"(of which {t_fast[0]:.3f} s simulation)")
+        out("  per-job overhead: Hydra composes each job's config twice (~0.1-0.2 s each, once in the launching "
+            "process, serially), plus set-up and metrics; a worker's first job also loads the numba cache (~1 s)")
     return res
 
 

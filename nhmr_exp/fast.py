@@ -8,7 +8,7 @@ wheel-torque conversion, RK4 plant step, divergence checks -- as one
 compiled kernel with scalar arithmetic, for the controllers derived from
 :class:`~nhmr_exp.controllers.base.NeuralSlidingModeController` whose
 ``surface`` is one of the two built-in ones.  The fractional sums keep the
-full history exactly: the last ``block`` lags are summed in the kernel and
+full history exactly: the last ``block`` (256) lags are summed in the kernel and
 the far history by blocked FFT (:class:`~nhmr_exp.fractional.FarField`)
 between chunks of ``block`` steps.
 
@@ -284,7 +284,7 @@ def supports(controller) -> bool:
 
 
 def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, block_steps, should_stop,
-        block: int = 128):
+        block: int = 256):
     """Run the compiled loop; returns ``(sig, status, reason, k_done, k_block)``: the signals, the
     status and reason of the reference loop, the number of valid samples and the end of the
     last block already handed to ``on_block``.
