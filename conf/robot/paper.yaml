@@ -9,5 +9,8 @@ h: 0.1                     # [m] CoM behind the axle midpoint (0 removes the Cor
 friction_viscous: 0.01     # [N m s/rad] viscous friction per wheel
 friction_coulomb: 0.05     # [N m] Coulomb friction per wheel (tanh-smoothed)
 friction_eps: 0.1          # [rad/s] tanh smoothing speed
+mass_scale: 1.0            # plant/nominal mismatch: the true m (and every payload change's m) is scaled by this (> 0)
+inertia_scale: 1.0         # idem for I
+h_scale: 1.0               # idem for h
 changes:                   # parameter uncertainty: a payload picked up at t = 10 s (the controllers do not know)
   - {time: 10.0, m: 12.0, inertia: 6.0}
