@@ -8,6 +8,7 @@ one way: :func:`build` turns a composed config into the numerical objects,
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import inspect
@@ -152,10 +153,8 @@ def build(cfg: DictConfig) -> Experiment:
         _check(callable(getattr(controller, meth, None)), f"controller: {type(controller).__name__} has no {meth}()")
     s = cfg.sim
     try:
-        sim = SimSettings(dt=float(s.dt), duration=float(s.duration), integrator=str(s.integrator),
-                          substeps=int(s.substeps), rtol=float(s.rtol), atol=float(s.atol),
-                          tau_max=float(s.tau_max), sin_min=float(s.sin_min), state_max=float(s.state_max),
-                          engine=str(s.engine))
+        # every field of SimSettings comes from sim.* (the typed schema adds steady_state_from)
+        sim = SimSettings(**{f.name: s[f.name] for f in dataclasses.fields(SimSettings)})
     except ValueError as exc:
         raise ConfigError(_first_line(exc)) from None
     ssf = float(s.steady_state_from)
