@@ -27,13 +27,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema, Statistics
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
@@ -56,6 +58,23 @@ _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _LIBRARY = f"nhmr_exp.recording; {LIBRARY_IDENTIFIER}"
 #: Largest simulation time [s] whose nanosecond count fits in a signed 64-bit integer.
 _MAX_TIME_S = (2**63 - 1) / 1e9
+
+class _PackedMessageIndex(MessageIndex):
+    """A MessageIndex record that serialises its (time, offset) pairs in one pack, not two
+    ``write8`` calls per message (same bytes as mcap's own ``MessageIndex.write``)."""
+
+    def write(self, stream) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        if self.records:
+            stream.write(np.asarray(self.records, dtype="<u8").tobytes())
+        stream.finish_record()
+
+
+#: a Message record's header: opcode, record length, channel id, sequence, log and publish time
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
+_MESSAGE_OPCODE = 0x05
 
 
 class NotAnMcapFile(ValueError):
@@ -333,13 +352,65 @@ class RunWriter:
                 (channel_id, [fmt % row for row in zip(times, *values)])
             )
 
-        add_message = self._writer.add_message
-        for i, (log_time, sequence) in enumerate(zip(log_times, sequences)):
-            for channel_id, messages in encoded:
-                add_message(channel_id, log_time, messages[i], log_time, sequence)
+        if not self._append_messages(log_times, sequences, encoded):
+            add_message = self._writer.add_message
+            for i, (log_time, sequence) in enumerate(zip(log_times, sequences)):
+                for channel_id, messages in encoded:
+                    add_message(channel_id, log_time, messages[i], log_time, sequence)
         self._messages_written += len(log_times) * len(encoded)
         # Finish the current chunk, write it (and its message indexes) and flush the file.
         self._writer.flush()
+
+    def _append_messages(self, log_times, sequences, encoded) -> bool:
+        """Append a block's Message records to the open chunk in one write.
+
+        Does what ``Writer.add_message`` does per message (the record, the chunk's message
+        index, the file statistics) for the whole block at once: mcap's per-message path
+        costs ~4 us a message, most of the logging time.  Relies on the attributes of mcap
+        1.x's ``Writer``/``ChunkBuilder``; returns False (and the caller uses
+        ``add_message``) if they are not there.  The round-trip and summary tests read the
+        result back with mcap's own readers.
+        """
+        w = self._writer
+        cb = getattr(w, "_Writer__chunk_builder", None)
+        stats = getattr(w, "_Writer__statistics", None)
+        rb = getattr(cb, "record_writer", None)
+        if cb is None or stats is None or rb is None or not hasattr(cb, "message_indices") \
+                or not log_times:
+            return False
+        pack = _MESSAGE_HEADER.pack
+        parts: list[bytes] = []
+        offset = rb.count
+        index = {cid: [] for cid, _ in encoded}
+        for i, (log_time, sequence) in enumerate(zip(log_times, sequences)):
+            for cid, messages in encoded:
+                data = messages[i]
+                n = len(data)
+                parts.append(pack(_MESSAGE_OPCODE, 22 + n, cid, sequence, log_time, log_time))
+                parts.append(data)
+                index[cid].append((log_time, offset))
+                offset += 31 + n
+        rb.write(b"".join(parts))
+        t0, t1 = min(log_times), max(log_times)
+        if cb.num_messages == 0:
+            cb.message_start_time = t0
+        else:
+            cb.message_start_time = min(cb.message_start_time, t0)
+        cb.message_end_time = max(cb.message_end_time, t1)
+        n_msgs = len(log_times) * len(encoded)
+        cb.num_messages += n_msgs
+        for cid, records in index.items():
+            if not cb.message_indices.get(cid):
+                cb.message_indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
+            cb.message_indices[cid].records.extend(records)
+            stats.channel_message_counts[cid] += len(records)
+        if stats.message_count == 0:
+            stats.message_start_time = t0
+        else:
+            stats.message_start_time = min(stats.message_start_time, t0)
+        stats.message_end_time = max(stats.message_end_time, t1)
+        stats.message_count += n_msgs
+        return True
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Add a metadata record (e.g. a final status) and flush it to disk.

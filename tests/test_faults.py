@@ -57,10 +57,14 @@ def test_diverging_gains_inside_a_sweep(cli, tmp_path):
     assert "1 completed, 1 diverged" in res.output
 
 
+# The runs below use the Python reference loop (~0.1 ms per step): a 120 s run then lasts long
+# enough for the signal to arrive mid-run on any machine (the compiled loop would finish first).
+
+
 def test_sigint_finishes_the_mcap_and_exits_nonzero(tmp_path):
     from nhmr_exp.recording import read_run
 
-    proc = _spawn(["run", "sim.duration=120", "hydra.run.dir=out", *QUIET], tmp_path)
+    proc = _spawn(["run", "sim.duration=120", "sim.engine=reference", "hydra.run.dir=out", *QUIET], tmp_path)
     try:
         _wait_for_messages(tmp_path / "out/run.mcap", 2000)
         proc.send_signal(signal.SIGINT)
@@ -79,7 +83,7 @@ def test_sigint_finishes_the_mcap_and_exits_nonzero(tmp_path):
 
 
 def test_sigkill_leaves_a_readable_log(cli, tmp_path):
-    proc = _spawn(["run", "sim.duration=120", "hydra.run.dir=out", *QUIET], tmp_path)
+    proc = _spawn(["run", "sim.duration=120", "sim.engine=reference", "hydra.run.dir=out", *QUIET], tmp_path)
     try:
         _wait_for_messages(tmp_path / "out/run.mcap", 3000)
         proc.send_signal(signal.SIGKILL)
