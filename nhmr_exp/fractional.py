@@ -21,8 +21,8 @@ Three start-up treatments (``definition``):
     ``n = ceil(gamma)`` (or fewer terms if fewer initial derivatives are
     known): the Caputo derivative.  No start-up singularity, but the removed
     polynomial is remembered for ever: on the sliding surface (7) the error
-    then decays only like ``eta_dot(0) t^{-1/2} / (lambda Gamma(1/2))``
-    (Laplace: ``eta(s) ~ s^{-1/2} eta_dot(0) / lambda`` as ``s -> 0``).
+    then decays only like ``eta_dot(0) t^{-alpha} / (lambda Gamma(1 - alpha))``
+    (Laplace: ``eta(s) ~ s^{alpha-1} eta_dot(0) / lambda`` as ``s -> 0``).
 ``"ramped"`` (default of the controllers)
     GL of ``rho(t) f(t)`` where ``rho`` is a quintic fade-in from 0 to 1 over
     ``ramp_s`` seconds (``rho, rho', rho''`` vanish at 0).  No start-up
