@@ -160,12 +160,14 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps,
             yv[2] = ed1
             yv[3] = ed2
         # ---- RBF network (11)-(12) -----------------------------------------------
+        for d in range(n_in):
+            yv[d] = yv[d] / in_scale[d]
         o1 = 0.0
         o2 = 0.0
         for i in range(n_nodes):
             acc = 0.0
             for d in range(n_in):
-                q = yv[d] / in_scale[d] - centres[i, d]
+                q = yv[d] - centres[i, d]
                 acc += q * q
             xi[i] = math.exp(-acc * inv_sigma2[i])
             o1 += xi[i] * w_hat[i, 0]

@@ -8,25 +8,27 @@ here, so a misspelt key or a wrong type fails when the config is composed.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
 
 
-@dataclass
-class SimConf:
-    dt: float = 1.0e-3
-    duration: float = 20.0
-    integrator: str = "rk4"
-    substeps: int = 1
-    rtol: float = 1.0e-9
-    atol: float = 1.0e-12
-    tau_max: float = 1.0e6
-    sin_min: float = 0.05
-    state_max: float = 1.0e6
-    steady_state_from: float = 10.0
-    engine: str = "auto"
+def _sim_conf():
+    """``sim.*``: every field of :class:`nhmr_exp.simulate.SimSettings` (one source of truth
+    for names, types and defaults) plus ``steady_state_from`` for the metrics."""
+    import typing
+
+    from nhmr_exp.simulate import SimSettings
+
+    hints = typing.get_type_hints(SimSettings)
+    spec = [(f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(SimSettings)]
+    spec.append(("steady_state_from", float, field(default=10.0)))
+    return dataclasses.make_dataclass("SimConf", spec)
+
+
+SimConf = _sim_conf()
 
 
 @dataclass
