@@ -338,25 +338,23 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, bl
     w_hat = rbf.w_hat  # updated in place
     phi = ctl.phi_hat  # updated in place
     log = ctl.log
-    ST = np.zeros((n_rec, 6))
-    ETA = np.zeros((n_rec, 4))
-    V = np.zeros((n_rec, 2))
-    TAUB = np.zeros((n_rec, 2))
-    TAU = np.zeros((n_rec, 2))
     bad = np.zeros(1)
     z = np.array(z0, dtype=float)
     switching = {"sign": 0, "sat": 1, "tanh": 2}[ctl.switching]
     sig = allocate_signals(ctl, t, vd, vdd, vddd, td)
 
-    def fill(k0, k1):
-        sl = slice(k0, k1)
-        for i, name in enumerate(("x", "y", "theta", "arc", "nu1", "nu2")):
-            sig[name][sl] = ST[sl, i]
-        sig["v1"][sl], sig["v2"][sl] = V[sl, 0], V[sl, 1]
-        for i, name in enumerate(("eta1", "eta2", "eta_dot1", "eta_dot2")):
-            sig[name][sl] = ETA[sl, i]
-        sig["tau_bar1"][sl], sig["tau_bar2"][sl] = TAUB[sl, 0], TAUB[sl, 1]
-        sig["tau_right"][sl], sig["tau_left"][sl] = TAU[sl, 0], TAU[sl, 1]
+    def rows(*names):
+        """The kernel's (n, k) output array whose columns *are* the result signals (no copy)."""
+        block = np.zeros((len(names), n_rec))
+        for i, name in enumerate(names):
+            sig[name] = block[i]
+        return block.T
+
+    ST = rows("x", "y", "theta", "arc", "nu1", "nu2")
+    ETA = rows("eta1", "eta2", "eta_dot1", "eta_dot2")
+    V = rows("v1", "v2")
+    TAUB = rows("tau_bar1", "tau_bar2")
+    TAU = rows("tau_right", "tau_left")
 
     B = wn1.size if fractional else block
     chunk = B if fractional else max(block_steps, 1)
@@ -378,7 +376,6 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, bl
             sim.tau_max, sim.sin_min, sim.state_max,
             log["s"], log["frac1"], log["frac2"], log["chi"], log["w_hat_norm"], log["mu_hat"], log["delta"],
             ST, ETA, V, TAUB, TAU, bad)
-        fill(k, min(k_stop, n_rec))
         if code == DONE:
             break
         if code != OK:
