@@ -130,7 +130,6 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
         out(f"  history {n:7d} samples   {txt}")
 
     # -- RBF layer and plant step alone (Python reference implementations) ------------------
-    from nhmr_exp import robot as rb
 
     ctl = exp.controller
     y = rng.standard_normal(ctl.rbf.n_in) * 0.1

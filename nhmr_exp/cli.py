@@ -9,11 +9,9 @@ that names the key, the value and what is allowed (exit code 2).
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import secrets
-import sys
 import time
 from pathlib import Path
 from typing import List, Optional

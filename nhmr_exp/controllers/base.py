@@ -21,7 +21,7 @@ Adaptive states (forward Euler at the control rate ``dt``):
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 
