@@ -108,7 +108,7 @@ class BandLimitedNoise(Disturbance):
             raise ValueError(f"disturbance.clip={clip!r}: must be > 0")
 
     def sample(self, t, rng):
-        from scipy.signal import butter, sosfilt
+        from nhmr_exp.filters import butter_lowpass_sos, sosfilt
 
         t = np.asarray(t, dtype=float)
         n = t.size
@@ -119,8 +119,8 @@ class BandLimitedNoise(Disturbance):
         # run the filter in for 5 time constants so the output is stationary at t = 0
         n_warm = int(5.0 / (self.cutoff_hz * dt)) + 1
         white = rng.standard_normal((n + n_warm, 3))
-        sos = butter(4, self.cutoff_hz, fs=1.0 / dt, output="sos")
-        y = sosfilt(sos, white, axis=0)[n_warm:]
+        sos = butter_lowpass_sos(4, self.cutoff_hz, 1.0 / dt)
+        y = sosfilt(sos, white)[n_warm:]
         sd = y.std(axis=0)
         sd[sd == 0] = 1.0
         y = y / sd * self.std
