@@ -173,7 +173,8 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
                     w.write_block(sig["time"][k0:k1], {tp: {f: sig[f][k0:k1] for f in fl}
                                                       for tp, fl in CHANNELS.items()})
 
-    t = _median(write_mcap, max(1, rep // 2))
+    write_mcap()  # load (or compile) the encoder's numba cache outside the timing
+    t = _median(write_mcap, max(3, rep // 2))
     res["mcap_write_s"] = t[0]
     res["mcap_msgs_per_s"] = n_msg / t[0]
     out(f"MCAP writing alone, {n_msg} messages ({len(CHANNELS)} channels x {sig['time'].size})  {_fmt(t)}  "

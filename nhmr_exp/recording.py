@@ -5,21 +5,23 @@ and a few *signal families*, each stored as one MCAP channel (topic) with a JSON
 (``schema_encoding="jsonschema"``) and JSON messages (``message_encoding="json"``), so the
 files open directly in Foxglove. Every sample ``i`` of a family becomes one message::
 
-    {"t": 0.001, "x": 0.25, "y": -1.5e-07, "theta": null, ...}
+    {"t":0.001,"x":0.25,"y":-1.5e-7,"theta":null,...}
 
-* ``t`` is the simulation time in seconds (exact ``repr`` of the float64 value);
-* every field is a float64 written with ``repr`` (round-trips exactly); non-finite values
-  (NaN, +inf, -inf) are written as JSON ``null`` and read back as NaN;
+* ``t`` is the simulation time in seconds, float64;
+* every field is a float64 written as the shortest decimal text that reads back as the same
+  double (orjson's Ryu formatting; round-trips exactly, ``-0.0`` and subnormals included);
+  non-finite values (NaN, +inf, -inf) are written as JSON ``null`` and read back as NaN;
 * ``log_time`` and ``publish_time`` are the simulation time in integer nanoseconds,
   ``round(t * 1e9)`` -- never wall-clock time;
 * ``sequence`` is the global (pre-decimation) sample index, modulo 2**32.
 
-Chunks are zstd-compressed. :class:`RunWriter` closes and flushes the current chunk after
+Chunks are zstd-compressed (level :data:`ZSTD_LEVEL`). :class:`RunWriter` closes and flushes the current chunk after
 every :meth:`RunWriter.write_block`, so a run killed with SIGKILL loses at most the block in
 progress; :func:`read_run` and :func:`summarize` recover everything before it from files
 without a summary/footer.
 
-This module imports only the standard library, numpy and ``mcap``.
+Writing encodes each block at once (:mod:`nhmr_exp.mcap_encode`: orjson and a compiled
+pass); reading imports only the standard library, numpy and ``mcap``.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -35,9 +37,11 @@ from typing import Any, Iterable
 import numpy as np
 from mcap.reader import SeekingReader
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Header, Message, MessageIndex, Metadata, Schema, Statistics
+from mcap.records import Channel, Chunk, ChunkIndex, Header, Message, MessageIndex, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
+
+from nhmr_exp.mcap_encode import Layout
 
 __all__ = [
     "MESSAGE_ENCODING",
@@ -60,37 +64,95 @@ _LIBRARY = f"nhmr_exp.recording; {LIBRARY_IDENTIFIER}"
 _MAX_TIME_S = (2**63 - 1) / 1e9
 
 class _PackedMessageIndex(MessageIndex):
-    """A MessageIndex record that serialises its (time, offset) pairs in one pack, not two
-    ``write8`` calls per message (same bytes as mcap's own ``MessageIndex.write``)."""
+    """A MessageIndex record whose ``records`` is a list of ``(n, 2)`` little-endian uint64
+    arrays of (log time, offset) pairs, one per block, serialised in one write (same bytes
+    as mcap's own ``MessageIndex.write`` of the pairs)."""
 
     def write(self, stream) -> None:
+        pairs = np.concatenate(self.records) if self.records else np.empty((0, 2), "<u8")
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
-        stream.write4(len(self.records) * 16)
-        if self.records:
-            stream.write(np.asarray(self.records, dtype="<u8").tobytes())
+        stream.write4(pairs.shape[0] * 16)
+        stream.write(pairs.astype("<u8", copy=False).tobytes())
         stream.finish_record()
 
 
-#: a Message record's header: opcode, record length, channel id, sequence, log and publish time
-_MESSAGE_HEADER = struct.Struct("<BQHIQQ")
-_MESSAGE_OPCODE = 0x05
+#: zstd level of the chunks. Level 1 is ~2x faster than mcap's default (3) on our JSON and,
+#: measured on run data, compresses it about as well (docs/performance.md).
+ZSTD_LEVEL = 1
+
+
+class _ChunkWriter(Writer):
+    """mcap's ``Writer``, finishing chunks with a reusable zstd compressor at
+    :data:`ZSTD_LEVEL` instead of ``zstandard.compress`` at its default level.
+
+    The override re-implements mcap 1.x's private ``__finalize_chunk`` (same records, same
+    order); if this mcap does not have the private attributes it uses, the base method runs
+    and chunks are compressed at mcap's level.
+    """
+
+    _ATTRS = ("_Writer__chunk_builder", "_Writer__statistics", "_Writer__compression",
+              "_Writer__enable_crcs", "_Writer__record_builder", "_Writer__stream",
+              "_Writer__index_types", "_Writer__chunk_indices", "_Writer__flush")
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._own_chunks = hasattr(Writer, "_Writer__finalize_chunk") and all(
+            hasattr(self, a) for a in self._ATTRS)
+        if self._own_chunks:
+            import zstandard
+
+            self._zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+
+    def _Writer__finalize_chunk(self) -> None:  # overrides the name-mangled private method
+        if not getattr(self, "_own_chunks", False) \
+                or self._Writer__compression != CompressionType.ZSTD:
+            return Writer._Writer__finalize_chunk(self)
+        cb = self._Writer__chunk_builder
+        if not cb or cb.num_messages == 0:
+            return None
+        self._Writer__statistics.chunk_count += 1
+        chunk_data = cb.end()
+        compressed = self._zstd.compress(chunk_data)
+        chunk = Chunk(
+            compression="zstd",
+            data=compressed,
+            message_start_time=cb.message_start_time,
+            message_end_time=cb.message_end_time,
+            uncompressed_crc=zlib.crc32(chunk_data) if self._Writer__enable_crcs else 0,
+            uncompressed_size=len(chunk_data),
+        )
+        rb = self._Writer__record_builder
+        self._Writer__flush()
+        chunk_start_offset = self._Writer__stream.tell()
+        chunk.write(rb)
+        chunk_size = rb.count
+        chunk_index = ChunkIndex(
+            message_start_time=chunk.message_start_time,
+            message_end_time=chunk.message_end_time,
+            chunk_start_offset=chunk_start_offset,
+            chunk_length=chunk_size,
+            message_index_offsets={},
+            message_index_length=0,
+            compression=chunk.compression,
+            compressed_size=len(compressed),
+            uncompressed_size=chunk.uncompressed_size,
+        )
+        self._Writer__flush()
+        message_index_start_offset = self._Writer__stream.tell()
+        if self._Writer__index_types & IndexType.MESSAGE:
+            for cid, index in cb.message_indices.items():
+                chunk_index.message_index_offsets[cid] = message_index_start_offset + rb.count
+                index.write(rb)
+        chunk_index.message_index_length = rb.count
+        self._Writer__flush()
+        self._Writer__chunk_indices.append(chunk_index)
+        cb.reset()
+        return None
 
 
 class NotAnMcapFile(ValueError):
     """Raised when a file is empty or does not start with the MCAP magic bytes."""
-
-
-class _Null:
-    """Placeholder whose ``repr`` is the JSON literal ``null`` (used for non-finite values)."""
-
-    __slots__ = ()
-
-    def __repr__(self) -> str:
-        return "null"
-
-
-_NULL = _Null()
 
 
 def _schema_name(topic: str) -> str:
@@ -208,7 +270,7 @@ class RunWriter:
         # pathlib.Path would be taken for a stream. Open it here and own it.
         self._file = open(self._path, "wb")
         try:
-            self._writer = Writer(
+            self._writer = _ChunkWriter(
                 self._file,
                 chunk_size=int(chunk_size),
                 compression=CompressionType.ZSTD,
@@ -221,8 +283,8 @@ class RunWriter:
                 enable_crcs=True,
             )
             self._writer.start(profile=profile, library=_LIBRARY)
-            # (topic, fields, channel id, bytes %-format producing one JSON message)
-            self._channels: list[tuple[str, list[str], int, bytes]] = []
+            # (topic, fields, channel id)
+            self._channels: list[tuple[str, list[str], int]] = []
             for topic, fields in specs:
                 schema_id = self._writer.register_schema(
                     name=_schema_name(topic),
@@ -235,16 +297,8 @@ class RunWriter:
                     schema_id=schema_id,
                     metadata={"decimation": str(self._decimation)},
                 )
-                # A bytes %-format with one %r slot per value: for a float, %r in bytes
-                # formatting is ascii(repr(x)), the shortest text that round-trips exactly;
-                # non-finite values are replaced by _NULL whose repr is "null". json.dumps
-                # escapes the key (ASCII only), "%" is doubled for the format.
-                parts = [b'{"t":%r']
-                for name in fields:
-                    key = json.dumps(name).replace("%", "%%").encode("ascii")
-                    parts.append(b"," + key + b":%r")
-                parts.append(b"}")
-                self._channels.append((topic, fields, channel_id, b"".join(parts)))
+                self._channels.append((topic, fields, channel_id))
+            self._layout = Layout([(cid, fields) for _t, fields, cid in self._channels])
             # Schema and channel records live in the chunk builder until the first chunk
             # with messages is written; metadata records go straight to the data section.
             for name, data in initial_metadata:
@@ -304,7 +358,7 @@ class RunWriter:
                 f"unknown {sorted(set(data) - expected)}"
             )
         arrays: list[list[np.ndarray]] = []
-        for topic, fields, _cid, _fmt in self._channels:
+        for topic, fields, _cid in self._channels:
             block = data[topic]
             if set(block) != set(fields):
                 raise ValueError(
@@ -331,86 +385,83 @@ class RunWriter:
             return
         keep = slice(first, n, self._decimation)
         t_kept = t[keep]
-        times = t_kept.tolist()
-        log_times = np.rint(t_kept * 1e9).astype(np.int64).tolist()
-        sequences = [
-            i & 0xFFFFFFFF for i in range(start + first, start + n, self._decimation)
-        ]
-
-        encoded: list[tuple[int, list[bytes]]] = []
-        for (_topic, _fields, channel_id, fmt), cols in zip(self._channels, arrays):
-            values = []
-            for col in cols:
-                kept = col[keep]
-                as_list = kept.tolist()
-                bad = ~np.isfinite(kept)
-                if bad.any():
-                    for i in np.flatnonzero(bad).tolist():
-                        as_list[i] = _NULL
-                values.append(as_list)
-            encoded.append(
-                (channel_id, [fmt % row for row in zip(times, *values)])
-            )
-
-        if not self._append_messages(log_times, sequences, encoded):
-            add_message = self._writer.add_message
-            for i, (log_time, sequence) in enumerate(zip(log_times, sequences)):
-                for channel_id, messages in encoded:
-                    add_message(channel_id, log_time, messages[i], log_time, sequence)
-        self._messages_written += len(log_times) * len(encoded)
+        m = t_kept.shape[0]
+        log_times = np.rint(t_kept * 1e9).astype(np.int64)
+        sequences = np.arange(start + first, start + n, self._decimation, dtype=np.int64) & 0xFFFFFFFF
+        # per channel one (samples, 1 + fields) array: time, then the fields in schema order
+        columns = []
+        for cols in arrays:
+            mat = np.empty((m, 1 + len(cols)))
+            mat[:, 0] = t_kept
+            for j, col in enumerate(cols):
+                mat[:, j + 1] = col[keep]
+            columns.append(mat)
+        self._append_records(columns, sequences, log_times)
+        self._messages_written += m * len(columns)
         # Finish the current chunk, write it (and its message indexes) and flush the file.
         self._writer.flush()
 
-    def _append_messages(self, log_times, sequences, encoded) -> bool:
+    def _internals(self):
+        """(chunk builder, statistics, chunk record builder) of mcap's Writer, or None."""
+        cb = getattr(self._writer, "_Writer__chunk_builder", None)
+        stats = getattr(self._writer, "_Writer__statistics", None)
+        rb = getattr(cb, "record_writer", None)
+        if cb is None or stats is None or rb is None or not hasattr(cb, "message_indices"):
+            return None
+        return cb, stats, rb
+
+    def _append_records(self, columns, sequences, log_times) -> None:
         """Append a block's Message records to the open chunk in one write.
 
         Does what ``Writer.add_message`` does per message (the record, the chunk's message
-        index, the file statistics) for the whole block at once: mcap's per-message path
-        costs ~4 us a message, most of the logging time.  Relies on the attributes of mcap
-        1.x's ``Writer``/``ChunkBuilder``; returns False (and the caller uses
-        ``add_message``) if they are not there.  The round-trip and summary tests read the
-        result back with mcap's own readers.
+        index, the file statistics) for the whole block at once; the records themselves come
+        from :func:`nhmr_exp.mcap_encode.encode_block`. mcap's per-message path costs ~4 us
+        a message, most of the logging time. Relies on the attributes of mcap 1.x's
+        ``Writer``/``ChunkBuilder``; without them (another mcap version) the same messages go
+        through ``add_message``. The round-trip and summary tests read the result back with
+        mcap's own readers.
         """
+        from nhmr_exp.mcap_encode import encode_block
+
         w = self._writer
-        cb = getattr(w, "_Writer__chunk_builder", None)
-        stats = getattr(w, "_Writer__statistics", None)
-        rb = getattr(cb, "record_writer", None)
-        if cb is None or stats is None or rb is None or not hasattr(cb, "message_indices") \
-                or not log_times:
-            return False
-        pack = _MESSAGE_HEADER.pack
-        parts: list[bytes] = []
-        offset = rb.count
-        index = {cid: [] for cid, _ in encoded}
-        for i, (log_time, sequence) in enumerate(zip(log_times, sequences)):
-            for cid, messages in encoded:
-                data = messages[i]
-                n = len(data)
-                parts.append(pack(_MESSAGE_OPCODE, 22 + n, cid, sequence, log_time, log_time))
-                parts.append(data)
-                index[cid].append((log_time, offset))
-                offset += 31 + n
-        rb.write(b"".join(parts))
-        t0, t1 = min(log_times), max(log_times)
+        internals = self._internals()
+        base = internals[2].count if internals else 0
+        records, offsets = encode_block(self._layout, columns, sequences, log_times, base)
+        if internals is None:
+            starts = offsets.T.ravel() - base  # records are laid out sample by sample
+            ends = np.append(starts[1:], records.shape[0])
+            buf = records.tobytes()
+            n_ch = offsets.shape[0]
+            for k, (a, b) in enumerate(zip(starts.tolist(), ends.tolist())):
+                i, c = divmod(k, n_ch)
+                lt = int(log_times[i])
+                w.add_message(int(self._layout.channel_ids[c]), lt, buf[a + 31:b], lt,
+                              int(sequences[i]))
+            return
+        cb, stats, rb = internals
+        rb.write(memoryview(records))
+        t0, t1 = int(log_times.min()), int(log_times.max())
         if cb.num_messages == 0:
             cb.message_start_time = t0
         else:
             cb.message_start_time = min(cb.message_start_time, t0)
         cb.message_end_time = max(cb.message_end_time, t1)
-        n_msgs = len(log_times) * len(encoded)
+        n_msgs = offsets.size
         cb.num_messages += n_msgs
-        for cid, records in index.items():
+        for c, cid in enumerate(self._layout.channel_ids.tolist()):
+            pairs = np.empty((offsets.shape[1], 2), dtype="<u8")
+            pairs[:, 0] = log_times
+            pairs[:, 1] = offsets[c]
             if not cb.message_indices.get(cid):
                 cb.message_indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
-            cb.message_indices[cid].records.extend(records)
-            stats.channel_message_counts[cid] += len(records)
+            cb.message_indices[cid].records.append(pairs)
+            stats.channel_message_counts[cid] += offsets.shape[1]
         if stats.message_count == 0:
             stats.message_start_time = t0
         else:
             stats.message_start_time = min(stats.message_start_time, t0)
         stats.message_end_time = max(stats.message_end_time, t1)
         stats.message_count += n_msgs
-        return True
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Add a metadata record (e.g. a final status) and flush it to disk.

@@ -484,3 +484,84 @@ def test_not_an_mcap_file(tmp_path, content):
 def test_missing_file_is_file_not_found(tmp_path):
     with pytest.raises(FileNotFoundError):
         read_run(tmp_path / "nope.mcap")
+
+
+# --------------------------------------------------------------------------- fast encoder
+
+
+def test_encoder_round_trips_random_bit_patterns_exactly():
+    """Every finite double (random bit patterns: all exponents, subnormals, both zeros) is
+    written as text that reads back as the same bits; the payload is strict JSON."""
+    from nhmr_exp.mcap_encode import Layout, encode_block
+
+    rng = np.random.default_rng(7)
+    bits = rng.integers(0, 2**63, size=60_000, dtype=np.int64).astype(np.uint64)
+    bits[::2] |= np.uint64(1) << np.uint64(63)  # negative half
+    values = bits.view(np.float64)
+    values = values[np.isfinite(values)][:50_000]
+    values[:4] = [0.0, -0.0, 5e-324, np.finfo(float).max]
+    n = values.size // 2
+    cols = values[: 2 * n].reshape(n, 2)
+    t = np.arange(n) * 1e-3
+    records, offsets = encode_block(Layout([(1, ["a"])]), [np.column_stack([t, cols[:, 0]])],
+                                    np.arange(n), np.arange(n) * 10**6, 0)
+    buf = records.tobytes()
+    got = []
+    for o in offsets[0].tolist():
+        length = int.from_bytes(buf[o + 1:o + 9], "little")
+        msg = json.loads(buf[o + 31:o + 9 + length], parse_constant=_reject_constant)
+        got.append(msg["a"])
+    assert np.array_equal(np.array(got).view(np.uint64), cols[:, 0].view(np.uint64))
+
+
+def test_encoder_rejects_text_of_the_wrong_shape():
+    from nhmr_exp import mcap_encode
+
+    lay = mcap_encode.Layout([(1, ["a", "b"])])
+    kernel = mcap_encode._assemble()
+    for text in (b"[[1.0,2.0]]", b"[[1.0,2.0,3.0,4.0]]", b"[1.0,2.0,3.0]", b"[[1.0,2.0,3.0]"):
+        src = np.frombuffer(text, dtype=np.uint8)
+        _out, _off, err = kernel(src, np.array([0, len(text)]), lay.n_vals, lay.frags,
+                                 lay.frag_pos, lay.frag_first, lay.channel_ids,
+                                 np.zeros(1, np.int64), np.zeros(1, np.int64), np.int64(0))
+        assert err == 1, text
+
+
+def _messages(path):
+    return [(channel.topic, message.sequence, message.log_time, message.publish_time,
+             message.data) for _schema, channel, message in raw_messages(path)]
+
+
+def test_block_append_equals_mcap_add_message(tmp_path, monkeypatch):
+    """The block append (records straight into the chunk) writes the same messages, in the
+    same order, with the same statistics as mcap's own ``Writer.add_message``."""
+    blocks = make_blocks([40, 25, 33], seed=3)
+    fast = tmp_path / "fast.mcap"
+    write_run(fast, blocks, decimation=2)
+    monkeypatch.setattr(RunWriter, "_internals", lambda self: None)
+    slow = tmp_path / "slow.mcap"
+    write_run(slow, blocks, decimation=2)
+    assert _messages(fast) == _messages(slow)
+    assert summarize(fast)["channels"] == summarize(slow)["channels"]
+    a, b = read_run(fast), read_run(slow)
+    assert a.complete and b.complete
+    for topic in CHANNELS:
+        for name, values in a.channels[topic].items():
+            np.testing.assert_array_equal(values, b.channels[topic][name])
+
+
+def test_chunks_without_the_own_compressor_read_the_same(tmp_path, monkeypatch):
+    """If mcap's private chunk state is not there, mcap's own chunk code runs (zstd at its
+    default level): same messages."""
+    from nhmr_exp import recording
+
+    blocks = make_blocks([30, 30], seed=4)
+    ours = tmp_path / "ours.mcap"
+    write_run(ours, blocks)
+    monkeypatch.setattr(recording._ChunkWriter, "_ATTRS", ("_Writer__no_such_attribute",))
+    base = tmp_path / "base.mcap"
+    write_run(base, blocks)
+    assert _messages(ours) == _messages(base)
+    with open(ours, "rb") as f:
+        chunk_count = make_reader(f).get_summary().statistics.chunk_count
+    assert chunk_count == 2

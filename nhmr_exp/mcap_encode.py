@@ -1,0 +1,199 @@
+"""Fast encoding of a block of samples into MCAP Message records with JSON payloads.
+
+Used by :class:`nhmr_exp.recording.RunWriter`; kept separate so that reading MCAP files
+never imports numba or orjson.
+
+A run at 1 kHz logs 43 float64 values per step (7 channels); written one JSON message per
+sample and channel, as Foxglove wants them, that is ~860 000 numbers and 140 000 records
+for the default 20 s run. Two steps, each done for the whole block at once:
+
+1. **Numbers to text** -- ``orjson.dumps`` of each channel's ``(samples, 1 + fields)``
+   float64 array: shortest text that round-trips exactly (Ryu), non-finite values as
+   ``null``, at ~35 ns a number (Python's ``repr`` costs ~450 ns). The text is one JSON
+   array of rows, ``[[t,x,y,...],[t,x,y,...],...]``.
+2. **Records** -- a compiled pass (:func:`_assemble`) walks those rows and writes, sample by
+   sample and channel by channel, the complete Message record (opcode, length, channel id,
+   sequence, log time, publish time) whose payload is the row with its keys put back,
+   ``{"t":...,"x":...,...}``, and the offset of each record for the chunk's message index.
+
+The JSON of a row never contains ``[``, ``]`` or ``,`` inside a number, so the walk needs no
+JSON parser; it checks every row's value count and fails loudly if the text is not what it
+expects.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+__all__ = ["Layout", "encode_block", "key_fragments"]
+
+_ASSEMBLE = None
+
+
+def key_fragments(fields: list[str]) -> list[bytes]:
+    """The constant parts of a message ``{"t":<t>,"<f1>":<v1>,...}``: ``b'{"t":'``, then
+    ``b',"<f>":'`` per field, then ``b'}'`` (keys escaped by :func:`json.dumps`)."""
+    parts = [b'{"t":']
+    for name in fields:
+        parts.append(b"," + json.dumps(name).encode("ascii") + b":")
+    parts.append(b"}")
+    return parts
+
+
+def _assemble_py(src, src_start, n_vals, frags, frag_pos, frag_first, channel_ids,
+                 sequences, log_times, base_offset):
+    """The compiled pass (see the module docstring). Returns ``(records, offsets, error)``.
+
+    ``src[src_start[c]:src_start[c+1]]`` is channel ``c``'s orjson text with ``n_rows``
+    rows of ``n_vals[c]`` values; fragment ``j`` of channel ``c`` is
+    ``frags[frag_pos[frag_first[c] + j]:frag_pos[frag_first[c] + j + 1]]``. ``offsets[c, i]``
+    is the position of the record of (channel ``c``, sample ``i``) plus ``base_offset``.
+    ``error`` is 0, or 1 when the text does not have the expected shape.
+    """
+    n_ch = src_start.shape[0] - 1
+    n_rows = sequences.shape[0]
+    offsets = np.empty((n_ch, n_rows), dtype=np.int64)
+    # value boundaries: value j of (c, i) is src[bounds[c][i, j] : bounds[c][i, j + 1] - 1]
+    # (each value is followed by one separator byte, ',' or ']')
+    v_max = 0
+    for c in range(n_ch):
+        v_max = max(v_max, n_vals[c])
+    bounds = np.empty((n_ch, n_rows, v_max + 1), dtype=np.int64)
+    total = 0
+    for c in range(n_ch):
+        nv = n_vals[c]
+        keys_len = frag_pos[frag_first[c] + nv + 1] - frag_pos[frag_first[c]]
+        p = src_start[c] + 1  # skip the outer '['
+        end = src_start[c + 1]
+        for i in range(n_rows):
+            if p >= end or src[p] != 91:  # '[' opens a row
+                return np.empty(0, np.uint8), offsets, 1
+            p += 1
+            bounds[c, i, 0] = p
+            j = 0
+            while p < end:
+                ch = src[p]
+                p += 1
+                if ch == 44:  # ','
+                    j += 1
+                    if j >= nv:
+                        return np.empty(0, np.uint8), offsets, 1
+                    bounds[c, i, j] = p
+                elif ch == 93:  # ']' closes the row
+                    break
+            if j != nv - 1 or src[p - 1] != 93:
+                return np.empty(0, np.uint8), offsets, 1
+            bounds[c, i, nv] = p
+            p += 1  # the ',' before the next row (or the outer ']')
+            total += 31 + (bounds[c, i, nv] - bounds[c, i, 0]) - nv + keys_len
+        if p != end:
+            return np.empty(0, np.uint8), offsets, 1
+    out = np.empty(total, dtype=np.uint8)
+    o = 0
+    for i in range(n_rows):
+        seq = np.int64(sequences[i])
+        lt = np.int64(log_times[i])
+        for c in range(n_ch):
+            nv = n_vals[c]
+            f = frag_first[c]
+            keys_len = frag_pos[f + nv + 1] - frag_pos[f]
+            rec_len = 22 + (bounds[c, i, nv] - bounds[c, i, 0]) - nv + keys_len
+            offsets[c, i] = base_offset + o
+            # record header: opcode 0x05, u64 length, u16 channel, u32 sequence, u64 log
+            # time, u64 publish time (all little-endian)
+            out[o] = 5
+            for b in range(8):
+                out[o + 1 + b] = (rec_len >> (8 * b)) & 0xFF
+            cid = np.int64(channel_ids[c])
+            out[o + 9] = cid & 0xFF
+            out[o + 10] = (cid >> 8) & 0xFF
+            for b in range(4):
+                out[o + 11 + b] = (seq >> (8 * b)) & 0xFF
+            for b in range(8):
+                byte = (lt >> (8 * b)) & 0xFF
+                out[o + 15 + b] = byte
+                out[o + 23 + b] = byte
+            o += 31
+            # payload: fragment 0, value 0, fragment 1 (starts with ','), value 1, ..., '}'
+            for j in range(nv + 1):
+                a = frag_pos[f + j]
+                length = frag_pos[f + j + 1] - a
+                out[o:o + length] = frags[a:a + length]
+                o += length
+                if j < nv:
+                    a = bounds[c, i, j]
+                    length = bounds[c, i, j + 1] - 1 - a
+                    out[o:o + length] = src[a:a + length]
+                    o += length
+    return out, offsets, 0
+
+
+def _assemble():
+    global _ASSEMBLE
+    if _ASSEMBLE is None:
+        from numba import njit
+
+        _ASSEMBLE = njit(cache=True)(_assemble_py)
+    return _ASSEMBLE
+
+
+class Layout:
+    """The constant part of a writer's messages: channel ids and key fragments."""
+
+    def __init__(self, channels: list[tuple[int, list[str]]]) -> None:
+        self.channel_ids = np.array([cid for cid, _ in channels], dtype=np.int64)
+        self.n_vals = np.array([1 + len(fields) for _, fields in channels], dtype=np.int64)
+        frags: list[bytes] = []
+        first = []
+        for _, fields in channels:
+            first.append(len(frags))
+            frags.extend(key_fragments(fields))
+        pos = np.zeros(len(frags) + 1, dtype=np.int64)
+        pos[1:] = np.cumsum([len(f) for f in frags])
+        self.frags = np.frombuffer(b"".join(frags), dtype=np.uint8).copy()
+        self.frag_pos = pos
+        self.frag_first = np.array(first, dtype=np.int64)
+
+
+def encode_block(layout: Layout, columns: list[np.ndarray], sequences: np.ndarray,
+                 log_times: np.ndarray, base_offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """Message records for one block.
+
+    Parameters
+    ----------
+    layout : Layout
+        Channel ids and keys, in the order of ``columns``.
+    columns : list of numpy.ndarray
+        Per channel, the C-contiguous float64 array ``(samples, 1 + fields)``: time, then the
+        fields in schema order.
+    sequences, log_times : numpy.ndarray
+        Per sample: the record's sequence number (< 2**32) and log/publish time [ns].
+    base_offset : int
+        Position of the first record in the chunk (for the message index).
+
+    Returns
+    -------
+    records : numpy.ndarray of uint8
+        The records, interleaved sample by sample in channel order.
+    offsets : numpy.ndarray of int64, shape (channels, samples)
+        Each record's position in the chunk.
+    """
+    import orjson
+
+    if sequences.shape[0] == 0:
+        return np.empty(0, np.uint8), np.empty((len(columns), 0), np.int64)
+    texts = [orjson.dumps(col, option=orjson.OPT_SERIALIZE_NUMPY) for col in columns]
+    start = np.zeros(len(texts) + 1, dtype=np.int64)
+    start[1:] = np.cumsum([len(t) for t in texts])
+    src = np.frombuffer(b"".join(texts), dtype=np.uint8)
+    out, offsets, err = _assemble()(src, start, layout.n_vals, layout.frags, layout.frag_pos,
+                                    layout.frag_first, layout.channel_ids,
+                                    np.ascontiguousarray(sequences, dtype=np.int64),
+                                    np.ascontiguousarray(log_times, dtype=np.int64),
+                                    np.int64(base_offset))
+    if err:
+        raise RuntimeError("mcap_encode: orjson text of a block is not an array of rows "
+                           "of the expected length")
+    return out, offsets
