@@ -193,21 +193,42 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
             f"(start-up, compose, simulate, metrics; MCAP costs {t_on - t_off:.2f} s)")
 
         # -- sweep speed-up ------------------------------------------------------------------------
+        # Interleaved repetitions (this machine's speed drifts by ~20 % over minutes), medians.
         n_jobs = 8 if quick else 24
+        reps = 1 if quick else 3
         grid = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", f"seed=range(0,{n_jobs // 3})", *quiet]
-        res["sweep"] = {"jobs": n_jobs}
-        for label, extra in (("MCAP full rate", []), ("log=off", ["log=off"])):
-            times = {}
-            for workers in (1, 2):
-                times[workers] = _cli(["sweep", "--no-report", *grid, *extra, "hydra/launcher=joblib",
-                                       f"hydra.launcher.n_jobs={workers}",
-                                       f"hydra.sweep.dir=sw{workers}{len(extra)}"], d)
-            res["sweep"][label] = {"1": times[1], "2": times[2]}
-            out(f"{n_jobs}-job sweep (joblib), {label:14s}: 1 worker {times[1]:6.2f} s, 2 workers {times[2]:6.2f} s, "
-                f"speed-up {times[1] / times[2]:.2f}x [target >= 1.7x]; {times[1] / n_jobs:.2f} s per job on 1 worker "
-                f"(of which {t_fast[0]:.3f} s simulation)")
-        out("  per-job overhead: Hydra composes each job's config twice (~0.1-0.2 s each, once in the launching "
-            "process, serially), plus set-up and metrics; a worker's first job also loads the numba cache (~1 s)")
+        setups = {
+            "Hydra's joblib launcher + basic sweeper": ["hydra/launcher=joblib", "hydra/sweeper=hydra_basic"],
+            "nhmr_joblib launcher + nhmr sweeper": ["hydra/launcher=nhmr_joblib"],
+        }
+        res["sweep"] = {"jobs": n_jobs, "repetitions": reps}
+        times: dict = {}
+        k = 0
+        for _ in range(reps):
+            for label, extra in setups.items():
+                for workers in (1, 2):
+                    k += 1
+                    times.setdefault((label, workers), []).append(_cli(
+                        ["sweep", "--no-report", *grid, *extra, f"hydra.launcher.n_jobs={workers}",
+                         f"hydra.sweep.dir=sw{k}"], d))
+            # one job, our setup, one worker: the sweep's fixed cost (start-up, checks, first-job warm-up)
+            times.setdefault("one job", []).append(_cli(
+                ["sweep", "--no-report", "seed=0", *quiet, "hydra/launcher=nhmr_joblib",
+                 "hydra.launcher.n_jobs=1", f"hydra.sweep.dir=one{k}"], d))
+        for label in setups:
+            t1 = statistics.median(times[(label, 1)])
+            t2 = statistics.median(times[(label, 2)])
+            res["sweep"][label] = {"1": t1, "2": t2, "speedup": t1 / t2}
+            out(f"{n_jobs}-job sweep, MCAP full rate, {label:40s}: 1 worker {t1:6.2f} s, 2 workers {t2:6.2f} s, "
+                f"speed-up {t1 / t2:.2f}x [target >= 1.7x]")
+        ours = res["sweep"]["nhmr_joblib launcher + nhmr sweeper"]
+        fixed = statistics.median(times["one job"])
+        per_job = max(ours["1"] - fixed, 0.0) / max(n_jobs - 1, 1)
+        bound = (fixed + (n_jobs - 1) * per_job) / (fixed + (n_jobs - 1) * per_job / 2)
+        res["sweep"].update(fixed_s=fixed, per_job_s=per_job, amdahl_bound=bound)
+        out(f"  fixed cost of a sweep (a 1-job sweep: process start, config checks, worker warm-up) {fixed:.2f} s; "
+            f"each further job {per_job:.3f} s on 1 worker (of which {t_fast[0]:.3f} s simulation); "
+            f"with that fixed cost 2 workers can give at most {bound:.2f}x on {n_jobs} jobs (Amdahl)")
     return res
 
 

@@ -378,7 +378,7 @@ def paper(
     extra = list(overrides or [])
     args = ["experiment=paper_table1", f"hydra.sweep.dir={out}"] + extra
     if jobs > 1:
-        args += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
+        args += ["hydra/launcher=nhmr_joblib", f"hydra.launcher.n_jobs={jobs}"]
     t0 = time.perf_counter()
     typer.echo(f"nhmr-exp paper: 3 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf) into {out}", err=True)
     _launch(args, multirun=True, debug=False, default_dir="paper")

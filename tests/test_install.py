@@ -37,3 +37,16 @@ def test_wheel_carries_conf_and_runs(tmp_path):
                          cwd=work, env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert json.loads((work / "out" / "metrics.json").read_text())["status"] == "completed"
+    # the Hydra plugins travel in the wheel: a parallel sweep with the project's sweeper and launcher
+    probe = subprocess.run([sys.executable, "-c", "import hydra_plugins.nhmr_exp as m; print(m.__file__)"],
+                           cwd=work, env=env, capture_output=True, text=True, timeout=120)
+    assert probe.returncode == 0, probe.stderr
+    assert Path(probe.stdout.strip()).is_relative_to(target)
+    sweep = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "sweep", "--no-report", "sim=short", "log=off",
+                            "seed=0,1", "hydra/launcher=nhmr_joblib", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw",
+                            "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"],
+                           cwd=work, env=env, capture_output=True, text=True, timeout=300)
+    assert sweep.returncode == 0, sweep.stderr
+    assert len(list((work / "sw").glob("*/metrics.json"))) == 2
+    saved = (work / "sw" / "multirun.yaml").read_text()
+    assert "hydra_plugins.nhmr_exp.NhmrBasicSweeper" in saved

@@ -1,0 +1,211 @@
+"""Faster Hydra sweeps: a config loader that composes each combination of config-group
+choices once, and a joblib job runner that sets Hydra's state once per worker.
+
+Used by the plugins in ``hydra_plugins/nhmr_exp`` (``hydra/sweeper=nhmr``, the default, and
+``hydra/launcher=nhmr_joblib``); kept here because Hydra re-executes plugin modules whenever
+it rediscovers plugins, which would reset any state they hold.
+
+Composition cache
+-----------------
+
+Every job of a Hydra sweep is composed twice from scratch (once by the sweeper to check the
+batch, once by the launcher's worker to run it), ~0.09 s each on the reference machine --
+more than a 20 s simulation on the compiled loop (docs/performance.md). Most jobs of a sweep
+differ only in *config* overrides (``seed=3``, ``gains.alpha=0.5``), not in the configs the
+defaults list chooses.
+
+:class:`CachingConfigLoader` is Hydra's own ``ConfigLoaderImpl`` with one method replaced:
+``load_sweep_config`` splits a job's overrides the way Hydra does
+(``hydra._internal.defaults_list.Overrides``: an override whose key is a config group, and
+whose value is not a dict, chooses a config; every other override is applied to the composed
+config), composes the config for the job's *group* overrides once per process, and builds
+each job from a copy of it:
+
+1. apply the job's config overrides with Hydra's own function
+   (``ConfigLoaderImpl._apply_overrides_to_config``), in the order Hydra applies them;
+2. set what Hydra derives from the whole override list: ``hydra.overrides.task`` and
+   ``hydra.overrides.hydra``, ``hydra.job.override_dirname``; copy the master config's
+   resolver cache (``${now:...}``) as Hydra does.
+
+The result equals Hydra's composition of the job (``tests/test_sweeper.py`` compares the
+YAML of both for group, value, append, delete, experiment and hydra overrides). A job that
+overrides a ``hydra.`` key itself (it could change how Hydra derives the fields above) is
+composed by Hydra from scratch.
+
+The cache lives in this module, one per process, keyed by a token of the loader that built
+it (a new one per sweep).
+
+Job runner
+----------
+Hydra's joblib launcher runs each job through ``execute_job``, which restores Hydra's global
+state (``Singleton.set_state``) -- and with it rediscovers every plugin -- before every job:
+~0.03 s a job in a worker. :func:`execute_job` does the same, once per worker process and
+sweep (a token again); the rest (compose, ``HydraConfig``, ``run_job``) is Hydra's.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import uuid
+from typing import List
+
+from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import DictConfig, OmegaConf
+
+__all__ = ["CachingConfigLoader", "STATS", "execute_job", "launch"]
+
+#: (loader token, group overrides) -> composed config, for this process
+_BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
+#: counts for tests and benchmarks: configs composed by Hydra, jobs built from a cached one
+STATS = {"composed": 0, "from_cache": 0, "uncached": 0, "state_set": 0}
+#: keep at most this many composed configs per process
+MAX_BASES = 256
+
+
+class CachingConfigLoader(ConfigLoaderImpl):
+    """``ConfigLoaderImpl`` whose ``load_sweep_config`` reuses group compositions."""
+
+    _token: str = ""
+
+    @classmethod
+    def wrap(cls, loader):
+        """A caching copy of Hydra's loader; any other loader is returned unchanged."""
+        if isinstance(loader, cls) or type(loader) is not ConfigLoaderImpl:
+            return loader
+        new = cls.__new__(cls)
+        new.__dict__.update(loader.__dict__)
+        new._token = uuid.uuid4().hex
+        return new
+
+    def split(self, overrides: List[str]):
+        """(group overrides, config overrides) of a list, split the way Hydra splits them."""
+        groups, values = [], []
+        for ov in OverridesParser.create().parse_overrides(list(overrides)):
+            is_group = self.repository.group_exists(ov.key_or_group) \
+                and not isinstance(ov.value(), dict)
+            (groups if is_group else values).append(ov)
+        return groups, values
+
+    def load_sweep_config(self, master_config: DictConfig, sweep_overrides: List[str]) -> DictConfig:
+        groups, values = self.split(sweep_overrides)
+        if any(ov.is_hydra_override() for ov in values):
+            STATS["uncached"] += 1
+            return super().load_sweep_config(master_config, sweep_overrides)
+        key = (self._token, tuple(ov.input_line for ov in groups))
+        base = _BASES.get(key)
+        if base is None:
+            base = super().load_sweep_config(master_config, list(key[1]))
+            if len(_BASES) >= MAX_BASES:
+                _BASES.clear()
+            _BASES[key] = base
+            STATS["composed"] += 1
+        else:
+            STATS["from_cache"] += 1
+        cfg = copy.deepcopy(base)
+        ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
+        # what Hydra's _load_configuration_impl derives from the whole list of overrides
+        every = OverridesParser.create().parse_overrides(
+            list(OmegaConf.to_container(master_config.hydra.overrides.hydra)) + list(sweep_overrides))
+        app = [ov for ov in every if not ov.is_hydra_override()]
+        cfg.hydra.overrides.hydra = [ov.input_line for ov in every if ov.is_hydra_override()]
+        cfg.hydra.overrides.task = [ov.input_line for ov in app]
+        dirname = cfg.hydra.job.config.override_dirname
+        cfg.hydra.job.override_dirname = get_overrides_dirname(
+            overrides=app, kv_sep=dirname.kv_sep, item_sep=dirname.item_sep,
+            exclude_keys=dirname.exclude_keys)
+        OmegaConf.copy_cache(from_config=master_config, to_config=cfg)
+        return cfg
+
+
+#: (token, (hydra_context, config, task_function)) of the sweep this process holds (job runner)
+_STATE: list = [None, None]
+
+
+def _sweep_state(token: str, state_file: str):
+    """This sweep's (hydra_context, config, task_function), restoring Hydra's global state
+    from ``state_file`` the first time this process sees the sweep."""
+    if _STATE[0] != token:
+        import pickle
+
+        from hydra.core.singleton import Singleton
+        from hydra.core.utils import setup_globals
+
+        with open(state_file, "rb") as f:
+            singleton_state, shared = pickle.load(f)
+        setup_globals()
+        Singleton.set_state(singleton_state)
+        _STATE[:] = [token, shared]
+        STATS["state_set"] += 1
+    return _STATE[1]
+
+
+def execute_job(idx, overrides, token, state_file, cwd):
+    """Hydra joblib launcher's ``execute_job``; the sweep's shared objects and Hydra's global
+    state come from ``state_file``, read once per worker process and sweep. The job runs in
+    the launching process's working directory ``cwd`` (relative ``hydra.sweep.dir`` values
+    resolve there): loky keeps its workers alive between sweeps of one process, started in
+    whatever directory the first sweep ran from."""
+    import os
+
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.core.utils import run_job
+    from omegaconf import open_dict
+
+    if os.getcwd() != cwd:
+        os.chdir(cwd)
+    hydra_context, config, task_function = _sweep_state(token, state_file)
+    sweep_config = hydra_context.config_loader.load_sweep_config(config, list(overrides))
+    with open_dict(sweep_config):
+        sweep_config.hydra.job.id = f"{sweep_config.hydra.job.name}_{idx}"
+        sweep_config.hydra.job.num = idx
+    HydraConfig.instance().set_config(sweep_config)
+    return run_job(hydra_context=hydra_context, config=sweep_config, task_function=task_function,
+                   job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
+
+
+def launch(launcher, job_overrides, initial_job_idx):
+    """Hydra joblib launcher's ``launch`` (same options, logging and results), running the
+    jobs through :func:`execute_job`: the objects every job shares (Hydra's global state, the
+    Hydra context, the master config, the task function) are pickled once into the sweep
+    folder (``.launcher_state_*.pkl``, removed when the launcher returns), not once per job."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    import cloudpickle
+    from hydra.core.singleton import Singleton
+    from hydra.core.utils import configure_log, filter_overrides, setup_globals
+    from joblib import Parallel, delayed
+
+    from hydra_plugins.hydra_joblib_launcher._core import process_joblib_cfg
+
+    log = logging.getLogger("hydra_plugins.nhmr_exp")
+    setup_globals()
+    configure_log(launcher.config.hydra.hydra_logging, launcher.config.hydra.verbose)
+    sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    joblib_cfg = dict(launcher.joblib)
+    joblib_cfg["backend"] = "loky"  # as Hydra's: the threading backend is incompatible with Hydra
+    process_joblib_cfg(joblib_cfg)
+    log.info("Joblib.Parallel(%s) is launching %d jobs",
+             ",".join(f"{k}={v}" for k, v in joblib_cfg.items()), len(job_overrides))
+    log.info("Launching jobs, sweep output dir : %s", sweep_dir)
+    for idx, overrides in enumerate(job_overrides):
+        log.info("\t#%d : %s", idx, " ".join(filter_overrides(overrides)))
+    token = uuid.uuid4().hex
+    fd, state_file = tempfile.mkstemp(prefix=".launcher_state_", suffix=".pkl", dir=sweep_dir.resolve())
+    try:
+        with os.fdopen(fd, "wb") as f:
+            cloudpickle.dump((Singleton.get_state(), (launcher.hydra_context, launcher.config,
+                                                      launcher.task_function)), f)
+        runs = Parallel(**joblib_cfg)(
+            delayed(execute_job)(initial_job_idx + idx, overrides, token, state_file, os.getcwd())
+            for idx, overrides in enumerate(job_overrides))
+    finally:
+        try:
+            os.unlink(state_file)
+        except OSError:
+            pass
+    return list(runs)

@@ -1,0 +1,191 @@
+"""The sweep plugins (hydra_plugins/nhmr_exp, nhmr_exp/sweeping.py): the composition cache
+builds exactly Hydra's job configs, the pre-launch check still stops bad sweeps, and the
+joblib launcher variant runs jobs like Hydra's."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hydra._internal.config_loader_impl import ConfigLoaderImpl
+from hydra._internal.utils import create_config_search_path
+from hydra.types import RunMode
+from omegaconf import OmegaConf
+
+from nhmr_exp import schema, sweeping
+from nhmr_exp.paths import CONF_DIR
+
+
+@pytest.fixture(scope="module")
+def loaders():
+    schema.register()
+    hydra_loader = ConfigLoaderImpl(config_search_path=create_config_search_path(str(CONF_DIR)))
+    master = hydra_loader.load_configuration(
+        config_name="config", run_mode=RunMode.MULTIRUN,
+        overrides=["hydra/launcher=nhmr_joblib", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw",
+                   "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"])
+    return hydra_loader, sweeping.CachingConfigLoader.wrap(hydra_loader), master
+
+
+JOBS = [
+    ["seed=0"],
+    ["seed=7"],
+    ["controller=smc_rbf", "seed=1"],
+    ["controller=smc_rbf", "seed=2", "gains.alpha=0.5"],
+    ["controller=smc_rbf", "gains.alpha=0.5", "seed=2"],          # order of config overrides
+    ["controller=fosmc_rbf_nochi", "robot=nominal", "sim=short", "gains.alpha=0.55"],
+    ["experiment=definitions"],
+    ["experiment=definitions", "seed=3"],
+    ["+extra_note=hello", "seed=4"],                               # append a key
+    ["+extra_note=other"],                                         # ... with another value
+    ["~measurement", "seed=5"],                                    # delete a node
+    ["log=off", "initial.offset=[0.1,0.0]"],
+    ["disturbance=none", "trajectory=circle", "controller=smc_rbf"],
+    ["hydra.job.chdir=false", "seed=6"],                           # a hydra key: composed by Hydra
+]
+
+
+@pytest.mark.parametrize("overrides", JOBS, ids=[" ".join(j) for j in JOBS])
+def test_cached_composition_equals_hydra(loaders, overrides):
+    hydra_loader, caching, master = loaders
+    expected = hydra_loader.load_sweep_config(master, list(overrides))
+    # twice: the first may compose, the second is built from the cache
+    for _ in range(2):
+        got = caching.load_sweep_config(master, list(overrides))
+        assert OmegaConf.to_yaml(got) == OmegaConf.to_yaml(expected)
+        assert OmegaConf.is_struct(got) and not OmegaConf.is_readonly(got.hydra)
+        assert OmegaConf.to_container(got.hydra.overrides) == OmegaConf.to_container(expected.hydra.overrides)
+
+
+def test_cache_composes_once_per_group_combination(loaders):
+    _, caching, master = loaders
+    fresh = sweeping.CachingConfigLoader.wrap(loaders[0])  # a new token: an empty cache
+    before = dict(sweeping.STATS)
+    for c in ("smc_rbf", "fosmc_rbf"):
+        for seed in range(5):
+            fresh.load_sweep_config(master, [f"controller={c}", f"seed={seed}"])
+    assert sweeping.STATS["composed"] - before["composed"] == 2
+    assert sweeping.STATS["from_cache"] - before["from_cache"] == 8
+
+
+def test_cached_configs_are_independent_copies(loaders):
+    _, caching, master = loaders
+    a = caching.load_sweep_config(master, ["seed=11"])
+    a.seed = 99
+    b = caching.load_sweep_config(master, ["seed=12"])
+    assert b.seed == 12 and a.seed == 99
+
+
+@pytest.mark.parametrize("bad, match", [
+    ("seed=abc", "seed=abc"),
+    ("gains.no_such_gain=1", "no_such_gain"),
+    ("~no_such_node", "no_such_node"),
+])
+def test_cached_loader_raises_like_hydra(loaders, bad, match):
+    from hydra.errors import ConfigCompositionException
+
+    hydra_loader, caching, master = loaders
+    with pytest.raises(ConfigCompositionException, match=match):
+        hydra_loader.load_sweep_config(master, ["controller=smc_rbf", bad])
+    with pytest.raises(ConfigCompositionException, match=match):
+        caching.load_sweep_config(master, ["controller=smc_rbf", bad])
+
+
+def test_wrap_leaves_other_loaders_alone(loaders):
+    class Other:
+        pass
+
+    other = Other()
+    assert sweeping.CachingConfigLoader.wrap(other) is other
+    caching = loaders[1]
+    assert sweeping.CachingConfigLoader.wrap(caching) is caching
+
+
+SHORT = ["sim.duration=0.5", "sim.steady_state_from=0.25", "log=off"]
+
+
+def _jobs(folder):
+    return sorted(folder.glob("*/metrics.json"))
+
+
+def test_bad_value_in_a_value_axis_stops_the_sweep_before_any_job(cli, tmp_path):
+    """The CLI's pre-check composes only the first value of value axes; the sweeper's check
+    (every job, from the cache) catches the bad third value before a job runs."""
+    res = cli("sweep", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1,abc", "hydra.sweep.dir=sw")
+    assert res.exit_code != 0
+    assert "seed=abc" in res.output
+    assert _jobs(tmp_path / "sw") == []
+
+
+def test_key_missing_in_one_group_option_stops_the_sweep(tmp_path):
+    """Straight through Hydra (no CLI pre-check): controller.alpha exists for fosmc_rbf only,
+    so the smc_rbf jobs cannot be composed; the sweeper's check stops the sweep first."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhmr_exp.app", "-m", *SHORT, "controller=fosmc_rbf,smc_rbf",
+         "controller.alpha=0.5,0.6", "hydra.sweep.dir=sw2", "hydra/hydra_logging=disabled",
+         "hydra/job_logging=disabled"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    assert "controller.alpha" in proc.stderr
+    assert _jobs(tmp_path / "sw2") == []
+
+
+@pytest.mark.parametrize("extra", [
+    [],                                                   # nhmr sweeper, cache on
+    ["hydra.sweeper.cache_compositions=false"],           # nhmr sweeper, Hydra's loader
+    ["hydra/sweeper=hydra_basic"],                        # Hydra's own sweeper class
+])
+def test_sweeps_give_the_same_jobs_either_way(cli, tmp_path, extra):
+    res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1",
+              "+extra_note=x", "hydra.sweep.dir=sw", *extra)
+    assert res.exit_code == 0, res.output
+    recs = [json.loads(p.read_text()) for p in _jobs(tmp_path / "sw")]
+    assert len(recs) == 4 and all(r["status"] == "completed" for r in recs)
+    got = sorted((r["controller"], r["seed"], r["metrics"]["l2.eta1"]) for r in recs)
+    ref_dir = tmp_path / "ref"
+    res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1",
+              "+extra_note=x", f"hydra.sweep.dir={ref_dir}", "hydra/sweeper=hydra_basic",
+              "hydra.sweeper.max_batch_size=1")
+    assert res.exit_code == 0, res.output
+    ref = sorted((r["controller"], r["seed"], r["metrics"]["l2.eta1"])
+                 for r in (json.loads(p.read_text()) for p in _jobs(ref_dir)))
+    assert got == ref
+    for p in _jobs(tmp_path / "sw"):
+        saved = OmegaConf.load(p.parent / ".hydra" / "config.yaml")
+        assert saved.extra_note == "x"
+
+
+def test_nhmr_joblib_launcher_runs_jobs_in_two_workers(cli, tmp_path):
+    res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf",
+              "seed=0,1", "hydra/launcher=nhmr_joblib", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output
+    recs = [json.loads(p.read_text()) for p in _jobs(tmp_path / "sw")]
+    assert len(recs) == 6 and all(r["status"] == "completed" for r in recs)
+    # the job folders are Hydra's (overrides.yaml per job), the shared state file is gone
+    for p in _jobs(tmp_path / "sw"):
+        ovr = OmegaConf.load(p.parent / ".hydra" / "overrides.yaml")
+        assert any(str(o).startswith("controller=") for o in ovr)
+    assert not list((tmp_path / "sw").glob(".launcher_state_*"))
+
+
+def test_bad_sweeper_option_is_one_line(cli):
+    res = cli("sweep", *SHORT, "seed=0,1", "hydra.sweeper.validate=sometimes")
+    assert res.exit_code != 0
+    assert "hydra.sweeper.validate" in res.output
+
+
+def test_default_sweeper_is_ours_and_experiments_can_replace_it(tmp_path):
+    import subprocess
+    import sys
+
+    def sweeper(*args):
+        proc = subprocess.run([sys.executable, "-m", "nhmr_exp.app", *args, "--cfg", "hydra"],
+                              cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        return OmegaConf.create(proc.stdout).hydra.sweeper
+
+    assert sweeper()._target_ == "hydra_plugins.nhmr_exp.NhmrBasicSweeper"
+    assert sweeper("hydra/sweeper=hydra_basic")._target_.endswith("core_plugins.basic_sweeper.BasicSweeper")
+    assert "optuna" in sweeper("experiment=tune_gains")._target_
