@@ -181,6 +181,9 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
         f"= {n_msg / t[0]:,.0f} messages/s; adds {t[0] / t_fast[0] * 100:.0f} % to the fast simulation "
         "[target <= 50 %]")
 
+    # -- per-job pipeline work, in-process ---------------------------------------------------------
+    res["per_job"] = _per_job(exp, t_fast[0], res["mcap_write_s"], max(3, rep // 2), out)
+
     # -- whole processes ---------------------------------------------------------------------------
     with tempfile.TemporaryDirectory() as d:
         quiet = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
@@ -200,6 +203,7 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
         setups = {
             "Hydra's joblib launcher + basic sweeper": ["hydra/launcher=joblib", "hydra/sweeper=hydra_basic"],
             "nhmr_joblib launcher + nhmr sweeper": ["hydra/launcher=nhmr_joblib"],
+            "nhmr_pool launcher + nhmr sweeper": ["hydra/launcher=nhmr_pool"],
         }
         res["sweep"] = {"jobs": n_jobs, "repetitions": reps}
         times: dict = {}
@@ -213,7 +217,7 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
                          f"hydra.sweep.dir=sw{k}"], d))
             # one job, our setup, one worker: the sweep's fixed cost (start-up, checks, first-job warm-up)
             times.setdefault("one job", []).append(_cli(
-                ["sweep", "--no-report", "seed=0", *quiet, "hydra/launcher=nhmr_joblib",
+                ["sweep", "--no-report", "seed=0", *quiet, "hydra/launcher=nhmr_pool",
                  "hydra.launcher.n_jobs=1", f"hydra.sweep.dir=one{k}"], d))
         for label in setups:
             t1 = statistics.median(times[(label, 1)])
@@ -221,7 +225,7 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
             res["sweep"][label] = {"1": t1, "2": t2, "speedup": t1 / t2}
             out(f"{n_jobs}-job sweep, MCAP full rate, {label:40s}: 1 worker {t1:6.2f} s, 2 workers {t2:6.2f} s, "
                 f"speed-up {t1 / t2:.2f}x [target >= 1.7x]")
-        ours = res["sweep"]["nhmr_joblib launcher + nhmr sweeper"]
+        ours = res["sweep"]["nhmr_pool launcher + nhmr sweeper"]
         fixed = statistics.median(times["one job"])
         per_job = max(ours["1"] - fixed, 0.0) / max(n_jobs - 1, 1)
         bound = (fixed + (n_jobs - 1) * per_job) / (fixed + (n_jobs - 1) * per_job / 2)
@@ -229,6 +233,54 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
         out(f"  fixed cost of a sweep (a 1-job sweep: process start, config checks, worker warm-up) {fixed:.2f} s; "
             f"each further job {per_job:.3f} s on 1 worker (of which {t_fast[0]:.3f} s simulation); "
             f"with that fixed cost 2 workers can give at most {bound:.2f}x on {n_jobs} jobs (Amdahl)")
+        if not quick:  # a longer sweep: the fixed cost amortised
+            n_big = 96
+            big = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", f"seed=range(0,{n_big // 3})", *quiet,
+                   "hydra/launcher=nhmr_pool"]
+            t_big = {w: _cli(["sweep", "--no-report", *big, f"hydra.launcher.n_jobs={w}",
+                              f"hydra.sweep.dir=big{w}"], d) for w in (1, 2)}
+            res["sweep"]["big"] = {"jobs": n_big, "1": t_big[1], "2": t_big[2]}
+            out(f"{n_big}-job sweep, MCAP full rate, nhmr_pool: 1 worker {t_big[1]:6.2f} s, 2 workers "
+                f"{t_big[2]:6.2f} s, speed-up {t_big[1] / t_big[2]:.2f}x (one run each)")
+    return res
+
+
+def _per_job(exp, t_sim: float, t_mcap: float, rep: int, out) -> dict:
+    """Median cost of each step of one sweep job, measured in this process."""
+    import json as _json
+
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra._internal.utils import create_config_search_path
+    from hydra.types import RunMode
+
+    from nhmr_exp import schema
+    from nhmr_exp.experiment import build
+    from nhmr_exp.metrics import compute_metrics
+    from nhmr_exp.paths import CONF_DIR
+    from nhmr_exp.sweeping import CachingConfigLoader
+
+    schema.register()
+    loader = ConfigLoaderImpl(config_search_path=create_config_search_path(str(CONF_DIR)))
+    master = loader.load_configuration(config_name="config", overrides=["hydra.sweep.dir=bench"],
+                                       run_mode=RunMode.MULTIRUN)
+    caching = CachingConfigLoader.wrap(loader)
+    seeds = iter(range(10**6))
+    caching.load_sweep_config(master, ["controller=fosmc_rbf", "seed=0"])
+    t_compose = _median(lambda: loader.load_sweep_config(master, ["controller=fosmc_rbf", f"seed={next(seeds)}"]), rep)[0]
+    t_cached = _median(lambda: caching.load_sweep_config(master, ["controller=fosmc_rbf", f"seed={next(seeds)}"]), rep)[0]
+    cfg = caching.load_sweep_config(master, ["controller=fosmc_rbf", "seed=0"])
+    t_build = _median(lambda: build(cfg), rep)[0]
+    result = _sim(exp)
+    with tempfile.TemporaryDirectory() as d:
+        def metrics():
+            m = compute_metrics(result, steady_state_from=exp.steady_state_from)
+            (Path(d) / "metrics.json").write_text(_json.dumps(m, indent=2))
+        t_metrics = _median(metrics, rep)[0]
+    res = {"compose_hydra_s": t_compose, "compose_cached_s": t_cached, "build_s": t_build,
+           "simulate_s": t_sim, "mcap_s": t_mcap, "metrics_s": t_metrics}
+    out(f"per-job work (in-process medians): compose {t_compose:.3f} s by Hydra / {t_cached:.3f} s from the cache, "
+        f"build {t_build:.3f} s, simulate {t_sim:.3f} s, MCAP {t_mcap:.3f} s, metrics {t_metrics:.3f} s "
+        f"(plus Hydra's run_job: .hydra/*.yaml, logging)")
     return res
 
 

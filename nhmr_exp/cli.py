@@ -370,7 +370,7 @@ def _build_report(sweep_dir: Path, out: Optional[Path]) -> Path:
 @app.command()
 def paper(
     out: Optional[Path] = typer.Option(None, "--out", help="Sweep folder (default runs/paper/<timestamp>)."),
-    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Parallel jobs (joblib launcher when > 1)."),
+    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Parallel jobs (the nhmr_pool launcher when > 1)."),
     overrides: Optional[List[str]] = typer.Argument(None, help="Extra Hydra overrides for every job."),
 ) -> None:
     """The main job: Table 1 and Figures 1-6 of the paper (three controller variants), then the report."""
@@ -378,7 +378,7 @@ def paper(
     extra = list(overrides or [])
     args = ["experiment=paper_table1", f"hydra.sweep.dir={out}"] + extra
     if jobs > 1:
-        args += ["hydra/launcher=nhmr_joblib", f"hydra.launcher.n_jobs={jobs}"]
+        args += ["hydra/launcher=nhmr_pool", f"hydra.launcher.n_jobs={jobs}"]
     t0 = time.perf_counter()
     typer.echo(f"nhmr-exp paper: 3 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf) into {out}", err=True)
     _launch(args, multirun=True, debug=False, default_dir="paper")

@@ -54,7 +54,7 @@ from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_d
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["CachingConfigLoader", "STATS", "execute_job", "launch"]
+__all__ = ["CachingConfigLoader", "STATS", "execute_job", "launch", "pool_launch", "warm_up"]
 
 #: (loader token, group overrides) -> composed config, for this process
 _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
@@ -209,3 +209,113 @@ def launch(launcher, job_overrides, initial_job_idx):
         except OSError:
             pass
     return list(runs)
+
+
+# ---------------------------------------------------------------------------- fork pool launcher
+#: (hydra_context, config, task_function) of the sweep being launched; set in the launching
+#: process right before the workers are forked, so they inherit it (with Hydra's global state,
+#: the imported modules, the loaded numba caches and the composition cache)
+_POOL_SWEEP: list = [None]
+
+
+def _pool_job(idx, overrides, pickled: bool = False):
+    """One job, as Hydra's joblib ``execute_job`` runs it; in a worker the JobReturn comes back
+    cloudpickled (its configs hold dynamically created structured-config classes that the
+    standard pickle of ``concurrent.futures`` cannot serialise)."""
+    hydra_context, config, task_function = _POOL_SWEEP[0]
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.core.utils import run_job
+    from omegaconf import open_dict
+
+    sweep_config = hydra_context.config_loader.load_sweep_config(config, list(overrides))
+    with open_dict(sweep_config):
+        sweep_config.hydra.job.id = f"{sweep_config.hydra.job.name}_{idx}"
+        sweep_config.hydra.job.num = idx
+    HydraConfig.instance().set_config(sweep_config)
+    ret = run_job(hydra_context=hydra_context, config=sweep_config, task_function=task_function,
+                  job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
+    if pickled:
+        import cloudpickle
+
+        return cloudpickle.dumps(ret)
+    return ret
+
+
+def warm_up(hydra_context, config, overrides) -> None:
+    """Load, in this process, what a job loads on first use -- numba's compiled loop for the
+    job's controller (from numba's cache), the MCAP encoder, the modules -- by building the
+    first job and simulating 100 of its steps, so that workers forked afterwards start warm.
+    Best effort: if that job's config is invalid, its own run reports it."""
+    import dataclasses
+
+    import numpy as np
+
+    try:
+        from nhmr_exp.experiment import build
+        from nhmr_exp.mcap_encode import Layout, encode_block
+        from nhmr_exp.simulate import simulate
+
+        exp = build(hydra_context.config_loader.load_sweep_config(config, list(overrides)))
+        sim = dataclasses.replace(exp.sim, duration=100 * exp.sim.dt)
+        simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+                 disturbance=exp.disturbance, sim=sim, initial=exp.initial,
+                 measurement=exp.measurement, rng=np.random.default_rng(0))
+        encode_block(Layout([(1, ["a"])]), [np.zeros((1, 2))], np.zeros(1, np.int64),
+                     np.zeros(1, np.int64), 0)
+        import nhmr_exp.recording  # noqa: F401
+    except Exception as exc:  # the job itself will say what is wrong
+        logging.getLogger("hydra_plugins.nhmr_exp").debug("warm-up skipped: %s", exc)
+
+
+def pool_launch(launcher, job_overrides, initial_job_idx):
+    """Run the jobs on ``n_jobs`` worker processes forked from the launching process.
+
+    The workers inherit everything the launching process has already paid for -- imports,
+    Hydra's state, the composition cache filled by the sweeper's check, numba's compiled
+    code (loaded once by :func:`warm_up` before the fork) -- so a worker starts in
+    milliseconds and each job costs what it costs in-process. Jobs are handed out one at a
+    time; results come back in job order. With one worker the jobs run in the launching
+    process, one after the other (as joblib does for ``n_jobs=1``). Where ``fork`` is not available (Windows, and
+    macOS where it is unsafe) the jobs go through :func:`launch` (the joblib path) instead.
+    """
+    import multiprocessing as mp
+    import os
+    import pickle
+    import sys
+    from concurrent.futures import ProcessPoolExecutor
+    from pathlib import Path
+
+    from hydra.core.utils import configure_log, filter_overrides, setup_globals
+
+    log = logging.getLogger("hydra_plugins.nhmr_exp")
+    setup_globals()
+    configure_log(launcher.config.hydra.hydra_logging, launcher.config.hydra.verbose)
+    sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    n_jobs = int(launcher.n_jobs)
+    if n_jobs <= 0:
+        n_jobs = os.cpu_count() or 1
+    n_jobs = max(1, min(n_jobs, len(job_overrides)))
+    log.info("nhmr_pool is launching %d jobs on %d worker(s), sweep output dir : %s",
+             len(job_overrides), n_jobs, sweep_dir)
+    for idx, overrides in enumerate(job_overrides):
+        log.info("\t#%d : %s", idx, " ".join(filter_overrides(overrides)))
+    _POOL_SWEEP[0] = (launcher.hydra_context, launcher.config, launcher.task_function)
+    try:
+        if n_jobs == 1:
+            return [_pool_job(initial_job_idx + i, ovs) for i, ovs in enumerate(job_overrides)]
+        if "fork" not in mp.get_all_start_methods() or sys.platform == "darwin":
+            launcher.joblib = {"n_jobs": n_jobs}
+            return launch(launcher, job_overrides, initial_job_idx)
+        warm_up(launcher.hydra_context, launcher.config, job_overrides[0])
+        with ProcessPoolExecutor(max_workers=n_jobs, mp_context=mp.get_context("fork")) as pool:
+            futures = [pool.submit(_pool_job, initial_job_idx + i, ovs, True)
+                       for i, ovs in enumerate(job_overrides)]
+            try:
+                return [pickle.loads(f.result()) for f in futures]
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    finally:
+        _POOL_SWEEP[0] = None

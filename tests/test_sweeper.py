@@ -189,3 +189,79 @@ def test_default_sweeper_is_ours_and_experiments_can_replace_it(tmp_path):
     assert sweeper()._target_ == "hydra_plugins.nhmr_exp.NhmrBasicSweeper"
     assert sweeper("hydra/sweeper=hydra_basic")._target_.endswith("core_plugins.basic_sweeper.BasicSweeper")
     assert "optuna" in sweeper("experiment=tune_gains")._target_
+
+
+# --------------------------------------------------------------------------- nhmr_pool launcher
+
+
+def _records(folder):
+    return sorted((r["controller"], r["seed"], r["status"], r["metrics"].get("l2.eta1"))
+                  for r in (json.loads(p.read_text()) for p in _jobs(folder)))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_nhmr_pool_gives_the_jobs_of_the_basic_launcher(cli, tmp_path, workers):
+    grid = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", "seed=0,1"]
+    res = cli("sweep", "--no-report", *SHORT, *grid, "hydra/launcher=nhmr_pool",
+              f"hydra.launcher.n_jobs={workers}", "hydra.sweep.dir=pool")
+    assert res.exit_code == 0, res.output
+    res = cli("sweep", "--no-report", *SHORT, *grid, "hydra.sweep.dir=basic")
+    assert res.exit_code == 0, res.output
+    pool, basic = _records(tmp_path / "pool"), _records(tmp_path / "basic")
+    assert len(pool) == 6 and all(r[2] == "completed" for r in pool)
+    assert pool == basic
+    for p in _jobs(tmp_path / "pool"):
+        assert (p.parent / ".hydra" / "config.yaml").is_file()
+
+
+def test_nhmr_pool_records_an_invalid_job_and_runs_the_others(cli, tmp_path):
+    res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf", "gains.k1=1.0,-1.0",
+              "hydra/launcher=nhmr_pool", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw")
+    assert res.exit_code == 1, res.output
+    statuses = sorted(json.loads(p.read_text())["status"] for p in _jobs(tmp_path / "sw"))
+    assert statuses == ["completed", "failed"]
+
+
+@pytest.mark.parametrize("bad", ["0", "-2", "two"])
+def test_nhmr_pool_bad_n_jobs_is_one_line(cli, bad):
+    res = cli("sweep", *SHORT, "seed=0,1", "hydra/launcher=nhmr_pool", f"hydra.launcher.n_jobs={bad}")
+    assert res.exit_code != 0
+    assert "n_jobs" in res.output and "Traceback" not in res.output
+
+
+def test_nhmr_pool_sigint_stops_the_sweep(tmp_path):
+    """Ctrl-C reaches the launching process and its workers: the running jobs finish their
+    records as interrupted, nothing hangs, the exit code is non-zero."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = dict(os.environ)
+    env.pop("NHMR_RESUME", None)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "nhmr_exp.cli", "sweep", "--no-report", "sim.duration=120",
+         "sim.engine=reference", "log=off", "seed=0,1,2,3", "hydra/launcher=nhmr_pool",
+         "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw", "hydra/hydra_logging=disabled",
+         "hydra/job_logging=disabled"],
+        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 120:
+            running = [p for p in _jobs(tmp_path / "sw")
+                       if json.loads(p.read_text() or "{}").get("status") == "running"]
+            if len(running) == 2:
+                break
+            time.sleep(0.2)
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the whole process group
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode != 0, err
+    statuses = [json.loads(p.read_text())["status"] for p in _jobs(tmp_path / "sw")]
+    assert statuses.count("interrupted") >= 1, (statuses, err)
+    assert "running" not in statuses, (statuses, err)

@@ -31,8 +31,17 @@ Options (``hydra.sweeper.*``):
 * ``cache_compositions``: ``true`` (default) or ``false`` (Hydra's loader, every job composed
   from scratch, in the check and in the workers).
 
-Launcher (``hydra/launcher=nhmr_joblib``)
------------------------------------------
+Launcher ``hydra/launcher=nhmr_pool`` (the fastest on one machine)
+-------------------------------------------------------------------
+``n_jobs`` worker processes forked from the launching process once it has checked the sweep
+and loaded the compiled code: the workers inherit the imports, Hydra's state, the
+composition cache and numba's compiled functions, so they start in milliseconds and a job
+costs in a worker what it costs in-process. One job at a time per worker; results in job
+order; ``n_jobs=1`` runs the jobs in-process. Needs ``fork`` (Linux); elsewhere it falls back
+to the joblib path below.
+
+Launcher ``hydra/launcher=nhmr_joblib``
+---------------------------------------
 Hydra's joblib launcher (``joblib.Parallel`` on loky processes, the same options:
 ``n_jobs``, ``batch_size``, ...) whose workers restore Hydra's global state once per sweep
 instead of before every job (~0.03 s a job: Hydra rediscovers every plugin each time), read
@@ -49,6 +58,7 @@ from typing import Dict, Optional, Sequence
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.config_store import ConfigStore
+from hydra.plugins.launcher import Launcher
 from hydra.types import HydraContext
 
 log = logging.getLogger(__name__)
@@ -119,3 +129,26 @@ if JoblibLauncher is not None:
             from nhmr_exp.sweeping import launch
 
             return launch(self, job_overrides, initial_job_idx)
+
+
+class NhmrPoolLauncher(Launcher):
+    """Jobs on ``n_jobs`` processes forked from the launching process (``hydra/launcher=nhmr_pool``)."""
+
+    def __init__(self, n_jobs: int = -1) -> None:
+        if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
+            raise ValueError(f"hydra.launcher.n_jobs={n_jobs!r}: must be a positive int, or -1 "
+                             "(one worker per CPU)")
+        self.n_jobs = n_jobs
+        self.config = None
+        self.task_function = None
+        self.hydra_context = None
+
+    def setup(self, *, hydra_context: HydraContext, task_function, config) -> None:
+        self.config = config
+        self.task_function = task_function
+        self.hydra_context = hydra_context
+
+    def launch(self, job_overrides, initial_job_idx):
+        from nhmr_exp.sweeping import pool_launch
+
+        return pool_launch(self, job_overrides, initial_job_idx)
