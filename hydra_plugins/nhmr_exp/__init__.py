@@ -14,7 +14,7 @@ before it launches a batch (``validate_batch_is_legal``), serially, ~0.09 s a jo
 reference machine, and the launcher's worker composes it again to run it. Once a run
 simulates in 0.04 s, composing is a large part of a sweep's wall time (for the 2430-job
 robustness sweep, 2430 x 0.09 s = ~220 s before its first job starts) and it caps the
-parallel speed-up (docs/performance.md).
+parallel speed-up (docs/performance.md; building the 2430 configs with the cache: 25.5 s).
 
 :class:`NhmrBasicSweeper` is the basic sweeper (same grid syntax, ``params``, batches) with
 one change: the Hydra context it hands to its launcher carries
