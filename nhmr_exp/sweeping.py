@@ -141,21 +141,12 @@ def _sweep_state(token: str, state_file: str):
     return _STATE[1]
 
 
-def execute_job(idx, overrides, token, state_file, cwd):
-    """Hydra joblib launcher's ``execute_job``; the sweep's shared objects and Hydra's global
-    state come from ``state_file``, read once per worker process and sweep. The job runs in
-    the launching process's working directory ``cwd`` (relative ``hydra.sweep.dir`` values
-    resolve there): loky keeps its workers alive between sweeps of one process, started in
-    whatever directory the first sweep ran from."""
-    import os
-
+def _run_one(hydra_context, config, task_function, idx, overrides):
+    """One job, as Hydra's joblib ``execute_job`` runs it once Hydra's state is in place."""
     from hydra.core.hydra_config import HydraConfig
     from hydra.core.utils import run_job
     from omegaconf import open_dict
 
-    if os.getcwd() != cwd:
-        os.chdir(cwd)
-    hydra_context, config, task_function = _sweep_state(token, state_file)
     sweep_config = hydra_context.config_loader.load_sweep_config(config, list(overrides))
     with open_dict(sweep_config):
         sweep_config.hydra.job.id = f"{sweep_config.hydra.job.name}_{idx}"
@@ -165,6 +156,33 @@ def execute_job(idx, overrides, token, state_file, cwd):
                    job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
 
 
+def _start(launcher):
+    """What both launchers do first (as Hydra's joblib launcher): globals, logging, the sweep
+    folder. Returns (logger, sweep folder)."""
+    from pathlib import Path
+
+    from hydra.core.utils import configure_log, setup_globals
+
+    setup_globals()
+    configure_log(launcher.config.hydra.hydra_logging, launcher.config.hydra.verbose)
+    sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    return logging.getLogger("hydra_plugins.nhmr_exp"), sweep_dir
+
+
+def execute_job(idx, overrides, token, state_file, cwd):
+    """Hydra joblib launcher's ``execute_job``; the sweep's shared objects and Hydra's global
+    state come from ``state_file``, read once per worker process and sweep. The job runs in
+    the launching process's working directory ``cwd`` (relative ``hydra.sweep.dir`` values
+    resolve there): loky keeps its workers alive between sweeps of one process, started in
+    whatever directory the first sweep ran from."""
+    import os
+
+    if os.getcwd() != cwd:
+        os.chdir(cwd)
+    return _run_one(*_sweep_state(token, state_file), idx, overrides)
+
+
 def launch(launcher, job_overrides, initial_job_idx):
     """Hydra joblib launcher's ``launch`` (same options, logging and results), running the
     jobs through :func:`execute_job`: the objects every job shares (Hydra's global state, the
@@ -172,20 +190,15 @@ def launch(launcher, job_overrides, initial_job_idx):
     folder (``.launcher_state_*.pkl``, removed when the launcher returns), not once per job."""
     import os
     import tempfile
-    from pathlib import Path
 
     import cloudpickle
     from hydra.core.singleton import Singleton
-    from hydra.core.utils import configure_log, filter_overrides, setup_globals
+    from hydra.core.utils import filter_overrides
     from joblib import Parallel, delayed
 
     from hydra_plugins.hydra_joblib_launcher._core import process_joblib_cfg
 
-    log = logging.getLogger("hydra_plugins.nhmr_exp")
-    setup_globals()
-    configure_log(launcher.config.hydra.hydra_logging, launcher.config.hydra.verbose)
-    sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
-    sweep_dir.mkdir(parents=True, exist_ok=True)
+    log, sweep_dir = _start(launcher)
     joblib_cfg = dict(launcher.joblib)
     joblib_cfg["backend"] = "loky"  # as Hydra's: the threading backend is incompatible with Hydra
     process_joblib_cfg(joblib_cfg)
@@ -222,18 +235,7 @@ def _pool_job(idx, overrides, pickled: bool = False):
     """One job, as Hydra's joblib ``execute_job`` runs it; in a worker the JobReturn comes back
     cloudpickled (its configs hold dynamically created structured-config classes that the
     standard pickle of ``concurrent.futures`` cannot serialise)."""
-    hydra_context, config, task_function = _POOL_SWEEP[0]
-    from hydra.core.hydra_config import HydraConfig
-    from hydra.core.utils import run_job
-    from omegaconf import open_dict
-
-    sweep_config = hydra_context.config_loader.load_sweep_config(config, list(overrides))
-    with open_dict(sweep_config):
-        sweep_config.hydra.job.id = f"{sweep_config.hydra.job.name}_{idx}"
-        sweep_config.hydra.job.num = idx
-    HydraConfig.instance().set_config(sweep_config)
-    ret = run_job(hydra_context=hydra_context, config=sweep_config, task_function=task_function,
-                  job_dir_key="hydra.sweep.dir", job_subdir_key="hydra.sweep.subdir")
+    ret = _run_one(*_POOL_SWEEP[0], idx, overrides)
     if pickled:
         import cloudpickle
 
@@ -283,15 +285,10 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
     import pickle
     import sys
     from concurrent.futures import ProcessPoolExecutor
-    from pathlib import Path
 
-    from hydra.core.utils import configure_log, filter_overrides, setup_globals
+    from hydra.core.utils import filter_overrides
 
-    log = logging.getLogger("hydra_plugins.nhmr_exp")
-    setup_globals()
-    configure_log(launcher.config.hydra.hydra_logging, launcher.config.hydra.verbose)
-    sweep_dir = Path(str(launcher.config.hydra.sweep.dir))
-    sweep_dir.mkdir(parents=True, exist_ok=True)
+    log, sweep_dir = _start(launcher)
     n_jobs = int(launcher.n_jobs)
     if n_jobs <= 0:
         n_jobs = os.cpu_count() or 1
