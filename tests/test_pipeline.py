@@ -134,3 +134,21 @@ def test_cfg_job_flag_passes_through(cli):
     res = cli("run", "--cfg", "job", "controller=smc_rbf", quiet=False)
     assert res.exit_code == 0, res.output
     assert "nhmr_exp.controllers.smc_rbf.SMCRBF" in res.output
+
+
+def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
+    """`nhmr-exp paper` (the main job, `make run`): three runs, Table 1 and the figures; with
+    -j 2 (nhmr_pool launcher) the same numbers as one after the other."""
+    import pandas as pd
+
+    tables = {}
+    for jobs in ("1", "2"):
+        res = cli("paper", "--out", f"paper{jobs}", "-j", jobs)
+        assert res.exit_code == 0, res.output
+        report = tmp_path / f"paper{jobs}" / "report"
+        tables[jobs] = pd.read_csv(report / "table1.csv")
+        for stem in ("fig1_position_errors", "fig2_velocity_errors"):
+            assert (report / f"{stem}.png").stat().st_size > 1000
+        assert "smc_rbf" in res.output and "fosmc_rbf" in res.output
+    assert list(tables["1"]["controller"]) == ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf"]
+    pd.testing.assert_frame_equal(tables["1"], tables["2"])
