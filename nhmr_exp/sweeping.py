@@ -29,8 +29,9 @@ each job from a copy of it:
 
 The result equals Hydra's composition of the job (``tests/test_sweeper.py`` compares the
 YAML of both for group, value, append, delete, experiment and hydra overrides). A job that
-overrides a ``hydra.`` key itself (it could change how Hydra derives the fields above) is
-composed by Hydra from scratch.
+overrides a ``hydra.`` key itself (it could change how Hydra derives the fields above), and
+every job of a sweep with ``hydra.searchpath`` set (extra config sources decide which keys
+are groups), is composed by Hydra from scratch.
 
 The cache lives in this module, one per process, keyed by a token of the loader that built
 it (a new one per sweep).
@@ -89,6 +90,11 @@ class CachingConfigLoader(ConfigLoaderImpl):
         return groups, values
 
     def load_sweep_config(self, master_config: DictConfig, sweep_overrides: List[str]) -> DictConfig:
+        if master_config.hydra.get("searchpath"):
+            # extra config sources: which keys are groups depends on them (Hydra adds them to
+            # a copy of the repository per composition); let Hydra compose
+            STATS["uncached"] += 1
+            return super().load_sweep_config(master_config, sweep_overrides)
         groups, values = self.split(sweep_overrides)
         if any(ov.is_hydra_override() for ov in values):
             STATS["uncached"] += 1
@@ -231,16 +237,81 @@ def launch(launcher, job_overrides, initial_job_idx):
 _POOL_SWEEP: list = [None]
 
 
+class JobSkipped(RuntimeError):
+    """A queued job not started because the sweep is stopping (Ctrl-C, a dead worker, or the
+    launching process is gone)."""
+
+
+#: [stop event, pid of the launching process], inherited by the forked workers
+_POOL_CONTROL: list = [None, None]
+
+
+def _pool_worker_init() -> None:
+    """In each forked worker: die with the launching process (Linux ``PR_SET_PDEATHSIG``: a
+    SIGTERM, which a running job turns into an orderly stop), and ignore Ctrl-C while idle
+    (a running job installs its own handler; the launching process decides what stops)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _pool_job(idx, overrides, pickled: bool = False):
     """One job, as Hydra's joblib ``execute_job`` runs it; in a worker the JobReturn comes back
     cloudpickled (its configs hold dynamically created structured-config classes that the
-    standard pickle of ``concurrent.futures`` cannot serialise)."""
+    standard pickle of ``concurrent.futures`` cannot serialise). A queued job does not start
+    once the sweep is stopping."""
+    import os
+
+    stop, parent = _POOL_CONTROL
+    if pickled and ((stop is not None and stop.is_set()) or os.getppid() != parent):
+        raise JobSkipped(f"job {idx} not started: the sweep is stopping")
     ret = _run_one(*_POOL_SWEEP[0], idx, overrides)
     if pickled:
         import cloudpickle
 
         return cloudpickle.dumps(ret)
     return ret
+
+
+def _stop_pool(pool, futures, stop, grace_s: float = 10.0) -> None:
+    """Stop a sweep in progress: no queued job starts, running jobs get SIGINT (they finish
+    their records as interrupted at the next block) and up to ``grace_s`` to do so, then
+    every worker still there is killed. Never waits longer on a worker that does not return
+    (after a worker died, the pool's own clean-up can leave the others blocked)."""
+    import os
+    import signal
+    import time
+
+    stop.set()
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        if p.is_alive():
+            try:
+                os.kill(p.pid, signal.SIGINT)
+            except OSError:
+                pass
+    broken = bool(getattr(pool, "_broken", False))
+    deadline = time.monotonic() + grace_s
+    while time.monotonic() < deadline:
+        if not any(p.is_alive() for p in procs):
+            break
+        # a healthy pool: done once every job has returned (idle workers do not exit by
+        # themselves); a broken one: its futures have all failed already, wait for the workers
+        if not broken and all(f.done() for f in futures):
+            break
+        time.sleep(0.05)
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+    for p in procs:
+        p.join(timeout=5.0)
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def warm_up(hydra_context, config, overrides) -> None:
@@ -276,13 +347,16 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
     Hydra's state, the composition cache filled by the sweeper's check, numba's compiled
     code (loaded once by :func:`warm_up` before the fork) -- so a worker starts in
     milliseconds and each job costs what it costs in-process. Jobs are handed out one at a
-    time; results come back in job order. With one worker the jobs run in the launching
+    time; results come back in job order. Ctrl-C, SIGTERM or a worker that dies stop the sweep:
+    queued jobs do not start, running ones finish their records as interrupted, no worker
+    outlives the launching process (:func:`_stop_pool`, :func:`_pool_worker_init`). With one worker the jobs run in the launching
     process, one after the other (as joblib does for ``n_jobs=1``). Where ``fork`` is not available (Windows, and
     macOS where it is unsafe) the jobs go through :func:`launch` (the joblib path) instead.
     """
     import multiprocessing as mp
     import os
     import pickle
+    import signal
     import sys
     from concurrent.futures import ProcessPoolExecutor
 
@@ -305,14 +379,28 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
             launcher.joblib = {"n_jobs": n_jobs}
             return launch(launcher, job_overrides, initial_job_idx)
         warm_up(launcher.hydra_context, launcher.config, job_overrides[0])
-        with ProcessPoolExecutor(max_workers=n_jobs, mp_context=mp.get_context("fork")) as pool:
+        ctx = mp.get_context("fork")
+        stop = ctx.Event()
+        _POOL_CONTROL[:] = [stop, os.getpid()]
+        pool = ProcessPoolExecutor(max_workers=n_jobs, mp_context=ctx, initializer=_pool_worker_init)
+        futures = []
+        previous_term = signal.getsignal(signal.SIGTERM)
+
+        def on_term(signum, frame):  # SIGTERM to this process: stop like Ctrl-C
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, on_term)
+        try:
             futures = [pool.submit(_pool_job, initial_job_idx + i, ovs, True)
                        for i, ovs in enumerate(job_overrides)]
-            try:
-                return [pickle.loads(f.result()) for f in futures]
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+            results = [pickle.loads(f.result()) for f in futures]
+        except BaseException:
+            _stop_pool(pool, futures, stop)
+            raise
+        finally:
+            signal.signal(signal.SIGTERM, previous_term)
+        pool.shutdown(wait=True)
+        return results
     finally:
         _POOL_SWEEP[0] = None
+        _POOL_CONTROL[:] = [None, None]

@@ -229,11 +229,38 @@ def test_nhmr_pool_bad_n_jobs_is_one_line(cli, bad):
     assert "n_jobs" in res.output and "Traceback" not in res.output
 
 
-def test_nhmr_pool_sigint_stops_the_sweep(tmp_path):
-    """Ctrl-C reaches the launching process and its workers: the running jobs finish their
-    records as interrupted, nothing hangs, the exit code is non-zero."""
+def _children(pid):
+    """PIDs of the live child processes of ``pid`` (from /proc)."""
     import os
-    import signal
+
+    kids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                kids.append(int(entry))
+    return kids
+
+
+def _alive(pid):
+    import os
+
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+    return bool(os)
+
+
+def _start_long_pool_sweep(tmp_path, n_jobs=4):
+    """A sweep of long jobs (reference loop, 120 s each) on 2 workers, started in its own
+    process group; returns (process, the two jobs' folders once both are running)."""
+    import os
     import subprocess
     import sys
     import time
@@ -242,26 +269,105 @@ def test_nhmr_pool_sigint_stops_the_sweep(tmp_path):
     env.pop("NHMR_RESUME", None)
     proc = subprocess.Popen(
         [sys.executable, "-m", "nhmr_exp.cli", "sweep", "--no-report", "sim.duration=120",
-         "sim.engine=reference", "log=off", "seed=0,1,2,3", "hydra/launcher=nhmr_pool",
+         "sim.engine=reference", "log=off", f"seed=range(0,{n_jobs})", "hydra/launcher=nhmr_pool",
          "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw", "hydra/hydra_logging=disabled",
          "hydra/job_logging=disabled"],
         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True)
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        running = [p for p in _jobs(tmp_path / "sw")
+                   if json.loads(p.read_text() or "{}").get("status") == "running"]
+        if len(running) == 2:
+            time.sleep(1.0)
+            return proc
+        time.sleep(0.2)
+    proc.kill()
+    raise AssertionError("the two first jobs did not start")
+
+
+def _statuses(tmp_path):
+    return sorted(json.loads(p.read_text())["status"] for p in _jobs(tmp_path / "sw"))
+
+
+@pytest.mark.parametrize("target", ["group", "parent"])
+def test_nhmr_pool_ctrl_c_stops_running_jobs_and_starts_no_queued_one(tmp_path, target):
+    """Ctrl-C in a terminal (SIGINT to the process group) or SIGINT to the launching process
+    alone: the two running jobs finish their records as interrupted, the two queued ones never
+    start, nothing hangs, no worker is left, the exit code is non-zero."""
+    import os
+    import signal
+
+    proc = _start_long_pool_sweep(tmp_path)
+    workers = _children(proc.pid)
     try:
-        t0 = time.time()
-        while time.time() - t0 < 120:
-            running = [p for p in _jobs(tmp_path / "sw")
-                       if json.loads(p.read_text() or "{}").get("status") == "running"]
-            if len(running) == 2:
-                break
-            time.sleep(0.2)
-        time.sleep(1.0)
-        os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the whole process group
-        _, err = proc.communicate(timeout=120)
+        if target == "group":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            os.kill(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=90)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode != 0, err
-    statuses = [json.loads(p.read_text())["status"] for p in _jobs(tmp_path / "sw")]
-    assert statuses.count("interrupted") >= 1, (statuses, err)
-    assert "running" not in statuses, (statuses, err)
+    assert _statuses(tmp_path) == ["interrupted", "interrupted"], err
+    assert not [w for w in workers if _alive(w)]
+
+
+def test_nhmr_pool_survives_a_killed_worker(tmp_path):
+    """A worker killed with SIGKILL (the OOM killer, a user): the sweep stops with an error
+    instead of hanging, the other running job is interrupted, no queued job starts."""
+    import os
+    import signal
+
+    proc = _start_long_pool_sweep(tmp_path)
+    workers = _children(proc.pid)
+    assert len(workers) >= 2
+    try:
+        os.kill(workers[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode != 0, err
+    statuses = _statuses(tmp_path)
+    assert len(statuses) == 2 and "interrupted" in statuses, (statuses, err)  # the other is stale 'running'
+    assert not [w for w in workers if _alive(w)]
+
+
+def test_nhmr_pool_workers_do_not_outlive_a_terminated_launcher(tmp_path):
+    import os
+    import signal
+    import time
+
+    proc = _start_long_pool_sweep(tmp_path)
+    workers = _children(proc.pid)
+    try:
+        os.kill(proc.pid, signal.SIGTERM)
+        proc.communicate(timeout=90)
+        t0 = time.time()
+        while [w for w in workers if _alive(w)] and time.time() - t0 < 30:
+            time.sleep(0.2)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not [w for w in workers if _alive(w)]
+    assert "completed" not in _statuses(tmp_path)
+
+
+def test_cache_defers_to_hydra_when_the_search_path_adds_config_groups(tmp_path):
+    """With hydra.searchpath, which keys are config groups depends on the extra sources:
+    the cache lets Hydra compose (a group from the extra source composed like Hydra does)."""
+    extra = tmp_path / "extra_conf" / "extra"
+    extra.mkdir(parents=True)
+    (extra / "a.yaml").write_text("# @package _global_\nseed: 41\n")
+    schema.register()
+    hydra_loader = ConfigLoaderImpl(config_search_path=create_config_search_path(str(CONF_DIR)))
+    master = hydra_loader.load_configuration(
+        config_name="config", run_mode=RunMode.MULTIRUN,
+        overrides=[f"hydra.searchpath=[file://{tmp_path / 'extra_conf'}]", "hydra.sweep.dir=sw"])
+    caching = sweeping.CachingConfigLoader.wrap(hydra_loader)
+    expected = hydra_loader.load_sweep_config(master, ["+extra=a"])
+    got = caching.load_sweep_config(master, ["+extra=a"])
+    assert expected.seed == 41 and "extra" not in expected
+    assert OmegaConf.to_yaml(got) == OmegaConf.to_yaml(expected)
