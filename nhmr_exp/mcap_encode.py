@@ -197,3 +197,140 @@ def encode_block(layout: Layout, columns: list[np.ndarray], sequences: np.ndarra
         raise RuntimeError("mcap_encode: orjson text of a block is not an array of rows "
                            "of the expected length")
     return out, offsets
+
+
+# ------------------------------------------------------------------------------ reading back
+_RECORDS = None
+_STRIP = None
+
+
+def _records_py(buf):
+    """Message records of decompressed chunk data: (channel ids, log times, payload starts,
+    payload lengths), or a negative count if the data are not a sequence of records."""
+    n = buf.shape[0]
+    count = 0
+    p = 0
+    while p + 9 <= n:  # first pass: count the messages
+        length = 0
+        for b in range(8):
+            length |= np.int64(buf[p + 1 + b]) << (8 * b)
+        if length < 0 or p + 9 + length > n:
+            return (np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64),
+                    np.empty(0, np.int64), -1)
+        if buf[p] == 5:
+            count += 1
+        p += 9 + length
+    if p != n:
+        return (np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64),
+                np.empty(0, np.int64), -1)
+    cid = np.empty(count, np.int64)
+    lt = np.empty(count, np.int64)
+    start = np.empty(count, np.int64)
+    size = np.empty(count, np.int64)
+    k = 0
+    p = 0
+    while p < n:
+        length = 0
+        for b in range(8):
+            length |= np.int64(buf[p + 1 + b]) << (8 * b)
+        if buf[p] == 5:
+            if length < 22:
+                return cid, lt, start, size, -1
+            cid[k] = np.int64(buf[p + 9]) | (np.int64(buf[p + 10]) << 8)
+            v = np.int64(0)
+            for b in range(8):
+                v |= np.int64(buf[p + 15 + b]) << (8 * b)
+            lt[k] = v
+            start[k] = p + 31
+            size[k] = length - 22
+            k += 1
+        p += 9 + length
+    return cid, lt, start, size, count
+
+
+def _strip_py(buf, starts, sizes, frags, frag_pos, n_vals):
+    """``[[v,v,...],...]`` from payloads ``{"t":v,"x":v,...}`` whose keys are exactly the
+    fragments; returns (text, ok)."""
+    total = 2
+    for i in range(starts.shape[0]):
+        total += sizes[i] + 3
+    out = np.empty(total, np.uint8)
+    o = 0
+    out[o] = 91
+    o += 1
+    for i in range(starts.shape[0]):
+        if i:
+            out[o] = 44
+            o += 1
+        out[o] = 91
+        o += 1
+        p = starts[i]
+        end = p + sizes[i]
+        for j in range(n_vals + 1):
+            a = frag_pos[j]
+            length = frag_pos[j + 1] - a
+            if p + length > end:
+                return out[:0], False
+            for q in range(length):  # the key fragment must be there, byte for byte
+                if buf[p + q] != frags[a + q]:
+                    return out[:0], False
+            p += length
+            if j == n_vals:
+                break
+            if j:
+                out[o] = 44
+                o += 1
+            v0 = p
+            while p < end and buf[p] != 44 and buf[p] != 125:  # a number or null
+                out[o] = buf[p]
+                o += 1
+                p += 1
+            if p == v0:
+                return out[:0], False
+        if p != end:
+            return out[:0], False
+        out[o] = 93
+        o += 1
+    out[o] = 93
+    o += 1
+    return out[:o], True
+
+
+def decode_channel(buf: np.ndarray, starts: np.ndarray, sizes: np.ndarray,
+                   fields: list[str]) -> np.ndarray | None:
+    """``(messages, 1 + fields)`` float64 (NaN for null) from the payloads of one channel
+    written by :func:`encode_block`, or None if a payload is not exactly of that form."""
+    global _STRIP
+    import orjson
+
+    if _STRIP is None:
+        from numba import njit
+
+        _STRIP = njit(cache=True)(_strip_py)
+    frags = key_fragments(fields)
+    pos = np.zeros(len(frags) + 1, dtype=np.int64)
+    pos[1:] = np.cumsum([len(f) for f in frags])
+    text, ok = _STRIP(buf, starts, sizes, np.frombuffer(b"".join(frags), np.uint8), pos,
+                      len(fields) + 1)
+    if not ok:
+        return None
+    try:
+        rows = orjson.loads(text.tobytes())
+        arr = np.array(rows, dtype=np.float64) if rows else np.empty((0, len(fields) + 1))
+    except (ValueError, TypeError):
+        return None
+    if arr.ndim != 2 or arr.shape[1] != len(fields) + 1:
+        return None
+    return arr
+
+
+def scan_records(buf: np.ndarray):
+    """(channel ids, log times, payload starts, payload sizes) of the Message records in
+    decompressed chunk data, or None if the data are not a sequence of records."""
+    global _RECORDS
+    if _RECORDS is None:
+        from numba import njit
+
+        _RECORDS = njit(cache=True)(_records_py)
+    cid, lt, start, size, count = _RECORDS(buf)
+    return None if count < 0 else (cid, lt, start, size)

@@ -787,10 +787,88 @@ def _to_float_array(values: list[Any]) -> np.ndarray:
         )
 
 
+def _read_fast(path: Path) -> RunLog | None:
+    """read_run for a complete file whose JSON channels are all written like RunWriter's
+    (``{"t":...,"<field>":...}`` in schema order): chunks decompressed and CRC-checked here,
+    records and payloads parsed by compiled passes, numbers by orjson (~10x faster than the
+    general path). None -- and the caller reads the general way -- for anything else."""
+    try:
+        import orjson  # noqa: F401
+        import zstandard
+
+        from nhmr_exp.mcap_encode import decode_channel, scan_records
+    except ImportError:
+        return None
+    with open(path, "rb") as f:
+        size, has_footer = _check_magic(f, path)
+        if not has_footer:
+            return None
+        reader = SeekingReader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        if summary is None or not summary.chunk_indexes:
+            return None
+        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+        parts = []
+        for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            f.seek(ci.chunk_start_offset)
+            head = f.read(9)
+            if len(head) != 9 or head[0] != Opcode.CHUNK:
+                return None
+            body = f.read(int.from_bytes(head[1:9], "little"))
+            # Chunk: start u64, end u64, uncompressed size u64, crc u32, compression str, records
+            usize = int.from_bytes(body[16:24], "little")
+            crc = int.from_bytes(body[24:28], "little")
+            clen = int.from_bytes(body[28:32], "little")
+            compression = body[32:32 + clen].decode("ascii", "replace")
+            rlen = int.from_bytes(body[32 + clen:40 + clen], "little")
+            data = body[40 + clen:40 + clen + rlen]
+            if compression == "zstd":
+                data = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+            elif compression != "":
+                return None
+            if len(data) != usize or (crc and zlib.crc32(data) != crc):
+                return None
+            parts.append(data)
+    buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
+    records = scan_records(buf)
+    if records is None:
+        return None
+    cids, lts, starts, sizes = records
+    channels: dict[str, dict[str, np.ndarray]] = {}
+    for cid, channel in sorted(summary.channels.items()):
+        if channel.message_encoding != MESSAGE_ENCODING:
+            continue
+        fields = _schema_fields(summary.schemas.get(channel.schema_id))
+        if fields is None or channel.topic in channels:
+            return None
+        sel = cids == cid
+        arr = decode_channel(buf, starts[sel], sizes[sel], fields)
+        if arr is None:
+            return None
+        log_times = lts[sel]
+        t = arr[:, 0].copy()
+        missing = np.isnan(t)
+        if missing.any():
+            t[missing] = log_times[missing] * 1e-9
+        columns = {"t": t}
+        for j, name in enumerate(fields):
+            columns[name] = np.ascontiguousarray(arr[:, j + 1])
+        if len(log_times) > 1 and np.any(np.diff(log_times) < 0):
+            order = np.argsort(log_times, kind="stable")
+            columns = {k: v[order] for k, v in columns.items()}
+        channels[channel.topic] = columns
+    known = set(summary.channels)
+    if cids.size and not np.isin(cids, list(known)).all():
+        return None
+    return RunLog(path=path, metadata=_merged_metadata(metadata), channels=channels,
+                  complete=True, note="")
+
+
 def read_run(path: str | os.PathLike[str]) -> RunLog:
     """Read a run recorded by :class:`RunWriter` (or any MCAP with JSON channels).
 
-    Complete files are read through their summary. Files without a valid summary/footer
+    Complete files are read through their summary (files written by :class:`RunWriter`
+    through a compiled fast path, with the same result). Files without a valid summary/footer
     (e.g. a run killed with SIGKILL) are read linearly: every message of the complete
     chunks and every metadata record written before the cut are returned, with
     ``complete=False`` and an explanatory ``note``.
@@ -813,6 +891,14 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
         If the file does not exist.
     """
     path = Path(path)
+    try:
+        fast = _read_fast(path)
+    except NotAnMcapFile:
+        raise
+    except Exception:  # anything unexpected: the general path decides
+        fast = None
+    if fast is not None:
+        return fast
     scan = _scan(path, with_messages=True, keep_data=True)
     grouped: dict[str, tuple[list[str] | None, list[bytes], list[int]]] = {}
     for cid, channel in sorted(scan.channels.items()):

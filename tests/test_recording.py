@@ -565,3 +565,58 @@ def test_chunks_without_the_own_compressor_read_the_same(tmp_path, monkeypatch):
     with open(ours, "rb") as f:
         chunk_count = make_reader(f).get_summary().statistics.chunk_count
     assert chunk_count == 2
+
+
+# --------------------------------------------------------------------------- fast reader
+
+
+def _same_runlog(a, b):
+    assert a.metadata == b.metadata and a.complete == b.complete and a.note == b.note
+    assert list(a.channels) == list(b.channels)
+    for topic in a.channels:
+        assert list(a.channels[topic]) == list(b.channels[topic])
+        for name, x in a.channels[topic].items():
+            y = b.channels[topic][name]
+            assert x.dtype == y.dtype and x.shape == y.shape
+            assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), (topic, name)
+
+
+@pytest.mark.parametrize("sizes, decimation", [([50, 37, 64], 1), ([1], 1), ([30, 30, 30], 7),
+                                               ([6, 0, 9], 2)])
+def test_fast_reader_equals_the_general_reader(tmp_path, monkeypatch, sizes, decimation):
+    from nhmr_exp import recording
+
+    path = tmp_path / "run.mcap"
+    write_run(path, make_blocks(sizes, seed=5), decimation=decimation,
+              metadata={"run": {"seed": "5"}})
+    calls = []
+    real = recording._read_fast
+    monkeypatch.setattr(recording, "_read_fast", lambda p: calls.append(p) or real(p))
+    fast = read_run(path)
+    assert calls and real(path) is not None  # the fast path read it
+    monkeypatch.setattr(recording, "_read_fast", lambda p: None)
+    _same_runlog(fast, read_run(path))
+
+
+def test_fast_reader_declines_other_json_layouts(tmp_path):
+    """A JSON channel written by someone else (keys in another order, extra key): the fast
+    path declines and the general path reads it."""
+    from mcap.writer import Writer
+
+    from nhmr_exp import recording
+
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("s", SCHEMA_ENCODING, json.dumps(
+            {"type": "object", "properties": {"t": {}, "a": {}, "b": {}}}).encode())
+        cid = w.register_channel("/x", MESSAGE_ENCODING, sid)
+        for i in range(5):
+            msg = {"b": float(i), "t": i * 0.1, "a": -float(i), "note": "x"}
+            w.add_message(cid, i * 10**8, json.dumps(msg).encode(), i * 10**8)
+        w.finish()
+    assert recording._read_fast(path) is None
+    log = read_run(path)
+    np.testing.assert_array_equal(log.channels["/x"]["a"], -np.arange(5.0))
+    np.testing.assert_array_equal(log.channels["/x"]["b"], np.arange(5.0))
