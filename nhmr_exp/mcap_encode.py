@@ -1,7 +1,6 @@
-"""Fast encoding of a block of samples into MCAP Message records with JSON payloads.
-
-Used by :class:`nhmr_exp.recording.RunWriter`; kept separate so that reading MCAP files
-never imports numba or orjson.
+"""Fast encoding of a block of samples into MCAP Message records with JSON payloads, and
+the matching fast decoding (used by :class:`nhmr_exp.recording.RunWriter` and
+:func:`nhmr_exp.recording.read_run`; the compiled passes are built on first use).
 
 A run at 1 kHz logs 43 float64 values per step (7 channels); written one JSON message per
 sample and channel, as Foxglove wants them, that is ~860 000 numbers and 140 000 records

@@ -15,13 +15,15 @@ files open directly in Foxglove. Every sample ``i`` of a family becomes one mess
   ``round(t * 1e9)`` -- never wall-clock time;
 * ``sequence`` is the global (pre-decimation) sample index, modulo 2**32.
 
-Chunks are zstd-compressed (level :data:`ZSTD_LEVEL`). :class:`RunWriter` closes and flushes the current chunk after
-every :meth:`RunWriter.write_block`, so a run killed with SIGKILL loses at most the block in
+Chunks are zstd-compressed (level :data:`ZSTD_LEVEL`). :class:`RunWriter` closes and flushes
+the current chunk after every :meth:`RunWriter.write_block`, so a run killed with SIGKILL loses at most the block in
 progress; :func:`read_run` and :func:`summarize` recover everything before it from files
 without a summary/footer.
 
 Writing encodes each block at once (:mod:`nhmr_exp.mcap_encode`: orjson and a compiled
-pass); reading imports only the standard library, numpy and ``mcap``.
+pass). Reading a complete file written here goes through a compiled fast path of the same
+module; everything else (truncated files, other writers' JSON) through ``mcap``'s readers and
+``json``, with the same result.
 """
 
 from __future__ import annotations

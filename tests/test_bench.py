@@ -1,0 +1,32 @@
+"""`nhmr-exp bench --quick --json` runs end to end and reports every figure the issue asks for
+(slow: it runs simulations and small sweeps; CI runs it through `make test-slow`). Nothing here
+checks a speed: figures are for reading, not for asserting."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.slow
+def test_bench_quick_prints_every_figure(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "bench", "--quick", "--json"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = proc.stdout
+    start = out.index("{\n")
+    figures = json.loads(out[start:])
+    for line in ("fast loop", "reference loop", "horizon   200 s", "fractional operator alone",
+                 "RBF layer", "plant RK4 step", "MCAP writing alone", "per-job work",
+                 "whole `nhmr-exp run` process", "8-job sweep", "fixed cost of a sweep"):
+        assert line in out, line
+    assert figures["mcap_write_s"] > 0 and figures["mcap_msgs_per_s"] > 0
+    sweep = figures["sweep"]
+    for setup in ("Hydra's joblib launcher + basic sweeper", "nhmr_joblib launcher + nhmr sweeper",
+                  "nhmr_pool launcher + nhmr sweeper"):
+        assert sweep[setup]["1"] > 0 and sweep[setup]["2"] > 0
+    assert set(figures["per_job"]) >= {"compose_hydra_s", "compose_cached_s", "build_s", "simulate_s",
+                                       "mcap_s", "metrics_s"}
