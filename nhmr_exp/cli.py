@@ -338,9 +338,17 @@ def sweep(
     resume: Optional[Path] = typer.Option(
         None, "--resume", help="Re-run a sweep into its folder DIR: jobs already completed with the same "
         "resolved config are skipped, the others run again. Pass the same overrides as the first time."),
+    jobs: Optional[int] = typer.Option(
+        None, "--jobs", "-j", min=1, help="Run N jobs at a time on this machine (the nhmr_pool launcher; "
+        "same as hydra/launcher=nhmr_pool hydra.launcher.n_jobs=N)."),
 ) -> None:
-    """A Hydra multirun (same as `run -m`), e.g. `nhmr-exp sweep controller=smc_rbf,fosmc_rbf seed=0,1,2`."""
-    out = _launch(list(ctx.args), multirun=True, debug=debug, default_dir="sweeps", resume=resume)
+    """A Hydra multirun (same as `run -m`), e.g. `nhmr-exp sweep -j 2 controller=smc_rbf,fosmc_rbf seed=0,1,2`."""
+    args = list(ctx.args)
+    if jobs is not None:
+        if _has(args, "hydra/launcher") or _has(args, "hydra.launcher.n_jobs"):
+            _err(f"--jobs {jobs}: pass either --jobs or hydra/launcher / hydra.launcher.n_jobs, not both")
+        args += ["hydra/launcher=nhmr_pool", f"hydra.launcher.n_jobs={jobs}"]
+    out = _launch(args, multirun=True, debug=debug, default_dir="sweeps", resume=resume)
     if out is not None:
         _finish_sweep(out, build=report)
 

@@ -371,3 +371,19 @@ def test_cache_defers_to_hydra_when_the_search_path_adds_config_groups(tmp_path)
     got = caching.load_sweep_config(master, ["+extra=a"])
     assert expected.seed == 41 and "extra" not in expected
     assert OmegaConf.to_yaml(got) == OmegaConf.to_yaml(expected)
+
+
+def test_sweep_jobs_option_runs_the_pool(cli, tmp_path):
+    res = cli("sweep", "--no-report", "-j", "2", *SHORT, "seed=0,1,2", "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output
+    assert len(_jobs(tmp_path / "sw")) == 3
+    assert "NhmrPoolLauncher" in (tmp_path / "sw" / "multirun.yaml").read_text()
+
+
+@pytest.mark.parametrize("extra", [["hydra/launcher=joblib"], ["hydra.launcher.n_jobs=2"]])
+def test_sweep_jobs_option_conflicts_are_one_line(cli, extra):
+    res = cli("sweep", "-j", "2", *SHORT, "seed=0,1", *extra)
+    assert res.exit_code == 2
+    assert "--jobs" in res.output and "Traceback" not in res.output
+    res = cli("sweep", "-j", "0", *SHORT, "seed=0,1")
+    assert res.exit_code == 2
