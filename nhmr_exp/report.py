@@ -396,6 +396,12 @@ def _fmt_std(x: float) -> str:
     return f"{x:#.2g}".rstrip(".")
 
 
+def _table1_cells(label: str, runs: str, cells: dict, paper) -> list[str]:
+    """The cells of one Table 1 row, in column order (shared by the Markdown and LaTeX tables)."""
+    return [label, runs, cells["L2_eta1"], paper[0], cells["L2_eta2"], paper[1],
+            cells["peak_tau"], cells["energy"]]
+
+
 def _cells(row: Mapping[str, Any], pm: str) -> dict[str, str]:
     """Formatted Table-1 quantities of one row ('diverged' when nothing completed)."""
     if int(row["n"]) == 0:
@@ -459,22 +465,8 @@ def table1_markdown(table: pd.DataFrame) -> str:
     for row in table.to_dict("records"):
         cells = _cells(row, "±")
         paper = _paper(row) or ("—", "—")
-        lines.append(
-            "| "
-            + " | ".join(
-                [
-                    _md_escape(str(row["label"])),
-                    _runs_text(row),
-                    cells["L2_eta1"],
-                    paper[0],
-                    cells["L2_eta2"],
-                    paper[1],
-                    cells["peak_tau"],
-                    cells["energy"],
-                ]
-            )
-            + " |"
-        )
+        lines.append("| " + " | ".join(_table1_cells(_md_escape(str(row["label"])), _runs_text(row),
+                                                    cells, paper)) + " |")
     return "\n".join(lines) + "\n\n" + TABLE1_FOOTNOTE + "\n"
 
 
@@ -530,17 +522,7 @@ def table1_latex(table: pd.DataFrame) -> str:
         cells = _cells(row, "$\\pm$")
         paper = _paper(row) or ("---", "---")
         runs = _runs_text(row).replace("n=", "$n$=")
-        body = [
-            _tex_label(row),
-            runs,
-            cells["L2_eta1"],
-            paper[0],
-            cells["L2_eta2"],
-            paper[1],
-            cells["peak_tau"],
-            cells["energy"],
-        ]
-        lines.append(" & ".join(body) + r" \\")
+        lines.append(" & ".join(_table1_cells(_tex_label(row), runs, cells, paper)) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}"]
     return "\n".join(lines) + "\n"
 
