@@ -2,9 +2,11 @@
 
 ``run`` and ``sweep`` hand their overrides to Hydra's own entry point with
 the task of :mod:`nhmr_exp.app`, so launchers, sweepers, ``--cfg job`` and
-every Hydra flag work as with ``@hydra.main``.  Before Hydra starts, the
-overrides are composed and validated once, so a bad value gives one line
-that names the key, the value and what is allowed (exit code 2).
+every Hydra flag work as with ``@hydra.main``.  A bad value gives one line
+that names the key, the value and what is allowed (exit code 2): a single run
+is composed and validated before Hydra starts (:func:`_validate`); a sweep
+with the project's sweeper is composed once and its jobs are checked by the
+sweeper before the first one runs (:func:`_multirun`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,9 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
+
+from nhmr_exp.hydra_errors import compose_error_line as _compose_error_line
+from nhmr_exp.hydra_errors import describe_compose_error as _describe_compose_error
 
 app = typer.Typer(
     add_completion=False,
@@ -77,48 +82,6 @@ def _split(args: List[str]) -> tuple[list[str], list[str]]:
 
 def _has(overrides: List[str], key: str) -> bool:
     return any(o.split("=", 1)[0].lstrip("+~") == key for o in overrides)
-
-
-def _compose_error_line(exc: BaseException) -> str:
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    if not lines:
-        return type(exc).__name__
-    text = lines[0]
-    if "Available options" in str(exc):
-        idx = next(i for i, ln in enumerate(lines) if ln.startswith("Available options"))
-        opts = []
-        for ln in lines[idx + 1:]:
-            if ln.startswith(("Set the environment", "Full key", "Config search path", "provider=")):
-                break
-            opts.append(ln)
-        text = f"{text.rstrip('.')}; available: {', '.join(opts)}"
-    cause = exc.__cause__
-    if cause is not None and str(cause).strip() and str(cause).strip().splitlines()[0] not in text:
-        text += f" ({str(cause).strip().splitlines()[0]})"
-    return text
-
-
-def _unknown_key_hint(text: str, base_overrides: List[str]) -> str:
-    """Append the allowed keys to Hydra's "Could not override 'a.b'" message."""
-    import re
-
-    from hydra import compose
-    from omegaconf import DictConfig, OmegaConf
-
-    m = re.search(r"Could not override '([^']+)'", text)
-    if not m or "not in" not in text:
-        return text
-    key = m.group(1)
-    parent, _, leaf = key.rpartition(".")
-    try:
-        cfg = compose(config_name="config", overrides=base_overrides)
-        node = OmegaConf.select(cfg, parent) if parent else cfg
-    except Exception:
-        return text
-    if isinstance(node, DictConfig):
-        allowed = ", ".join(k for k in node.keys() if k != "_target_")
-        return f"{key}: unknown key under {parent or 'the root'}; allowed: {allowed}"
-    return text
 
 
 def _is_group(key: str) -> bool:
@@ -215,10 +178,7 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
                 except Exception as exc:
                     _err(_describe_compose_error(exc, overrides))
                 if sweeper.endswith("BasicSweeper"):
-                    for o in overrides:
-                        if any(f"{fn}(" in o.split("=", 1)[-1] for fn in ("interval", "tag")):
-                            _err(f"{o}: interval()/tag() sweeps need an optimising sweeper "
-                                 "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()")
+                    _check_sweep_syntax(overrides, grid)
                 # an experiment bundle's own grid counts like sweep overrides
                 extra = [f"{k}={v}" for k, v in grid.items() if not _has(overrides, str(k))]
                 try:
@@ -247,13 +207,6 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
         typer.echo(f"warning: invalid job, it will be recorded as failed: {e}", err=True)
 
 
-def _describe_compose_error(exc: BaseException, combo: List[str]) -> str:
-    line = _compose_error_line(exc)
-    if "Could not override" in line:
-        line = _unknown_key_hint(line, [o for o in combo if "=" in o and "." not in o.split("=")[0]])
-    return line
-
-
 def _hydra(argv: List[str]) -> None:
     from hydra._internal.utils import _run_hydra, get_args_parser
 
@@ -264,6 +217,103 @@ def _hydra(argv: List[str]) -> None:
     args = parser.parse_args(argv)
     _run_hydra(args=args, args_parser=parser, task_function=task_app.task,
                config_path=str(CONF_DIR), config_name="config")
+
+
+#: the sweeper that checks a sweep's jobs itself (hydra_plugins/nhmr_exp)
+OUR_SWEEPER = "hydra_plugins.nhmr_exp.NhmrBasicSweeper"
+
+
+def _direct_ok(overrides: List[str], flags: List[str]) -> bool:
+    """Whether a sweep can go through :func:`_multirun`: no Hydra flag, and no override of what
+    decides the run mode or the config sources (Hydra's entry point handles those)."""
+    if flags:
+        return False
+    keys = [o.split("=", 1)[0].lstrip("+~") for o in overrides]
+    return not any(k == "hydra.mode" or k.startswith("hydra.searchpath") for k in keys)
+
+
+def _check_sweep_syntax(overrides: List[str], grid: dict) -> None:
+    """interval()/tag() sweeps need an optimising sweeper: one line instead of Hydra's error."""
+    for o in overrides + [f"{k}={v}" for k, v in grid.items()]:
+        if any(f"{fn}(" in o.split("=", 1)[-1] for fn in ("interval", "tag")):
+            _err(f"{o}: interval()/tag() sweeps need an optimising sweeper "
+                 "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()")
+
+
+def _multirun(overrides: List[str], *, debug: bool) -> None:
+    """A Hydra multirun of the task, composed and checked once.
+
+    Hydra's entry point (``_run_hydra``) composes the master config twice (to read
+    ``hydra.mode``, then to run), and the CLI's pre-check (:func:`_validate`) composes the
+    first jobs a third time before Hydra starts: ~0.1 s a composition, paid serially by every
+    sweep. Here the master config is composed once, as ``Hydra.multirun`` composes it
+    (``hydra.mode=MULTIRUN`` appended as ``_run_app`` does when no config sets it), and the
+    rest is ``Hydra.multirun``'s own steps (callbacks, the sweeper, its sweep). When the
+    sweeper is the project's (:class:`hydra_plugins.nhmr_exp.NhmrBasicSweeper` with
+    ``validate=all``, the default), the jobs are checked by the sweeper on the configs it
+    composes anyway (:func:`nhmr_exp.sweeping.check_jobs`: same errors and warnings as
+    :func:`_validate`); with any other sweeper :func:`_validate` runs first, as before.
+    """
+    from hydra._internal.callbacks import Callbacks
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import (create_automatic_config_search_path,
+                                       detect_calling_file_or_module_from_task_function,
+                                       detect_task_name, run_and_report)
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.plugins import Plugins
+    from hydra.types import HydraContext, RunMode
+    from omegaconf import OmegaConf
+
+    from nhmr_exp import app as task_app
+    from nhmr_exp.paths import CONF_DIR
+    from nhmr_exp.sweeping import SweepCheckError
+
+    calling_file, calling_module = detect_calling_file_or_module_from_task_function(task_app.task)
+    task_name = detect_task_name(calling_file, calling_module)
+    search_path = create_automatic_config_search_path(calling_file, calling_module, str(CONF_DIR))
+    argv = list(overrides) + ["hydra.mode=MULTIRUN"]  # as _run_app: no config of ours sets hydra.mode
+
+    def reraise(exc: BaseException):
+        raise exc
+
+    GlobalHydra.instance().clear()
+    hydra = Hydra.create_main_hydra2(task_name=task_name, config_search_path=search_path)
+    try:
+        try:
+            cfg = hydra.compose_config(config_name="config", overrides=argv, with_log_configuration=True,
+                                       run_mode=RunMode.MULTIRUN)
+        except Exception as exc:
+            if debug:
+                raise
+            _err(_describe_compose_error(exc, list(overrides)))
+        sweeper_cfg = cfg.hydra.sweeper
+        ours = str(sweeper_cfg.get("_target_", "")) == OUR_SWEEPER and sweeper_cfg.get("validate") == "all"
+        if str(sweeper_cfg.get("_target_", "")).endswith("BasicSweeper"):
+            _check_sweep_syntax(list(overrides), dict(sweeper_cfg.get("params") or {}))
+        if not ours:
+            GlobalHydra.instance().clear()
+            _validate(list(overrides), multirun=True)
+            hydra = Hydra.create_main_hydra2(task_name=task_name, config_search_path=search_path)
+        # the rest of Hydra.multirun
+        callbacks = Callbacks(cfg)
+        callbacks.on_multirun_start(config=cfg, config_name="config")
+        try:
+            sweeper = Plugins.instance().instantiate_sweeper(
+                config=cfg, hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
+                task_function=task_app.task)
+            task_overrides = OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)
+            sweeper.sweep(arguments=task_overrides)
+        except SweepCheckError as exc:
+            if debug:
+                raise
+            _err(str(exc))
+        except Exception as exc:
+            if debug:
+                raise
+            run_and_report(lambda: reraise(exc))  # Hydra's own report, exit 1
+        callbacks.on_multirun_end(config=cfg, config_name="config")
+    finally:
+        GlobalHydra.instance().clear()
 
 
 def _sweep_summary(sweep_dir: Path) -> dict[str, int]:
@@ -293,7 +343,8 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
         os.environ["NHMR_RESUME"] = "1"
     info_only = any(f.split("=", 1)[0] in INFO_FLAGS for f in flags)
     custom_source = any(f.split("=", 1)[0] in CONFIG_SOURCE_FLAGS for f in flags)
-    if not info_only and not custom_source:
+    direct = multirun and not info_only and not custom_source and _direct_ok(overrides, flags)
+    if not info_only and not custom_source and not direct:
         _validate(overrides, multirun=multirun)
     out: Optional[Path] = None
     key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
@@ -305,7 +356,10 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
     # overrides before flags: an optional-valued flag (--info) must not swallow an override
     argv = (["--multirun"] if multirun else []) + overrides + flags
     try:
-        _hydra(argv)
+        if direct:
+            _multirun(overrides, debug=debug)
+        else:
+            _hydra(argv)
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if code:
@@ -468,8 +522,43 @@ def bench(
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point (``nhmr-exp``, ``python -m nhmr_exp.cli``)."""
+    try:
+        app()
+    except SystemExit as exc:
+        _exit(exc.code)
+    _exit(0)
+
+
+def _exit(code) -> None:
+    """Leave the process with ``code`` after running every exit handler, but without the
+    interpreter's teardown.
+
+    By the time a command returns, every file it wrote is closed; what is left is freeing
+    ~150 000 objects and numba's compiled code, ~0.3 s per command on the reference machine
+    (docs/performance.md). Exit handlers (``atexit``: logging's flush and close, multiprocessing's
+    clean-up of children, ``weakref.finalize``) still run, then stdout and stderr are flushed.
+    Falls back to a normal exit when another thread is alive (the interpreter would join it) or
+    when ``NHMR_FULL_EXIT=1``.
+    """
+    import atexit
+    import sys
+    import threading
+
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # sys.exit("message"): printed, status 1, as Python does
+        print(code, file=sys.stderr)
+        code = 1
+    if os.environ.get("NHMR_FULL_EXIT", "") not in ("", "0") or threading.active_count() > 1:
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":

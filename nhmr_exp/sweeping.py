@@ -55,7 +55,8 @@ from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_d
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["CachingConfigLoader", "STATS", "execute_job", "launch", "pool_launch", "warm_up"]
+__all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "check_jobs", "execute_job", "group_key", "launch",
+           "pool_launch", "warm_up"]
 
 #: (loader token, group overrides) -> composed config, for this process
 _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
@@ -123,6 +124,64 @@ class CachingConfigLoader(ConfigLoaderImpl):
             exclude_keys=dirname.exclude_keys)
         OmegaConf.copy_cache(from_config=master_config, to_config=cfg)
         return cfg
+
+
+def group_key(loader, overrides: List[str]) -> tuple[str, ...]:
+    """The overrides of a job that choose configs (``controller=smc_rbf``), as Hydra splits
+    them: jobs with the same key share one composition."""
+    parsed = OverridesParser.create().parse_overrides(list(overrides))
+    return tuple(ov.input_line for ov in parsed
+                 if loader.repository.group_exists(ov.key_or_group) and not isinstance(ov.value(), dict))
+
+
+class SweepCheckError(Exception):
+    """A sweep stopped by its check before any job ran; the message is one line."""
+
+
+def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -> int:
+    """The check a sweep runs before its first job (``hydra.sweeper.validate=all``).
+
+    Every job's config is composed, as Hydra's ``validate_batch_is_legal`` does (from the
+    composition cache when ``loader`` is a :class:`CachingConfigLoader`): a job that cannot be
+    composed at all (unknown group option, key or type) stops the sweep. The first job of
+    every composition is also built (``experiment.build``: every value checked): an invalid one
+    is reported on ``out`` (default stderr) and will be recorded as failed while the others
+    run, unless every job was built and every one is invalid, which stops the sweep. Other
+    jobs' values are checked when they run. Raises :class:`SweepCheckError` with one line;
+    returns the number of jobs built.
+    """
+    import sys
+
+    from omegaconf import open_dict
+
+    from nhmr_exp.experiment import ConfigError, build
+    from nhmr_exp.hydra_errors import describe_compose_error
+
+    errors: list[str] = []
+    seen: set[tuple[str, ...]] = set()
+    for job in jobs:
+        job = list(job)
+        label = " ".join(job) or "(defaults)"
+        try:
+            cfg = loader.load_sweep_config(master, job)
+        except Exception as exc:
+            raise SweepCheckError(f"{label}: {describe_compose_error(exc, job)}") from exc
+        key = group_key(loader, job)
+        if key in seen:
+            continue
+        seen.add(key)
+        task_cfg = copy.deepcopy(cfg)  # what the task receives: the job's config without hydra
+        with open_dict(task_cfg):
+            del task_cfg["hydra"]
+        try:
+            build(task_cfg)
+        except ConfigError as exc:
+            errors.append(f"{label}: {exc}")
+    if errors and len(errors) == len(seen) == len(jobs):
+        raise SweepCheckError(errors[0])
+    for e in errors:
+        print(f"warning: invalid job, it will be recorded as failed: {e}", file=out or sys.stderr, flush=True)
+    return len(seen)
 
 
 #: (token, (hydra_context, config, task_function)) of the sweep this process holds (job runner)

@@ -113,3 +113,26 @@ def test_hydra_info_flag_does_not_swallow_overrides(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "Hydra" in proc.stdout + proc.stderr
     assert "smc_rbf" in proc.stdout + proc.stderr
+
+
+def test_console_entry_point_exits_with_the_commands_status_and_flushes_everything(tmp_path):
+    """cli.main skips the interpreter's teardown (cli._exit): the exit status and everything
+    printed to a pipe must survive it."""
+    import subprocess
+    import sys
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "nhmr_exp.cli", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=300)
+
+    ok = run("run", "sim=short", "hydra.run.dir=r")
+    assert ok.returncode == 0, ok.stderr
+    assert "run folder: r" in ok.stderr and "completed" in ok.stderr
+    shown = run("inspect", "--json", "r/run.mcap")
+    assert shown.returncode == 0, shown.stderr
+    assert json.loads(shown.stdout)["complete"] is True  # the whole JSON document reached the pipe
+    bad = run("run", "sim.dt=abc")
+    assert bad.returncode == 2 and bad.stderr.startswith("error: ") and "Traceback" not in bad.stderr
+    assert run("inspect", "missing.mcap").returncode == 2
+    info = run("--help")
+    assert info.returncode == 0 and "Usage" in info.stdout

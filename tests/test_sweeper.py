@@ -387,3 +387,79 @@ def test_sweep_jobs_option_conflicts_are_one_line(cli, extra):
     assert "--jobs" in res.output and "Traceback" not in res.output
     res = cli("sweep", "-j", "0", *SHORT, "seed=0,1")
     assert res.exit_code == 2
+
+
+# ------------------------------------------------------------------ the CLI's one-composition path
+def _hydra_files(job_dir):
+    """A job's .hydra/*.yaml, without the two absolute paths that differ between folders."""
+    out = {}
+    for name in ("config.yaml", "overrides.yaml", "hydra.yaml"):
+        cfg = OmegaConf.load(job_dir / ".hydra" / name)
+        if name == "hydra.yaml":
+            cfg.hydra.runtime.output_dir = "<out>"
+            cfg.hydra.runtime.cwd = "<cwd>"
+        out[name] = OmegaConf.to_yaml(cfg)
+    return out
+
+
+def test_cli_sweep_gives_the_job_configs_of_hydras_entry_point(tmp_path):
+    """`nhmr-exp sweep` composes the master config once and lets the sweeper check the jobs
+    (cli._multirun); `python -m nhmr_exp.app -m` is Hydra's own entry point. Same job configs,
+    same Hydra configs, same overrides."""
+    import subprocess
+    import sys
+
+    args = [*SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,3", "gains.alpha=0.6",
+            "hydra.sweep.dir=sw", "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
+    for where, cmd in (("cli", ["-m", "nhmr_exp.cli", "sweep", "--no-report"]), ("hydra", ["-m", "nhmr_exp.app", "-m"])):
+        (tmp_path / where).mkdir()
+        proc = subprocess.run([sys.executable, *cmd, *args], cwd=tmp_path / where, capture_output=True,
+                              text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+    jobs = sorted(p.parent.name for p in (tmp_path / "cli" / "sw").glob("*/metrics.json"))
+    assert jobs == ["0", "1", "2", "3"]
+    for job in jobs:
+        assert _hydra_files(tmp_path / "cli" / "sw" / job) == _hydra_files(tmp_path / "hydra" / "sw" / job)
+    assert (OmegaConf.to_yaml(OmegaConf.load(tmp_path / "cli" / "sw" / "multirun.yaml")).replace(str(tmp_path / "cli"), "")
+            == OmegaConf.to_yaml(OmegaConf.load(tmp_path / "hydra" / "sw" / "multirun.yaml")).replace(str(tmp_path / "hydra"), ""))
+
+
+def test_cli_sweep_checks_in_the_sweeper_and_falls_back_for_other_sweepers(cli, tmp_path, monkeypatch):
+    """With the project's sweeper the CLI does not pre-compose the jobs (the sweeper checks them
+    on its own compositions); with Hydra's class it still does."""
+    from nhmr_exp import cli as cli_mod
+
+    calls = []
+    real = cli_mod._validate
+    monkeypatch.setattr(cli_mod, "_validate", lambda *a, **k: (calls.append(a), real(*a, **k))[1])
+    res = cli("sweep", "--no-report", *SHORT, "seed=0,1", "hydra.sweep.dir=a")
+    assert res.exit_code == 0, res.output
+    assert calls == []
+    res = cli("sweep", "--no-report", *SHORT, "seed=0,1", "hydra/sweeper=hydra_basic", "hydra.sweep.dir=b")
+    assert res.exit_code == 0, res.output
+    assert len(calls) == 1
+    assert len(_jobs(tmp_path / "a")) == len(_jobs(tmp_path / "b")) == 2
+
+
+def test_sweeper_check_warns_about_an_invalid_composition_and_runs_the_rest(cli, tmp_path):
+    """One job per composition is built before launching: an invalid one is announced (and
+    recorded as failed when it runs); the valid ones run."""
+    res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf", "gains.memory_s=100",
+              "hydra.sweep.dir=sw")
+    # gains.memory_s is used by the fractional controller only: smc_rbf is valid
+    assert "warning: invalid job" in res.output and "controller.memory_s=100" in res.output
+    recs = {json.loads(p.read_text())["status"] for p in _jobs(tmp_path / "sw")}
+    assert recs == {"completed", "failed"}, res.output
+    assert res.exit_code == 1
+
+
+def test_no_config_of_ours_sets_the_run_mode(loaders):
+    """cli._multirun appends hydra.mode=MULTIRUN as Hydra's _run_app does when the composed
+    config leaves hydra.mode unset; that holds for the root config and every experiment."""
+    hydra_loader = loaders[0]
+    options = [None] + hydra_loader.get_group_options("experiment")
+    for exp in options:
+        cfg = hydra_loader.load_configuration(config_name="config", run_mode=RunMode.MULTIRUN,
+                                              overrides=[f"experiment={exp}"] if exp else [],
+                                              validate_sweep_overrides=False)
+        assert cfg.hydra.mode is None, exp

@@ -27,7 +27,11 @@ then still builds every job's config -- an unknown key, a value of the wrong typ
 
 Options (``hydra.sweeper.*``):
 
-* ``validate``: ``all`` (default; build every job's config before launching), or ``none``;
+* ``validate``: ``all`` (default) or ``none``. ``all``: before the sweep folder is created,
+  every job's config is composed (a job that cannot be composed stops the sweep) and the
+  first job of every composition is built, every value checked (an invalid job is announced
+  and recorded as failed when it runs; if every job was built and none is valid, the sweep
+  stops): :func:`nhmr_exp.sweeping.check_jobs`, the check ``nhmr-exp sweep`` relies on;
 * ``cache_compositions``: ``true`` (default) or ``false`` (Hydra's loader, every job composed
   from scratch, in the check and in the workers).
 
@@ -54,7 +58,7 @@ process's working directory.
 import logging
 import time
 from dataclasses import dataclass
-from typing import Dict, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.config_store import ConfigStore
@@ -96,6 +100,7 @@ class NhmrBasicSweeper(BasicSweeper):
                              "must be true or false")
         self.validate = validate
         self.cache_compositions = cache_compositions
+        self._checked = False
 
     def setup(self, *, hydra_context: HydraContext, task_function, config) -> None:
         if self.cache_compositions:
@@ -106,13 +111,32 @@ class NhmrBasicSweeper(BasicSweeper):
                 callbacks=hydra_context.callbacks)
         super().setup(hydra_context=hydra_context, task_function=task_function, config=config)
 
-    def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
-        if self.validate == "none":
-            return
+    def sweep(self, arguments: List[str]):
+        if self.validate == "all":
+            self._check(arguments)
+        return super().sweep(arguments)
+
+    def _check(self, arguments: List[str]) -> None:
+        """Every job of the sweep checked (:func:`nhmr_exp.sweeping.check_jobs`) before the
+        sweep folder is created and before the first batch is launched."""
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        from nhmr_exp.sweeping import check_jobs
+
         tic = time.perf_counter()
+        params_conf = self._parse_config() + list(arguments)
+        parser = OverridesParser.create(config_loader=self.hydra_context.config_loader)
+        batches = self.split_arguments(parser.parse_overrides(params_conf), None)
+        jobs = [job for batch in batches for job in batch]
+        built = check_jobs(self.hydra_context.config_loader, self.config, jobs)
+        self._checked = True
+        log.debug("checked the configs of %d jobs (%d built) before launching in %.2f s",
+                  len(jobs), built, time.perf_counter() - tic)
+
+    def validate_batch_is_legal(self, batch: Sequence[Sequence[str]]) -> None:
+        if self.validate == "none" or self._checked:
+            return
         super().validate_batch_is_legal(batch)
-        log.debug("built the configs of %d jobs before launching in %.2f s",
-                  len(batch), time.perf_counter() - tic)
 
 
 try:
