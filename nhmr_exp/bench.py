@@ -165,21 +165,31 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     sig = result.signals
     n_msg = len(CHANNELS) * sig["time"].size
 
-    def write_mcap():
+    sizes: dict[str, int] = {}
+
+    def write_mcap(encoding="json"):
         with tempfile.TemporaryDirectory() as d:
-            with RunWriter(Path(d) / "run.mcap", channels=CHANNELS) as w:
+            with RunWriter(Path(d) / "run.mcap", channels=CHANNELS, encoding=encoding) as w:
                 for k0 in range(0, sig["time"].size, 1000):
                     k1 = min(k0 + 1000, sig["time"].size)
                     w.write_block(sig["time"][k0:k1], {tp: {f: sig[f][k0:k1] for f in fl}
                                                       for tp, fl in CHANNELS.items()})
+            sizes[encoding] = (Path(d) / "run.mcap").stat().st_size
 
-    write_mcap()  # load (or compile) the encoder's numba cache outside the timing
+    for encoding in ("json", "cdr"):
+        write_mcap(encoding)  # load (or compile) the encoder's numba cache outside the timing
     t = _median(write_mcap, max(3, rep // 2))
     res["mcap_write_s"] = t[0]
     res["mcap_msgs_per_s"] = n_msg / t[0]
+    res["mcap_bytes"] = sizes["json"]
     out(f"MCAP writing alone, {n_msg} messages ({len(CHANNELS)} channels x {sig['time'].size})  {_fmt(t)}  "
-        f"= {n_msg / t[0]:,.0f} messages/s; adds {t[0] / t_fast[0] * 100:.0f} % to the fast simulation "
-        "[target <= 50 %]")
+        f"= {n_msg / t[0]:,.0f} messages/s, {sizes['json'] / 1e6:.1f} MB; adds {t[0] / t_fast[0] * 100:.0f} % "
+        "to the fast simulation [target <= 50 %]")
+    t = _median(lambda: write_mcap("cdr"), max(3, rep // 2))
+    res["mcap_cdr_write_s"] = t[0]
+    res["mcap_cdr_bytes"] = sizes["cdr"]
+    out(f"  the same with log.encoding=cdr (ROS 2 CDR)     {_fmt(t)}  = {n_msg / t[0]:,.0f} messages/s, "
+        f"{sizes['cdr'] / 1e6:.1f} MB; adds {t[0] / t_fast[0] * 100:.0f} % [target <= 50 %]")
 
     # -- per-job pipeline work, in-process ---------------------------------------------------------
     res["per_job"] = _per_job(exp, t_fast[0], res["mcap_write_s"], max(3, rep // 2), out)

@@ -69,6 +69,7 @@ class Experiment:
     log_mcap: bool
     log_decimation: int
     log_block_s: float
+    log_encoding: str = "json"
 
 
 def _first_line(exc: BaseException) -> str:
@@ -204,12 +205,15 @@ def build(cfg: DictConfig) -> Experiment:
     lg = cfg.log
     _check(int(lg.decimation) >= 1, f"log.decimation={lg.decimation!r}: must be an integer >= 1")
     _check(float(lg.block_s) > 0, f"log.block_s={lg.block_s!r}: must be > 0 [s]")
+    from nhmr_exp.recording import ENCODINGS
+
+    _check(str(lg.encoding) in ENCODINGS, f"log.encoding={str(lg.encoding)!r}: must be one of {', '.join(ENCODINGS)}")
     seed = int(cfg.seed)
     _check(seed >= 0, f"seed={seed!r}: must be an integer >= 0")
     return Experiment(robot=robot, trajectory=trajectory, disturbance=disturbance, controller=controller,
                       sim=sim, initial=initial, measurement=measurement, seed=seed,
                       steady_state_from=ssf, log_mcap=bool(lg.mcap), log_decimation=int(lg.decimation),
-                      log_block_s=float(lg.block_s))
+                      log_block_s=float(lg.block_s), log_encoding=str(lg.encoding))
 
 
 # ---------------------------------------------------------------------------
@@ -383,6 +387,7 @@ def run_job(
 
             writer = RunWriter(
                 out_dir / "run.mcap", channels=CHANNELS, decimation=exp.log_decimation, profile="nhmr-exp",
+                encoding=exp.log_encoding,
                 metadata={
                     "config": {"yaml": resolved, "config_hash": record["config_hash"]},
                     "provenance": provenance(),

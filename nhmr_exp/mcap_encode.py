@@ -1,6 +1,7 @@
-"""Fast encoding of a block of samples into MCAP Message records with JSON payloads, and
-the matching fast decoding (used by :class:`nhmr_exp.recording.RunWriter` and
-:func:`nhmr_exp.recording.read_run`; the compiled passes are built on first use).
+"""Fast encoding of a block of samples into MCAP Message records with JSON payloads (or CDR
+ones, ``log.encoding=cdr``: :func:`encode_block_cdr`), and the matching fast decoding (used by
+:class:`nhmr_exp.recording.RunWriter` and :func:`nhmr_exp.recording.read_run`; the compiled
+passes are built on first use).
 
 A run at 1 kHz logs 43 float64 values per step (7 channels); written one JSON message per
 sample and channel, as Foxglove wants them, that is ~860 000 numbers and 140 000 records
@@ -26,7 +27,7 @@ import json
 
 import numpy as np
 
-__all__ = ["Layout", "encode_block", "key_fragments"]
+__all__ = ["CDR_HEADER", "Layout", "decode_channel_cdr", "encode_block", "encode_block_cdr", "key_fragments"]
 
 _ASSEMBLE = None
 
@@ -196,6 +197,96 @@ def encode_block(layout: Layout, columns: list[np.ndarray], sequences: np.ndarra
         raise RuntimeError("mcap_encode: orjson text of a block is not an array of rows "
                            "of the expected length")
     return out, offsets
+
+
+# ---------------------------------------------------------------------- CDR (log.encoding=cdr)
+#: The 4-byte XCDR1 encapsulation header of a little-endian plain CDR payload (CDR_LE, no options)
+CDR_HEADER = b"\x00\x01\x00\x00"
+
+_ASSEMBLE_CDR = None
+
+
+def _assemble_cdr_py(vals, val_start, n_vals, channel_ids, sequences, log_times, base_offset):
+    """Message records with CDR payloads: for (sample ``i``, channel ``c``) the 31-byte record
+    header, the 4-byte encapsulation header and the row's ``n_vals[c]`` float64 values in
+    little-endian byte order (a ROS 2 message of ``float64`` fields: each at an offset that is
+    a multiple of 8 after the encapsulation header, so no padding). ``vals`` holds the
+    channels' ``(samples, n_vals[c])`` arrays as bytes, channel ``c`` from ``val_start[c]``.
+    Returns ``(records, offsets)``."""
+    n_ch = n_vals.shape[0]
+    n_rows = sequences.shape[0]
+    offsets = np.empty((n_ch, n_rows), dtype=np.int64)
+    per_row = 0
+    for c in range(n_ch):
+        per_row += 35 + 8 * n_vals[c]
+    out = np.empty(per_row * n_rows, dtype=np.uint8)
+    o = 0
+    for i in range(n_rows):
+        seq = np.int64(sequences[i])
+        lt = np.int64(log_times[i])
+        for c in range(n_ch):
+            nb = 8 * n_vals[c]
+            rec_len = 22 + 4 + nb
+            offsets[c, i] = base_offset + o
+            out[o] = 5
+            for b in range(8):
+                out[o + 1 + b] = (rec_len >> (8 * b)) & 0xFF
+            cid = np.int64(channel_ids[c])
+            out[o + 9] = cid & 0xFF
+            out[o + 10] = (cid >> 8) & 0xFF
+            for b in range(4):
+                out[o + 11 + b] = (seq >> (8 * b)) & 0xFF
+            for b in range(8):
+                byte = (lt >> (8 * b)) & 0xFF
+                out[o + 15 + b] = byte
+                out[o + 23 + b] = byte
+            out[o + 31] = 0
+            out[o + 32] = 1
+            out[o + 33] = 0
+            out[o + 34] = 0
+            o += 35
+            a = val_start[c] + i * nb
+            out[o:o + nb] = vals[a:a + nb]
+            o += nb
+    return out, offsets
+
+
+def encode_block_cdr(layout: Layout, columns: list[np.ndarray], sequences: np.ndarray,
+                     log_times: np.ndarray, base_offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`encode_block` with CDR payloads instead of JSON (same arguments and results):
+    each message is :data:`CDR_HEADER` followed by the row's float64 values, little-endian,
+    bit for bit (NaN and infinities included)."""
+    global _ASSEMBLE_CDR
+    if sequences.shape[0] == 0:
+        return np.empty(0, np.uint8), np.empty((len(columns), 0), np.int64)
+    if _ASSEMBLE_CDR is None:
+        from numba import njit
+
+        _ASSEMBLE_CDR = njit(cache=True)(_assemble_cdr_py)
+    blocks = [np.ascontiguousarray(col, dtype="<f8").view(np.uint8).reshape(-1) for col in columns]
+    start = np.zeros(len(blocks), dtype=np.int64)
+    start[1:] = np.cumsum([b.shape[0] for b in blocks])[:-1]
+    return _ASSEMBLE_CDR(np.concatenate(blocks), start, layout.n_vals, layout.channel_ids,
+                         np.ascontiguousarray(sequences, dtype=np.int64),
+                         np.ascontiguousarray(log_times, dtype=np.int64), np.int64(base_offset))
+
+
+def decode_channel_cdr(buf: np.ndarray, starts: np.ndarray, sizes: np.ndarray,
+                       n_fields: int) -> np.ndarray | None:
+    """``(messages, 1 + n_fields)`` float64 from CDR payloads of ``float64`` fields written by
+    :func:`encode_block_cdr` (little-endian, the time first), or None if a payload is not
+    exactly that (another size, a big-endian or XCDR2 header)."""
+    nb = 8 * (1 + n_fields)
+    m = starts.shape[0]
+    if m == 0:
+        return np.empty((0, 1 + n_fields))
+    if np.any(sizes != 4 + nb) or starts.min() < 0 or starts.max() + 4 + nb > buf.shape[0]:
+        return None
+    head = buf[starts[:, None] + np.arange(4)]
+    if np.any(head != np.frombuffer(CDR_HEADER, np.uint8)):
+        return None
+    raw = buf[(starts + 4)[:, None] + np.arange(nb)]
+    return np.ascontiguousarray(raw).view("<f8").astype(np.float64, copy=False).reshape(m, 1 + n_fields)
 
 
 # ------------------------------------------------------------------------------ reading back

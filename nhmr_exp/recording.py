@@ -1,7 +1,7 @@
 """MCAP recording of simulation runs (the only module of :mod:`nhmr_exp` that knows MCAP).
 
 A simulation run produces a uniform time vector ``time_s`` [s] (float64, starting at 0)
-and a few *signal families*, each stored as one MCAP channel (topic) with a JSON Schema
+and a few *signal families*, each stored as one MCAP channel (topic), by default with a JSON Schema
 (``schema_encoding="jsonschema"``) and JSON messages (``message_encoding="json"``), so the
 files open directly in Foxglove. Every sample ``i`` of a family becomes one message::
 
@@ -15,7 +15,12 @@ files open directly in Foxglove. Every sample ``i`` of a family becomes one mess
   ``round(t * 1e9)`` -- never wall-clock time;
 * ``sequence`` is the global (pre-decimation) sample index, modulo 2**32.
 
-Chunks are zstd-compressed (level :data:`ZSTD_LEVEL`). :class:`RunWriter` closes and flushes
+With ``encoding="cdr"`` (config ``log.encoding=cdr``) the channels are ROS 2 ones instead:
+schema encoding ``ros2msg`` (``float64 t`` then a ``float64`` per field), message encoding
+``cdr`` (the 4-byte little-endian CDR header, then the values, bit for bit: NaN and infinities
+kept). Foxglove opens both; CDR costs ~4x less to write and is smaller (docs/performance.md).
+
+Chunks are zstd-compressed (level :data:`ZSTD_LEVEL`, :data:`ZSTD_LEVEL_CDR` for CDR). :class:`RunWriter` closes and flushes
 the current chunk after every :meth:`RunWriter.write_block`, so a run killed with SIGKILL loses at most the block in
 progress; :func:`read_run` and :func:`summarize` recover everything before it from files
 without a summary/footer.
@@ -31,6 +36,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +52,9 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 from nhmr_exp.mcap_encode import Layout
 
 __all__ = [
+    "CDR_MESSAGE_ENCODING",
+    "CDR_SCHEMA_ENCODING",
+    "ENCODINGS",
     "MESSAGE_ENCODING",
     "SCHEMA_ENCODING",
     "NotAnMcapFile",
@@ -57,6 +66,11 @@ __all__ = [
 
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
+#: ``log.encoding=cdr``: ROS 2 message definitions and CDR payloads (Foxglove reads them natively)
+CDR_SCHEMA_ENCODING = "ros2msg"
+CDR_MESSAGE_ENCODING = "cdr"
+#: RunWriter's ``encoding`` values
+ENCODINGS = ("json", "cdr")
 
 #: The 8-byte magic that starts (and ends) every MCAP file.
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -82,6 +96,9 @@ class _PackedMessageIndex(MessageIndex):
 #: zstd level of the chunks. Level 1 is ~2x faster than mcap's default (3) on our JSON and,
 #: measured on run data, compresses it about as well (docs/performance.md).
 ZSTD_LEVEL = 1
+#: zstd level of CDR chunks: binary float64 compresses ~2x at any level; measured on run data,
+#: -1 is ~30 % faster than 1 for 3 % more bytes (JSON text at -1 would grow by 55 %)
+ZSTD_LEVEL_CDR = -1
 
 
 class _ChunkWriter(Writer):
@@ -97,14 +114,14 @@ class _ChunkWriter(Writer):
               "_Writer__enable_crcs", "_Writer__record_builder", "_Writer__stream",
               "_Writer__index_types", "_Writer__chunk_indices", "_Writer__flush")
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args, zstd_level: int | None = None, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._own_chunks = hasattr(Writer, "_Writer__finalize_chunk") and all(
             hasattr(self, a) for a in self._ATTRS)
         if self._own_chunks:
             import zstandard
 
-            self._zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+            self._zstd = zstandard.ZstdCompressor(level=ZSTD_LEVEL if zstd_level is None else zstd_level)
 
     def _Writer__finalize_chunk(self) -> None:  # overrides the name-mangled private method
         if not getattr(self, "_own_chunks", False) \
@@ -181,6 +198,47 @@ def _json_schema(topic: str, fields: list[str]) -> bytes:
     return json.dumps(schema).encode("utf-8")
 
 
+#: a ROS 2 field name: lower case, digits and single underscores, starting with a letter
+_ROS2_FIELD = re.compile(r"^[a-z](?:_?[a-z0-9])*$")
+
+
+def _ros2_type_name(topic: str) -> str:
+    """``/state`` -> ``nhmr_exp/msg/State`` (a ROS 2 message type name for the schema)."""
+    parts = [p for p in re.split(r"[^A-Za-z0-9]+", topic) if p]
+    name = "".join(p[:1].upper() + p[1:] for p in parts)
+    if not name or not name[0].isalpha():
+        name = "Signal" + name
+    return f"nhmr_exp/msg/{name}"
+
+
+def _ros2msg_schema(topic: str, fields: list[str]) -> bytes:
+    lines = [f"# Signal family {topic} of an nhmr_exp simulation run, one message per sample.",
+             "float64 t  # simulation time [s]"]
+    lines += [f"float64 {name}" for name in fields]
+    return ("\n".join(lines) + "\n").encode("utf-8")
+
+
+def _ros2msg_fields(text: bytes) -> list[str] | None:
+    """Field names after ``t`` of a ROS 2 definition made only of ``float64`` fields with ``t``
+    first (what RunWriter writes), else None."""
+    try:
+        lines = text.decode("utf-8").splitlines()
+    except UnicodeDecodeError:
+        return None
+    names = []
+    for line in lines:
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split()
+        if len(parts) != 2 or parts[0] != "float64" or not _ROS2_FIELD.match(parts[1]):
+            return None
+        names.append(parts[1])
+    if not names or names[0] != "t" or len(set(names)) != len(names):
+        return None
+    return names[1:]
+
+
 def _check_str_dict(name: str, data: dict[str, str]) -> dict[str, str]:
     if not isinstance(name, str):
         raise TypeError(f"metadata name must be a str, got {type(name).__name__}")
@@ -219,12 +277,18 @@ class RunWriter:
     chunk_size : int, default 262144
         Maximum uncompressed chunk size [bytes]; a chunk is additionally closed after every
         block.
+    encoding : {"json", "cdr"}, default "json"
+        ``"json"``: JSON-schema channels, messages ``{"t": <s>, <field>: <value or null>,
+        ...}``. ``"cdr"``: ROS 2 channels (schema encoding ``ros2msg``, a definition of
+        ``float64`` fields ``t`` then the fields; message encoding ``cdr``), each message
+        the 4-byte little-endian CDR header and the float64 values, bit for bit (NaN and
+        infinities kept); field names must then be ROS 2 names (lower case, digits, single
+        underscores). Both open in Foxglove; ``"cdr"`` is ~10x cheaper to write and smaller.
 
     Notes
     -----
-    Messages are ``{"t": <s>, <field>: <value or null>, ...}``; ``log_time`` and
-    ``publish_time`` are ``round(t * 1e9)`` [ns] of simulation time. Within a block, messages
-    are interleaved sample by sample in the order of ``channels``.
+    ``log_time`` and ``publish_time`` are ``round(t * 1e9)`` [ns] of simulation time. Within
+    a block, messages are interleaved sample by sample in the order of ``channels``.
     """
 
     def __init__(
@@ -236,7 +300,10 @@ class RunWriter:
         decimation: int = 1,
         profile: str = "",
         chunk_size: int = 256 * 1024,
+        encoding: str = "json",
     ) -> None:
+        if encoding not in ENCODINGS:
+            raise ValueError(f"encoding={encoding!r}: must be one of {', '.join(ENCODINGS)}")
         if not isinstance(channels, dict) or not channels:
             raise ValueError("channels must be a non-empty dict {topic: [field, ...]}")
         specs: list[tuple[str, list[str]]] = []
@@ -252,6 +319,12 @@ class RunWriter:
                 raise ValueError(f"duplicate field names in {topic!r}: {fields!r}")
             if "t" in fields:
                 raise ValueError(f"field name 't' is reserved for the time (topic {topic!r})")
+            if encoding == "cdr":
+                bad = [f for f in fields if not _ROS2_FIELD.match(f)]
+                if bad:
+                    raise ValueError(f"fields of {topic!r} {bad!r}: encoding='cdr' needs ROS 2 field "
+                                     "names (lower case letters, digits, single underscores, "
+                                     "starting with a letter)")
             specs.append((topic, fields))
         if isinstance(decimation, bool) or not isinstance(decimation, (int, np.integer)):
             raise TypeError(f"decimation must be an int, got {decimation!r}")
@@ -264,6 +337,7 @@ class RunWriter:
         ]
 
         self._path = Path(path)
+        self._encoding = encoding
         self._decimation = int(decimation)
         self._samples_seen = 0  # global sample counter (before decimation)
         self._messages_written = 0
@@ -274,6 +348,7 @@ class RunWriter:
         try:
             self._writer = _ChunkWriter(
                 self._file,
+                zstd_level=ZSTD_LEVEL_CDR if encoding == "cdr" else ZSTD_LEVEL,
                 chunk_size=int(chunk_size),
                 compression=CompressionType.ZSTD,
                 index_types=IndexType.ALL,
@@ -287,15 +362,16 @@ class RunWriter:
             self._writer.start(profile=profile, library=_LIBRARY)
             # (topic, fields, channel id)
             self._channels: list[tuple[str, list[str], int]] = []
+            cdr = encoding == "cdr"
             for topic, fields in specs:
                 schema_id = self._writer.register_schema(
-                    name=_schema_name(topic),
-                    encoding=SCHEMA_ENCODING,
-                    data=_json_schema(topic, fields),
+                    name=_ros2_type_name(topic) if cdr else _schema_name(topic),
+                    encoding=CDR_SCHEMA_ENCODING if cdr else SCHEMA_ENCODING,
+                    data=_ros2msg_schema(topic, fields) if cdr else _json_schema(topic, fields),
                 )
                 channel_id = self._writer.register_channel(
                     topic=topic,
-                    message_encoding=MESSAGE_ENCODING,
+                    message_encoding=CDR_MESSAGE_ENCODING if cdr else MESSAGE_ENCODING,
                     schema_id=schema_id,
                     metadata={"decimation": str(self._decimation)},
                 )
@@ -338,7 +414,7 @@ class RunWriter:
         data : dict[str, dict[str, numpy.ndarray]]
             ``data[topic][field]`` is a 1-D float array with the same length as ``time_s``,
             for every topic and field declared in ``channels`` (and no others). Values may be
-            NaN or +-inf; they are written as JSON ``null``.
+            NaN or +-inf; JSON writes them as ``null``, CDR as they are.
 
         Raises
         ------
@@ -423,12 +499,13 @@ class RunWriter:
         through ``add_message``. The round-trip and summary tests read the result back with
         mcap's own readers.
         """
-        from nhmr_exp.mcap_encode import encode_block
+        from nhmr_exp.mcap_encode import encode_block, encode_block_cdr
 
         w = self._writer
         internals = self._internals()
         base = internals[2].count if internals else 0
-        records, offsets = encode_block(self._layout, columns, sequences, log_times, base)
+        encode = encode_block_cdr if self._encoding == "cdr" else encode_block
+        records, offsets = encode(self._layout, columns, sequences, log_times, base)
         if internals is None:
             starts = offsets.T.ravel() - base  # records are laid out sample by sample
             ends = np.append(starts[1:], records.shape[0])
@@ -750,6 +827,10 @@ def _merged_metadata(records: Iterable[tuple[str, dict[str, str]]]) -> dict[str,
 
 
 def _schema_fields(schema: Schema | None) -> list[str] | None:
+    """Field names (after ``t``) of a JSON schema or of a ROS 2 definition written by
+    RunWriter, else None."""
+    if schema is not None and schema.encoding == CDR_SCHEMA_ENCODING:
+        return _ros2msg_fields(schema.data)
     if schema is None or schema.encoding != SCHEMA_ENCODING:
         return None
     try:
@@ -775,6 +856,19 @@ def _decode_all(datas: list[bytes]) -> list[dict]:
     return [m if isinstance(m, dict) else {} for m in decoded]
 
 
+def _decode_cdr_all(datas: list[bytes], n_fields: int) -> np.ndarray:
+    """``(messages, 1 + n_fields)`` float64 from CDR payloads of float64 fields; a payload of
+    another size or with another header gives a row of NaN."""
+    from nhmr_exp.mcap_encode import CDR_HEADER
+
+    size = 4 + 8 * (1 + n_fields)
+    out = np.full((len(datas), 1 + n_fields), np.nan)
+    for i, d in enumerate(datas):
+        if len(d) == size and d[:4] == CDR_HEADER:
+            out[i] = np.frombuffer(d, dtype="<f8", offset=4)
+    return out
+
+
 def _to_float_array(values: list[Any]) -> np.ndarray:
     """Convert decoded JSON values to float64, mapping null (and non-numbers) to NaN."""
     try:
@@ -798,7 +892,7 @@ def _read_fast(path: Path) -> RunLog | None:
         import orjson  # noqa: F401
         import zstandard
 
-        from nhmr_exp.mcap_encode import decode_channel, scan_records
+        from nhmr_exp.mcap_encode import decode_channel, decode_channel_cdr, scan_records
     except ImportError:
         return None
     with open(path, "rb") as f:
@@ -838,13 +932,21 @@ def _read_fast(path: Path) -> RunLog | None:
     cids, lts, starts, sizes = records
     channels: dict[str, dict[str, np.ndarray]] = {}
     for cid, channel in sorted(summary.channels.items()):
-        if channel.message_encoding != MESSAGE_ENCODING:
+        if channel.message_encoding not in (MESSAGE_ENCODING, CDR_MESSAGE_ENCODING):
             continue
-        fields = _schema_fields(summary.schemas.get(channel.schema_id))
+        schema = summary.schemas.get(channel.schema_id)
+        fields = _schema_fields(schema)
         if fields is None or channel.topic in channels:
             return None
         sel = cids == cid
-        arr = decode_channel(buf, starts[sel], sizes[sel], fields)
+        if channel.message_encoding == CDR_MESSAGE_ENCODING:
+            if schema.encoding != CDR_SCHEMA_ENCODING:
+                return None
+            arr = decode_channel_cdr(buf, starts[sel], sizes[sel], len(fields))
+        elif schema.encoding != SCHEMA_ENCODING:
+            return None
+        else:
+            arr = decode_channel(buf, starts[sel], sizes[sel], fields)
         if arr is None:
             return None
         log_times = lts[sel]
@@ -867,7 +969,8 @@ def _read_fast(path: Path) -> RunLog | None:
 
 
 def read_run(path: str | os.PathLike[str]) -> RunLog:
-    """Read a run recorded by :class:`RunWriter` (or any MCAP with JSON channels).
+    """Read a run recorded by :class:`RunWriter` (JSON or CDR channels), or any MCAP with JSON
+    channels.
 
     Complete files are read through their summary (files written by :class:`RunWriter`
     through a compiled fast path, with the same result). Files without a valid summary/footer
@@ -902,32 +1005,43 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
     if fast is not None:
         return fast
     scan = _scan(path, with_messages=True, keep_data=True)
-    grouped: dict[str, tuple[list[str] | None, list[bytes], list[int]]] = {}
+    grouped: dict[str, tuple[str, list[str] | None, list[bytes], list[int]]] = {}
     for cid, channel in sorted(scan.channels.items()):
-        if channel.message_encoding != MESSAGE_ENCODING:
+        enc = channel.message_encoding
+        schema = scan.schemas.get(channel.schema_id)
+        if enc == CDR_MESSAGE_ENCODING:
+            # only RunWriter's ROS 2 definitions (float64 fields) are decoded here
+            if schema is None or schema.encoding != CDR_SCHEMA_ENCODING or _schema_fields(schema) is None:
+                continue
+        elif enc != MESSAGE_ENCODING:
             continue
-        fields, datas, lts = grouped.setdefault(
-            channel.topic, (_schema_fields(scan.schemas.get(channel.schema_id)), [], [])
-        )
+        _enc, fields, datas, lts = grouped.setdefault(channel.topic, (enc, _schema_fields(schema), [], []))
+        if _enc != enc:
+            continue
         datas.extend(scan.data.get(cid, ()))
         lts.extend(scan.log_times.get(cid, ()))
 
     channels: dict[str, dict[str, np.ndarray]] = {}
-    for topic, (fields, datas, lts) in grouped.items():
-        messages = _decode_all(datas)
+    for topic, (enc, fields, datas, lts) in grouped.items():
         log_times = np.array(lts, dtype=np.int64)
-        if fields is None:  # no usable schema: fields in order of first appearance
-            seen: dict[str, None] = {}
-            for m in messages:
-                seen.update(dict.fromkeys(m))
-            fields = [k for k in seen if k != "t"]
-        t = _to_float_array([m.get("t") for m in messages])
+        if enc == CDR_MESSAGE_ENCODING:
+            arr = _decode_cdr_all(datas, len(fields))
+            t = arr[:, 0].copy()
+            values = {name: np.ascontiguousarray(arr[:, j + 1]) for j, name in enumerate(fields)}
+        else:
+            messages = _decode_all(datas)
+            if fields is None:  # no usable schema: fields in order of first appearance
+                seen: dict[str, None] = {}
+                for m in messages:
+                    seen.update(dict.fromkeys(m))
+                fields = [k for k in seen if k != "t"]
+            t = _to_float_array([m.get("t") for m in messages])
+            values = {name: _to_float_array([m.get(name) for m in messages]) for name in fields}
         missing = np.isnan(t)
         if missing.any():
             t[missing] = log_times[missing] * 1e-9
         columns = {"t": t}
-        for name in fields:
-            columns[name] = _to_float_array([m.get(name) for m in messages])
+        columns.update(values)
         if len(log_times) > 1 and np.any(np.diff(log_times) < 0):
             order = np.argsort(log_times, kind="stable")
             columns = {k: v[order] for k, v in columns.items()}

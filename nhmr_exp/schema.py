@@ -36,6 +36,7 @@ class LogConf:
     mcap: bool = True
     decimation: int = 1
     block_s: float = 1.0
+    encoding: str = "json"
 
 
 @dataclass

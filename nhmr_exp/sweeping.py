@@ -384,7 +384,7 @@ def warm_up(hydra_context, config, overrides) -> None:
 
     try:
         from nhmr_exp.experiment import build
-        from nhmr_exp.mcap_encode import Layout, encode_block
+        from nhmr_exp.mcap_encode import Layout, encode_block, encode_block_cdr
         from nhmr_exp.simulate import simulate
 
         exp = build(hydra_context.config_loader.load_sweep_config(config, list(overrides)))
@@ -392,8 +392,8 @@ def warm_up(hydra_context, config, overrides) -> None:
         simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
                  disturbance=exp.disturbance, sim=sim, initial=exp.initial,
                  measurement=exp.measurement, rng=np.random.default_rng(0))
-        encode_block(Layout([(1, ["a"])]), [np.zeros((1, 2))], np.zeros(1, np.int64),
-                     np.zeros(1, np.int64), 0)
+        for encode in (encode_block, encode_block_cdr):
+            encode(Layout([(1, ["a"])]), [np.zeros((1, 2))], np.zeros(1, np.int64), np.zeros(1, np.int64), 0)
         import nhmr_exp.recording  # noqa: F401
     except Exception as exc:  # the job itself will say what is wrong
         logging.getLogger("hydra_plugins.nhmr_exp").debug("warm-up skipped: %s", exc)

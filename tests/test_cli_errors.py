@@ -26,6 +26,7 @@ BAD = [
     ("gains.memory_s=100", "controller.memory_s=100: longer than the run"),
     ("gains.memory_s=0.0001", "controller.memory_s=0.0001: shorter than one step"),
     ("log.decimation=0", "log.decimation=0: must be an integer >= 1"),
+    ("log.encoding=protobuf", "log.encoding='protobuf': must be one of json, cdr"),
     ("seed=-1", "seed=-1: must be an integer >= 0"),
     ("gains.definition=riemann", "controller.definition='riemann': must be one of caputo, gl, ramped"),
     ("gains.switching=sgn", "controller.switching='sgn': must be one of sign, sat, tanh"),

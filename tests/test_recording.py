@@ -620,3 +620,108 @@ def test_fast_reader_declines_other_json_layouts(tmp_path):
     log = read_run(path)
     np.testing.assert_array_equal(log.channels["/x"]["a"], -np.arange(5.0))
     np.testing.assert_array_equal(log.channels["/x"]["b"], np.arange(5.0))
+
+
+# ------------------------------------------------------------------------- log.encoding=cdr
+def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch):
+    """CDR payloads are the float64 values themselves: NaN payloads, infinities, -0.0 and
+    subnormals come back bit for bit (the JSON log maps non-finite values to null/NaN)."""
+    from nhmr_exp import recording
+
+    rng = np.random.default_rng(11)
+    blocks = make_blocks([40, 25, 33], seed=9)
+    for _t, data in blocks:  # random bit patterns: every kind of double, NaN payloads included
+        data["/state"]["x"] = rng.integers(0, 2**64, size=len(_t), dtype=np.uint64).view(np.float64)
+    path = tmp_path / "run.mcap"
+    write_run(path, blocks, encoding="cdr", decimation=2, metadata={"run": {"seed": "9"}})
+    assert recording._read_fast(path) is not None  # the compiled path reads it
+    fast = read_run(path)
+    keep = slice(0, None, 2)
+    for topic, fields in CHANNELS.items():
+        np.testing.assert_array_equal(fast.channels[topic]["t"], np.concatenate([b[0] for b in blocks])[keep])
+        for name in fields:
+            written = concat(blocks, topic, name)[keep]
+            assert np.array_equal(fast.channels[topic][name].view(np.uint64), written.view(np.uint64)), name
+    monkeypatch.setattr(recording, "_read_fast", lambda p: None)
+    _same_runlog(fast, read_run(path))
+
+
+def test_cdr_file_is_ros2_that_a_ros2_decoder_reads(tmp_path):
+    """Schema ``ros2msg``, messages ``cdr``: mcap's own ROS 2 decoder (mcap-ros2-support, an
+    independent implementation of CDR) gives the values written."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    blocks = make_blocks([30, 20], seed=4)
+    path = tmp_path / "run.mcap"
+    write_run(path, blocks, encoding="cdr")
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+        assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
+        assert {s.name for s in summary.schemas.values()} == {"nhmr_exp/msg/State", "nhmr_exp/msg/Control",
+                                                              "nhmr_exp/msg/Error"}
+        got: dict = {}
+        for _schema, channel, _msg, decoded in reader.iter_decoded_messages(log_time_order=False):
+            got.setdefault(channel.topic, []).append(decoded)
+    for topic, fields in CHANNELS.items():
+        assert [m.t for m in got[topic]] == np.concatenate([b[0] for b in blocks]).tolist()
+        for name in fields:
+            values = np.array([getattr(m, name) for m in got[topic]])
+            assert np.array_equal(values.view(np.uint64), concat(blocks, topic, name).view(np.uint64))
+
+
+def test_cdr_truncated_file_recovers_complete_chunks(tmp_path):
+    blocks = make_blocks([40] * 4, seed=6)
+    path = tmp_path / "run.mcap"
+    sizes = []
+    with RunWriter(path, channels=CHANNELS, encoding="cdr") as w:
+        for t, data in blocks:
+            w.write_block(t, data)
+            sizes.append(path.stat().st_size)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:sizes[-1]])  # what SIGKILL after the last block leaves
+    log = read_run(cut)
+    assert log.complete is False and "footer" in log.note
+    assert log.message_counts() == {tp: 160 for tp in CHANNELS}
+    for topic, fields in CHANNELS.items():
+        for name in fields:
+            assert np.array_equal(log.channels[topic][name].view(np.uint64),
+                                  concat(blocks, topic, name).view(np.uint64))
+    assert summarize(cut)["channels"]["/state"]["fields"] == ["x", "y", "theta"]
+
+
+def test_cdr_is_smaller_and_reads_like_json_for_finite_values(tmp_path):
+    blocks = make_blocks([500, 500], seed=2, special=False)
+    write_run(tmp_path / "j.mcap", blocks)
+    write_run(tmp_path / "c.mcap", blocks, encoding="cdr")
+    j, c = read_run(tmp_path / "j.mcap"), read_run(tmp_path / "c.mcap")
+    _same_runlog(j, c)
+    # random normal numbers are ~22 characters of JSON each, 8 bytes of CDR
+    assert (tmp_path / "c.mcap").stat().st_size < (tmp_path / "j.mcap").stat().st_size
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"encoding": "protobuf"}, "encoding='protobuf': must be one of json, cdr"),
+    ({"encoding": "cdr", "channels": {"/s": ["Theta"]}}, "ROS 2 field names"),
+    ({"encoding": "cdr", "channels": {"/s": ["a__b"]}}, "ROS 2 field names"),
+    ({"encoding": "cdr", "channels": {"/s": ["_a"]}}, "ROS 2 field names"),
+])
+def test_cdr_writer_rejects_what_ros2_cannot_name(tmp_path, kwargs, match):
+    kwargs.setdefault("channels", CHANNELS)
+    with pytest.raises(ValueError, match=re.escape(match)):
+        RunWriter(tmp_path / "x.mcap", **kwargs)
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_cdr_schema_names_and_definitions():
+    from nhmr_exp.recording import _ros2_type_name, _ros2msg_fields, _ros2msg_schema
+
+    assert _ros2_type_name("/state") == "nhmr_exp/msg/State"
+    assert _ros2_type_name("/robot/wheel_torque") == "nhmr_exp/msg/RobotWheelTorque"
+    assert _ros2_type_name("/2d") == "nhmr_exp/msg/Signal2d"
+    text = _ros2msg_schema("/state", ["x", "nu_1"])
+    assert text.decode().splitlines()[1:] == ["float64 t  # simulation time [s]", "float64 x", "float64 nu_1"]
+    assert _ros2msg_fields(text) == ["x", "nu_1"]
+    assert _ros2msg_fields(b"float64 x\nfloat64 t\n") is None      # t must come first
+    assert _ros2msg_fields(b"float64 t\nint32 n\n") is None        # only float64 fields are ours

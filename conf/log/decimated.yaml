@@ -2,3 +2,4 @@
 mcap: true
 decimation: 10
 block_s: 1.0
+encoding: json

@@ -2,3 +2,4 @@
 mcap: true                 # write run.mcap
 decimation: 1              # keep every n-th control sample (>= 1)
 block_s: 1.0               # [s of simulated time] flushed to disk per block: a killed run loses at most this much
+encoding: json             # json: JSON-schema channels | cdr: ROS 2 (ros2msg + CDR) channels, ~10x cheaper to write; both open in Foxglove

@@ -2,3 +2,4 @@
 mcap: false
 decimation: 1
 block_s: 1.0
+encoding: json
