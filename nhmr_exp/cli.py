@@ -3,10 +3,9 @@
 ``run`` and ``sweep`` hand their overrides to Hydra's own entry point with
 the task of :mod:`nhmr_exp.app`, so launchers, sweepers, ``--cfg job`` and
 every Hydra flag work as with ``@hydra.main``.  A bad value gives one line
-that names the key, the value and what is allowed (exit code 2): a single run
-is composed and validated before Hydra starts (:func:`_validate`); a sweep
-with the project's sweeper is composed once and its jobs are checked by the
-sweeper before the first one runs (:func:`_multirun`).
+that names the key, the value and what is allowed (exit code 2): the config
+is composed once and checked before anything is written (:func:`_direct`; a
+sweep's jobs are checked by the project's sweeper before the first one runs).
 """
 
 from __future__ import annotations
@@ -224,7 +223,7 @@ OUR_SWEEPER = "hydra_plugins.nhmr_exp.NhmrBasicSweeper"
 
 
 def _direct_ok(overrides: List[str], flags: List[str]) -> bool:
-    """Whether a sweep can go through :func:`_multirun`: no Hydra flag, and no override of what
+    """Whether a command can go through :func:`_direct`: no Hydra flag, and no override of what
     decides the run mode or the config sources (Hydra's entry point handles those)."""
     if flags:
         return False
@@ -240,20 +239,28 @@ def _check_sweep_syntax(overrides: List[str], grid: dict) -> None:
                  "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()")
 
 
-def _multirun(overrides: List[str], *, debug: bool) -> None:
-    """A Hydra multirun of the task, composed and checked once.
+def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
+    """Hydra's run or multirun of the task, with the config composed once.
 
-    Hydra's entry point (``_run_hydra``) composes the master config twice (to read
-    ``hydra.mode``, then to run), and the CLI's pre-check (:func:`_validate`) composes the
-    first jobs a third time before Hydra starts: ~0.1 s a composition, paid serially by every
-    sweep. Here the master config is composed once, as ``Hydra.multirun`` composes it
-    (``hydra.mode=MULTIRUN`` appended as ``_run_app`` does when no config sets it), and the
-    rest is ``Hydra.multirun``'s own steps (callbacks, the sweeper, its sweep). When the
-    sweeper is the project's (:class:`hydra_plugins.nhmr_exp.NhmrBasicSweeper` with
-    ``validate=all``, the default), the jobs are checked by the sweeper on the configs it
-    composes anyway (:func:`nhmr_exp.sweeping.check_jobs`: same errors and warnings as
-    :func:`_validate`); with any other sweeper :func:`_validate` runs first, as before.
+    Hydra's entry point (``_run_hydra``) composes the config twice (to read ``hydra.mode``,
+    then to run), and the CLI's check (:func:`_validate`) composed it a third time before
+    Hydra started: ~0.1 s a composition, paid by every command. Here it is composed once, as
+    ``Hydra.run`` / ``Hydra.multirun`` compose it (``hydra.mode=RUN|MULTIRUN`` appended as
+    ``_run_app`` does when no config sets it, which none of ours does: tested), and the rest
+    is those methods' own steps (callbacks, ``run_job`` or the sweeper).
+
+    * A single run is checked on that config (``experiment.build``: one line, exit 2) before
+      ``run_job`` creates its folder.
+    * A sweep with the project's sweeper (:class:`hydra_plugins.nhmr_exp.NhmrBasicSweeper`
+      with ``validate=all``, the default) has its jobs checked by the sweeper on the configs
+      it composes anyway (:func:`nhmr_exp.sweeping.check_jobs`: the errors and warnings of
+      :func:`_validate`); with any other sweeper :func:`_validate` runs first, as before.
+
+    ``tests/test_sweeper.py`` checks that the jobs' ``.hydra/*.yaml`` equal those of Hydra's
+    own entry point (``python -m nhmr_exp.app``).
     """
+    import copy
+
     from hydra._internal.callbacks import Callbacks
     from hydra._internal.hydra import Hydra
     from hydra._internal.utils import (create_automatic_config_search_path,
@@ -261,31 +268,59 @@ def _multirun(overrides: List[str], *, debug: bool) -> None:
                                        detect_task_name, run_and_report)
     from hydra.core.global_hydra import GlobalHydra
     from hydra.core.plugins import Plugins
+    from hydra.core.utils import run_job
     from hydra.types import HydraContext, RunMode
-    from omegaconf import OmegaConf
+    from omegaconf import OmegaConf, open_dict
 
     from nhmr_exp import app as task_app
+    from nhmr_exp.experiment import ConfigError, build
     from nhmr_exp.paths import CONF_DIR
     from nhmr_exp.sweeping import SweepCheckError
 
     calling_file, calling_module = detect_calling_file_or_module_from_task_function(task_app.task)
     task_name = detect_task_name(calling_file, calling_module)
     search_path = create_automatic_config_search_path(calling_file, calling_module, str(CONF_DIR))
-    argv = list(overrides) + ["hydra.mode=MULTIRUN"]  # as _run_app: no config of ours sets hydra.mode
+    mode = RunMode.MULTIRUN if multirun else RunMode.RUN
+    argv = list(overrides) + [f"hydra.mode={mode.name}"]  # as _run_app does
 
     def reraise(exc: BaseException):
         raise exc
+
+    def hydra_report(exc: Exception) -> None:  # Hydra's own report of an error, exit 1
+        if debug:
+            raise exc
+        run_and_report(lambda: reraise(exc))
 
     GlobalHydra.instance().clear()
     hydra = Hydra.create_main_hydra2(task_name=task_name, config_search_path=search_path)
     try:
         try:
             cfg = hydra.compose_config(config_name="config", overrides=argv, with_log_configuration=True,
-                                       run_mode=RunMode.MULTIRUN)
+                                       run_mode=mode)
         except Exception as exc:
             if debug:
                 raise
             _err(_describe_compose_error(exc, list(overrides)))
+        if not multirun:
+            task_cfg = copy.deepcopy(cfg)  # what the task receives: the config without hydra
+            with open_dict(task_cfg):
+                del task_cfg["hydra"]
+            try:
+                build(task_cfg)
+            except ConfigError as exc:
+                _err(str(exc))
+            # the rest of Hydra.run
+            callbacks = Callbacks(cfg)
+            callbacks.on_run_start(config=cfg, config_name="config")
+            ret = run_job(hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
+                          task_function=task_app.task, config=cfg, job_dir_key="hydra.run.dir",
+                          job_subdir_key=None, configure_logging=True)
+            callbacks.on_run_end(config=cfg, config_name="config", job_return=ret)
+            try:
+                _ = ret.return_value  # re-raises the job's exception
+            except Exception as exc:
+                hydra_report(exc)
+            return
         sweeper_cfg = cfg.hydra.sweeper
         ours = str(sweeper_cfg.get("_target_", "")) == OUR_SWEEPER and sweeper_cfg.get("validate") == "all"
         if str(sweeper_cfg.get("_target_", "")).endswith("BasicSweeper"):
@@ -308,9 +343,7 @@ def _multirun(overrides: List[str], *, debug: bool) -> None:
                 raise
             _err(str(exc))
         except Exception as exc:
-            if debug:
-                raise
-            run_and_report(lambda: reraise(exc))  # Hydra's own report, exit 1
+            hydra_report(exc)
         callbacks.on_multirun_end(config=cfg, config_name="config")
     finally:
         GlobalHydra.instance().clear()
@@ -343,7 +376,7 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
         os.environ["NHMR_RESUME"] = "1"
     info_only = any(f.split("=", 1)[0] in INFO_FLAGS for f in flags)
     custom_source = any(f.split("=", 1)[0] in CONFIG_SOURCE_FLAGS for f in flags)
-    direct = multirun and not info_only and not custom_source and _direct_ok(overrides, flags)
+    direct = not info_only and not custom_source and _direct_ok(overrides, flags)
     if not info_only and not custom_source and not direct:
         _validate(overrides, multirun=multirun)
     out: Optional[Path] = None
@@ -357,7 +390,7 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
     argv = (["--multirun"] if multirun else []) + overrides + flags
     try:
         if direct:
-            _multirun(overrides, debug=debug)
+            _direct(overrides, multirun=multirun, debug=debug)
         else:
             _hydra(argv)
     except SystemExit as exc:

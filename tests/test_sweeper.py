@@ -404,7 +404,7 @@ def _hydra_files(job_dir):
 
 def test_cli_sweep_gives_the_job_configs_of_hydras_entry_point(tmp_path):
     """`nhmr-exp sweep` composes the master config once and lets the sweeper check the jobs
-    (cli._multirun); `python -m nhmr_exp.app -m` is Hydra's own entry point. Same job configs,
+    (cli._direct); `python -m nhmr_exp.app -m` is Hydra's own entry point. Same job configs,
     same Hydra configs, same overrides."""
     import subprocess
     import sys
@@ -454,7 +454,7 @@ def test_sweeper_check_warns_about_an_invalid_composition_and_runs_the_rest(cli,
 
 
 def test_no_config_of_ours_sets_the_run_mode(loaders):
-    """cli._multirun appends hydra.mode=MULTIRUN as Hydra's _run_app does when the composed
+    """cli._direct appends hydra.mode=RUN|MULTIRUN as Hydra's _run_app does when the composed
     config leaves hydra.mode unset; that holds for the root config and every experiment."""
     hydra_loader = loaders[0]
     options = [None] + hydra_loader.get_group_options("experiment")
@@ -463,3 +463,21 @@ def test_no_config_of_ours_sets_the_run_mode(loaders):
                                               overrides=[f"experiment={exp}"] if exp else [],
                                               validate_sweep_overrides=False)
         assert cfg.hydra.mode is None, exp
+
+
+def test_cli_run_gives_the_configs_of_hydras_entry_point(tmp_path):
+    """`nhmr-exp run` composes once (cli._direct); `python -m nhmr_exp.app` is Hydra's entry
+    point: the same .hydra/*.yaml, the same metrics."""
+    import subprocess
+    import sys
+
+    args = [*SHORT, "controller=smc_rbf", "seed=4", "hydra.run.dir=r", "hydra/hydra_logging=disabled",
+            "hydra/job_logging=disabled"]
+    for where, cmd in (("cli", ["-m", "nhmr_exp.cli", "run"]), ("hydra", ["-m", "nhmr_exp.app"])):
+        (tmp_path / where).mkdir()
+        proc = subprocess.run([sys.executable, *cmd, *args], cwd=tmp_path / where, capture_output=True,
+                              text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+    assert _hydra_files(tmp_path / "cli" / "r") == _hydra_files(tmp_path / "hydra" / "r")
+    m = [json.loads((tmp_path / w / "r" / "metrics.json").read_text()) for w in ("cli", "hydra")]
+    assert m[0]["metrics"] == m[1]["metrics"] and m[0]["config_hash"] == m[1]["config_hash"]
