@@ -198,12 +198,14 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     with tempfile.TemporaryDirectory() as d:
         quiet = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
         _cli(["run", "hydra.run.dir=warm", *quiet], d)  # warm the numba cache and the file system
-        t_on = statistics.median(_cli(["run", f"hydra.run.dir=on{i}", *quiet], d) for i in range(min(rep, 3)))
-        t_off = statistics.median(_cli(["run", "log=off", f"hydra.run.dir=off{i}", *quiet], d)
-                                  for i in range(min(rep, 3)))
-        res["process_log_on_s"], res["process_log_off_s"] = t_on, t_off
-        out(f"whole `nhmr-exp run` process: MCAP full rate {t_on:6.2f} s, log=off {t_off:6.2f} s "
-            f"(start-up, compose, simulate, metrics; MCAP costs {t_on - t_off:.2f} s)")
+        runs: dict[str, list[float]] = {"on": [], "off": [], "cdr": []}
+        for i in range(max(rep, 3)):  # interleaved: the machine's speed drifts
+            for key, extra in (("on", []), ("off", ["log=off"]), ("cdr", ["log.encoding=cdr"])):
+                runs[key].append(_cli(["run", *extra, f"hydra.run.dir={key}{i}", *quiet], d))
+        t_on, t_off, t_cdr = (statistics.median(runs[k]) for k in ("on", "off", "cdr"))
+        res["process_log_on_s"], res["process_log_off_s"], res["process_log_cdr_s"] = t_on, t_off, t_cdr
+        out(f"whole `nhmr-exp run` process: MCAP full rate {t_on:6.2f} s, log.encoding=cdr {t_cdr:6.2f} s, "
+            f"log=off {t_off:6.2f} s (start-up, compose, simulate, metrics)")
 
         # -- sweep speed-up ------------------------------------------------------------------------
         # Interleaved repetitions (this machine's speed drifts by ~20 % over minutes), medians.
@@ -214,6 +216,7 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
             "Hydra's joblib launcher + basic sweeper": ["hydra/launcher=joblib", "hydra/sweeper=hydra_basic"],
             "nhmr_joblib launcher + nhmr sweeper": ["hydra/launcher=nhmr_joblib"],
             "nhmr_pool launcher + nhmr sweeper": ["hydra/launcher=nhmr_pool"],
+            "nhmr_pool, log.encoding=cdr": ["hydra/launcher=nhmr_pool", "log.encoding=cdr"],
         }
         res["sweep"] = {"jobs": n_jobs, "repetitions": reps}
         times: dict = {}

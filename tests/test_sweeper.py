@@ -109,8 +109,8 @@ def _jobs(folder):
 
 
 def test_bad_value_in_a_value_axis_stops_the_sweep_before_any_job(cli, tmp_path):
-    """The CLI's pre-check composes only the first value of value axes; the sweeper's check
-    (every job, from the cache) catches the bad third value before a job runs."""
+    """The sweeper's check composes every job (from the cache) and catches the bad third
+    value before a job runs."""
     res = cli("sweep", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1,abc", "hydra.sweep.dir=sw")
     assert res.exit_code != 0
     assert "seed=abc" in res.output
