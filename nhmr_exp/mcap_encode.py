@@ -42,6 +42,36 @@ def key_fragments(fields: list[str]) -> list[bytes]:
     return parts
 
 
+def _put_header_py(out, o, rec_len, cid, seq, lt):
+    """The 31-byte header of a Message record at ``out[o:]``: opcode 0x05, u64 record length,
+    u16 channel id, u32 sequence, u64 log time, u64 publish time (= log time), little-endian."""
+    out[o] = 5
+    for b in range(8):
+        out[o + 1 + b] = (rec_len >> (8 * b)) & 0xFF
+    out[o + 9] = cid & 0xFF
+    out[o + 10] = (cid >> 8) & 0xFF
+    for b in range(4):
+        out[o + 11 + b] = (seq >> (8 * b)) & 0xFF
+    for b in range(8):
+        byte = (lt >> (8 * b)) & 0xFF
+        out[o + 15 + b] = byte
+        out[o + 23 + b] = byte
+
+
+#: the passes below call this name; :func:`_jit` replaces it by its compiled version first
+_put_header = _put_header_py
+
+
+def _jit(func):
+    """``func`` compiled by numba (cached), after the record-header helper it calls."""
+    global _put_header
+    from numba import njit
+
+    if _put_header is _put_header_py:
+        _put_header = njit(cache=True)(_put_header_py)
+    return njit(cache=True)(func)
+
+
 def _assemble_py(src, src_start, n_vals, frags, frag_pos, frag_first, channel_ids,
                  sequences, log_times, base_offset):
     """The compiled pass (see the module docstring). Returns ``(records, offsets, error)``.
@@ -101,20 +131,7 @@ def _assemble_py(src, src_start, n_vals, frags, frag_pos, frag_first, channel_id
             keys_len = frag_pos[f + nv + 1] - frag_pos[f]
             rec_len = 22 + (bounds[c, i, nv] - bounds[c, i, 0]) - nv + keys_len
             offsets[c, i] = base_offset + o
-            # record header: opcode 0x05, u64 length, u16 channel, u32 sequence, u64 log
-            # time, u64 publish time (all little-endian)
-            out[o] = 5
-            for b in range(8):
-                out[o + 1 + b] = (rec_len >> (8 * b)) & 0xFF
-            cid = np.int64(channel_ids[c])
-            out[o + 9] = cid & 0xFF
-            out[o + 10] = (cid >> 8) & 0xFF
-            for b in range(4):
-                out[o + 11 + b] = (seq >> (8 * b)) & 0xFF
-            for b in range(8):
-                byte = (lt >> (8 * b)) & 0xFF
-                out[o + 15 + b] = byte
-                out[o + 23 + b] = byte
+            _put_header(out, o, np.int64(rec_len), np.int64(channel_ids[c]), seq, lt)
             o += 31
             # payload: fragment 0, value 0, fragment 1 (starts with ','), value 1, ..., '}'
             for j in range(nv + 1):
@@ -133,9 +150,7 @@ def _assemble_py(src, src_start, n_vals, frags, frag_pos, frag_first, channel_id
 def _assemble():
     global _ASSEMBLE
     if _ASSEMBLE is None:
-        from numba import njit
-
-        _ASSEMBLE = njit(cache=True)(_assemble_py)
+        _ASSEMBLE = _jit(_assemble_py)
     return _ASSEMBLE
 
 
@@ -228,18 +243,7 @@ def _assemble_cdr_py(vals, val_start, n_vals, channel_ids, sequences, log_times,
             nb = 8 * n_vals[c]
             rec_len = 22 + 4 + nb
             offsets[c, i] = base_offset + o
-            out[o] = 5
-            for b in range(8):
-                out[o + 1 + b] = (rec_len >> (8 * b)) & 0xFF
-            cid = np.int64(channel_ids[c])
-            out[o + 9] = cid & 0xFF
-            out[o + 10] = (cid >> 8) & 0xFF
-            for b in range(4):
-                out[o + 11 + b] = (seq >> (8 * b)) & 0xFF
-            for b in range(8):
-                byte = (lt >> (8 * b)) & 0xFF
-                out[o + 15 + b] = byte
-                out[o + 23 + b] = byte
+            _put_header(out, o, np.int64(rec_len), np.int64(channel_ids[c]), seq, lt)
             out[o + 31] = 0
             out[o + 32] = 1
             out[o + 33] = 0
@@ -260,9 +264,7 @@ def encode_block_cdr(layout: Layout, columns: list[np.ndarray], sequences: np.nd
     if sequences.shape[0] == 0:
         return np.empty(0, np.uint8), np.empty((len(columns), 0), np.int64)
     if _ASSEMBLE_CDR is None:
-        from numba import njit
-
-        _ASSEMBLE_CDR = njit(cache=True)(_assemble_cdr_py)
+        _ASSEMBLE_CDR = _jit(_assemble_cdr_py)
     blocks = [np.ascontiguousarray(col, dtype="<f8").view(np.uint8).reshape(-1) for col in columns]
     start = np.zeros(len(blocks), dtype=np.int64)
     start[1:] = np.cumsum([b.shape[0] for b in blocks])[:-1]

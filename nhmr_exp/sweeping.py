@@ -443,12 +443,16 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
         _POOL_CONTROL[:] = [stop, os.getpid()]
         pool = ProcessPoolExecutor(max_workers=n_jobs, mp_context=ctx, initializer=_pool_worker_init)
         futures = []
-        previous_term = signal.getsignal(signal.SIGTERM)
+        previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
 
-        def on_term(signum, frame):  # SIGTERM to this process: stop like Ctrl-C
+        def on_signal(signum, frame):  # SIGTERM, or SIGINT even where it was inherited ignored
             raise KeyboardInterrupt
 
-        signal.signal(signal.SIGTERM, on_term)
+        # the jobs stop on SIGINT whatever the launching environment did with it (their own
+        # handler, experiment._StopFlag): so does the launcher, or a script that started the
+        # sweep in the background (SIGINT ignored) would see its jobs stop and new ones start
+        for sig in previous:
+            signal.signal(sig, on_signal)
         try:
             futures = [pool.submit(_pool_job, initial_job_idx + i, ovs, True)
                        for i, ovs in enumerate(job_overrides)]
@@ -457,7 +461,8 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
             _stop_pool(pool, futures, stop)
             raise
         finally:
-            signal.signal(signal.SIGTERM, previous_term)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         pool.shutdown(wait=True)
         return results
     finally:

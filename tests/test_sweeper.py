@@ -257,7 +257,13 @@ def _alive(pid):
     return bool(os)
 
 
-def _start_long_pool_sweep(tmp_path, n_jobs=4):
+def _ignore_sigint():
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _start_long_pool_sweep(tmp_path, n_jobs=4, sigint_ignored=False):
     """A sweep of long jobs (reference loop, 120 s each) on 2 workers, started in its own
     process group; returns (process, the two jobs' folders once both are running)."""
     import os
@@ -273,7 +279,7 @@ def _start_long_pool_sweep(tmp_path, n_jobs=4):
          "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw", "hydra/hydra_logging=disabled",
          "hydra/job_logging=disabled"],
         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True)
+        start_new_session=True, preexec_fn=_ignore_sigint if sigint_ignored else None)
     t0 = time.time()
     while time.time() - t0 < 120:
         running = [p for p in _jobs(tmp_path / "sw")
@@ -290,15 +296,18 @@ def _statuses(tmp_path):
     return sorted(json.loads(p.read_text())["status"] for p in _jobs(tmp_path / "sw"))
 
 
-@pytest.mark.parametrize("target", ["group", "parent"])
-def test_nhmr_pool_ctrl_c_stops_running_jobs_and_starts_no_queued_one(tmp_path, target):
+@pytest.mark.parametrize("target, sigint_ignored", [("group", False), ("parent", False), ("group", True),
+                                                    ("parent", True)])
+def test_nhmr_pool_ctrl_c_stops_running_jobs_and_starts_no_queued_one(tmp_path, target, sigint_ignored):
     """Ctrl-C in a terminal (SIGINT to the process group) or SIGINT to the launching process
     alone: the two running jobs finish their records as interrupted, the two queued ones never
-    start, nothing hangs, no worker is left, the exit code is non-zero."""
+    start, nothing hangs, no worker is left, the exit code is non-zero. The same when the sweep
+    was started with SIGINT ignored (a background job of a script): the jobs stop on SIGINT
+    regardless (their own handler), so must the launcher."""
     import os
     import signal
 
-    proc = _start_long_pool_sweep(tmp_path)
+    proc = _start_long_pool_sweep(tmp_path, sigint_ignored=sigint_ignored)
     workers = _children(proc.pid)
     try:
         if target == "group":
