@@ -196,6 +196,8 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
                     build(cfg)
                 except ConfigError as exc:
                     errors.append(f"{label}{exc}")
+                except Exception:  # noqa: BLE001 - not checkable before Hydra runs (e.g. ${hydra:...});
+                    pass           # the job builds again and reports it
     finally:
         GlobalHydra.instance().clear()
     if not errors:
@@ -267,6 +269,7 @@ def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
                                        detect_calling_file_or_module_from_task_function,
                                        detect_task_name, run_and_report)
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
     from hydra.core.plugins import Plugins
     from hydra.core.utils import run_job
     from hydra.types import HydraContext, RunMode
@@ -297,11 +300,10 @@ def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
         try:
             cfg = hydra.compose_config(config_name="config", overrides=argv, with_log_configuration=True,
                                        run_mode=mode)
-        except Exception as exc:
-            if debug:
-                raise
+        except Exception as exc:  # bad input: one line, exit 2 (with --debug too, as _validate)
             _err(_describe_compose_error(exc, list(overrides)))
         if not multirun:
+            HydraConfig.instance().set_config(cfg)  # as run_job does first: ${hydra:...} resolves
             task_cfg = copy.deepcopy(cfg)  # what the task receives: the config without hydra
             with open_dict(task_cfg):
                 del task_cfg["hydra"]
@@ -309,15 +311,19 @@ def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
                 build(task_cfg)
             except ConfigError as exc:
                 _err(str(exc))
+            except Exception:  # noqa: BLE001 - not checkable before the run; the task reports it
+                pass
             # the rest of Hydra.run
-            callbacks = Callbacks(cfg)
-            callbacks.on_run_start(config=cfg, config_name="config")
-            ret = run_job(hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
-                          task_function=task_app.task, config=cfg, job_dir_key="hydra.run.dir",
-                          job_subdir_key=None, configure_logging=True)
-            callbacks.on_run_end(config=cfg, config_name="config", job_return=ret)
             try:
+                callbacks = Callbacks(cfg)
+                callbacks.on_run_start(config=cfg, config_name="config")
+                ret = run_job(hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
+                              task_function=task_app.task, config=cfg, job_dir_key="hydra.run.dir",
+                              job_subdir_key=None, configure_logging=True)
+                callbacks.on_run_end(config=cfg, config_name="config", job_return=ret)
                 _ = ret.return_value  # re-raises the job's exception
+            except (typer.Exit, SystemExit):
+                raise
             except Exception as exc:
                 hydra_report(exc)
             return
@@ -330,21 +336,21 @@ def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
             _validate(list(overrides), multirun=True)
             hydra = Hydra.create_main_hydra2(task_name=task_name, config_search_path=search_path)
         # the rest of Hydra.multirun
-        callbacks = Callbacks(cfg)
-        callbacks.on_multirun_start(config=cfg, config_name="config")
         try:
+            callbacks = Callbacks(cfg)
+            callbacks.on_multirun_start(config=cfg, config_name="config")
             sweeper = Plugins.instance().instantiate_sweeper(
                 config=cfg, hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
                 task_function=task_app.task)
             task_overrides = OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)
             sweeper.sweep(arguments=task_overrides)
-        except SweepCheckError as exc:
-            if debug:
-                raise
+            callbacks.on_multirun_end(config=cfg, config_name="config")
+        except SweepCheckError as exc:  # bad input: one line, exit 2
             _err(str(exc))
+        except (typer.Exit, SystemExit):
+            raise
         except Exception as exc:
             hydra_report(exc)
-        callbacks.on_multirun_end(config=cfg, config_name="config")
     finally:
         GlobalHydra.instance().clear()
 
@@ -587,10 +593,13 @@ def _exit(code) -> None:
         sys.exit(code)
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
+        if stream is None:  # the descriptor was closed (`>&-`)
+            continue
         try:
             stream.flush()
         except (OSError, ValueError):
-            pass
+            if stream is sys.stdout and code == 0:
+                code = 120  # what Python exits with when stdout cannot be flushed at exit
     os._exit(code)
 
 

@@ -212,7 +212,8 @@ def _ros2_type_name(topic: str) -> str:
 
 
 def _ros2msg_schema(topic: str, fields: list[str]) -> bytes:
-    lines = [f"# Signal family {topic} of an nhmr_exp simulation run, one message per sample.",
+    # the topic quoted as JSON: a line break in it cannot end the comment
+    lines = [f"# Signal family {json.dumps(topic)} of an nhmr_exp simulation run, one message per sample.",
              "float64 t  # simulation time [s]"]
     lines += [f"float64 {name}" for name in fields]
     return ("\n".join(lines) + "\n").encode("utf-8")
@@ -363,9 +364,16 @@ class RunWriter:
             # (topic, fields, channel id)
             self._channels: list[tuple[str, list[str], int]] = []
             cdr = encoding == "cdr"
+            type_names: set[str] = set()
             for topic, fields in specs:
+                name = _ros2_type_name(topic) if cdr else _schema_name(topic)
+                if cdr:  # /a_b, /aB and /a/b would share a ROS 2 type name: keep each unique
+                    base, k = name, 2
+                    while name in type_names:
+                        name, k = f"{base}{k}", k + 1
+                    type_names.add(name)
                 schema_id = self._writer.register_schema(
-                    name=_ros2_type_name(topic) if cdr else _schema_name(topic),
+                    name=name,
                     encoding=CDR_SCHEMA_ENCODING if cdr else SCHEMA_ENCODING,
                     data=_ros2msg_schema(topic, fields) if cdr else _json_schema(topic, fields),
                 )

@@ -134,8 +134,12 @@ def group_key(loader, overrides: List[str]) -> tuple[str, ...]:
                  if loader.repository.group_exists(ov.key_or_group) and not isinstance(ov.value(), dict))
 
 
-class SweepCheckError(Exception):
-    """A sweep stopped by its check before any job ran; the message is one line."""
+from hydra.errors import CompactHydraException  # noqa: E402
+
+
+class SweepCheckError(CompactHydraException):
+    """A sweep stopped by its check before any job ran; the message is one line (Hydra's own
+    entry point prints it as such, without a traceback)."""
 
 
 def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -> int:
@@ -157,26 +161,40 @@ def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -
     from nhmr_exp.experiment import ConfigError, build
     from nhmr_exp.hydra_errors import describe_compose_error
 
+    from hydra.core.hydra_config import HydraConfig
+
     errors: list[str] = []
     seen: set[tuple[str, ...]] = set()
-    for job in jobs:
-        job = list(job)
-        label = " ".join(job) or "(defaults)"
-        try:
-            cfg = loader.load_sweep_config(master, job)
-        except Exception as exc:
-            raise SweepCheckError(f"{label}: {describe_compose_error(exc, job)}") from exc
-        key = group_key(loader, job)
-        if key in seen:
-            continue
-        seen.add(key)
-        task_cfg = copy.deepcopy(cfg)  # what the task receives: the job's config without hydra
-        with open_dict(task_cfg):
-            del task_cfg["hydra"]
-        try:
-            build(task_cfg)
-        except ConfigError as exc:
-            errors.append(f"{label}: {exc}")
+    hydra_config = HydraConfig.instance()
+    previous = hydra_config.cfg
+    try:
+        for idx, job in enumerate(jobs):
+            job = list(job)
+            label = " ".join(job) or "(defaults)"
+            try:
+                cfg = loader.load_sweep_config(master, job)
+            except Exception as exc:
+                raise SweepCheckError(f"{label}: {describe_compose_error(exc, job)}") from exc
+            key = group_key(loader, job)
+            if key in seen:
+                continue
+            seen.add(key)
+            # as the job will see it: its Hydra config set (${hydra:job.num} and the like resolve)
+            with open_dict(cfg):
+                cfg.hydra.job.id = f"{cfg.hydra.job.name}_{idx}"
+                cfg.hydra.job.num = idx
+            hydra_config.set_config(cfg)
+            task_cfg = copy.deepcopy(cfg)  # what the task receives: the job's config without hydra
+            with open_dict(task_cfg):
+                del task_cfg["hydra"]
+            try:
+                build(task_cfg)
+            except ConfigError as exc:
+                errors.append(f"{label}: {exc}")
+            except Exception:  # noqa: BLE001 - not checkable before the job runs (e.g. a resolver
+                pass           # that needs the job's own run); the job builds again and reports it
+    finally:
+        hydra_config.cfg = previous
     if errors and len(errors) == len(seen) == len(jobs):
         raise SweepCheckError(errors[0])
     for e in errors:
@@ -462,7 +480,7 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
             raise
         finally:
             for sig, handler in previous.items():
-                signal.signal(sig, handler)
+                signal.signal(sig, signal.SIG_DFL if handler is None else handler)  # None: set from C
         pool.shutdown(wait=True)
         return results
     finally:

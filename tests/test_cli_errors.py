@@ -137,3 +137,63 @@ def test_console_entry_point_exits_with_the_commands_status_and_flushes_everythi
     assert run("inspect", "missing.mcap").returncode == 2
     info = run("--help")
     assert info.returncode == 0 and "Usage" in info.stdout
+
+
+def test_hydra_resolvers_in_values_are_checked_as_the_job_sees_them(cli, tmp_path):
+    """${hydra:...} in a value resolves in the job; the checks before it must not choke on it."""
+    res = cli("sweep", "sim=short", "sim.duration=0.5", "sim.steady_state_from=0.25", "log=off",
+              "seed=${hydra:job.num}", "controller=smc_rbf,fosmc_rbf", "hydra.sweep.dir=sw", "--no-report")
+    assert res.exit_code == 0, res.output
+    seeds = sorted(json.loads(p.read_text())["seed"] for p in (tmp_path / "sw").glob("*/metrics.json"))
+    assert seeds == [0, 1]
+    res = cli("run", "sim=short", "log=off", "gains.definition=${hydra:job.name}", "hydra.job.name=ramped",
+              "hydra.run.dir=r")
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["status"] == "completed"
+
+
+def test_a_bad_callback_target_is_hydras_compact_error(tmp_path):
+    import subprocess
+    import sys
+
+    for cmd in (["run"], ["sweep", "seed=0,1"]):
+        proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", *cmd, "sim=short", "log=off",
+                               "+hydra.callbacks.p._target_=nomod.P", "hydra/hydra_logging=disabled",
+                               "hydra/job_logging=disabled"], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 1, (cmd, proc.stderr)
+        assert "nomod.P" in proc.stderr and "Traceback" not in proc.stderr, (cmd, proc.stderr)
+
+
+def test_console_entry_point_survives_closed_output_streams(tmp_path):
+    import subprocess
+    import sys
+
+    for closed in ("stdout", "stderr"):
+        proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "run", "sim=short", "log=off",
+                               f"hydra.run.dir=r_{closed}", "hydra/hydra_logging=disabled",
+                               "hydra/job_logging=disabled"],
+                              cwd=tmp_path, timeout=300, stderr=subprocess.PIPE if closed == "stdout" else None,
+                              preexec_fn=_closer(1 if closed == "stdout" else 2))  # `>&-` / `2>&-`
+        assert proc.returncode == 0, (closed, proc.stderr)
+        assert json.loads((tmp_path / f"r_{closed}" / "metrics.json").read_text())["status"] == "completed"
+
+
+def _closer(fd):
+    def close():
+        import os
+
+        os.close(fd)
+    return close
+
+
+def test_hydra_entry_point_prints_the_sweep_check_compactly(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.app", "-m", "sim=short", "log=off", "seed=0,abc",
+                           "hydra.sweep.dir=e", "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    assert "seed=abc" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "e").exists()

@@ -725,3 +725,20 @@ def test_cdr_schema_names_and_definitions():
     assert _ros2msg_fields(text) == ["x", "nu_1"]
     assert _ros2msg_fields(b"float64 x\nfloat64 t\n") is None      # t must come first
     assert _ros2msg_fields(b"float64 t\nint32 n\n") is None        # only float64 fields are ours
+
+
+def test_cdr_topics_with_odd_names_keep_their_data_and_unique_type_names(tmp_path):
+    """A line break in a topic cannot break the ROS 2 definition's comment line, and topics
+    that map to the same type name (/a_b, /aB, /a/b) get distinct ones."""
+    channels = {"/ok": ["x"], "/multi\nline": ["y"], "/a_b": ["z"], "/aB": ["z"], "/a/b": ["w"]}
+    t = np.arange(5) * DT
+    path = tmp_path / "odd.mcap"
+    with RunWriter(path, channels=channels, encoding="cdr") as w:
+        w.write_block(t, {tp: {f: t + i for f in fs} for i, (tp, fs) in enumerate(channels.items())})
+    log = read_run(path)
+    assert list(log.channels) == list(channels)
+    for i, (tp, fs) in enumerate(channels.items()):
+        np.testing.assert_array_equal(log.channels[tp][fs[0]], t + i)
+    with open(path, "rb") as f:
+        names = [s.name for s in make_reader(f).get_summary().schemas.values()]
+    assert len(set(names)) == len(names) == 5
