@@ -56,7 +56,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
 __all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "check_jobs", "execute_job", "group_key", "launch",
-           "pool_launch", "warm_up"]
+           "pool_launch", "split_overrides", "warm_up"]
 
 #: (loader token, group overrides) -> composed config, for this process
 _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
@@ -64,6 +64,17 @@ _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
 STATS = {"composed": 0, "from_cache": 0, "uncached": 0, "state_set": 0}
 #: keep at most this many composed configs per process
 MAX_BASES = 256
+
+
+def split_overrides(loader, overrides: List[str]):
+    """(group overrides, config overrides) of a list, split the way Hydra splits them: an
+    override whose key is a config group of ``loader``'s repository, and whose value is not a
+    dict, chooses a config; every other one is applied to the composed config."""
+    groups, values = [], []
+    for ov in OverridesParser.create().parse_overrides(list(overrides)):
+        is_group = loader.repository.group_exists(ov.key_or_group) and not isinstance(ov.value(), dict)
+        (groups if is_group else values).append(ov)
+    return groups, values
 
 
 class CachingConfigLoader(ConfigLoaderImpl):
@@ -83,12 +94,7 @@ class CachingConfigLoader(ConfigLoaderImpl):
 
     def split(self, overrides: List[str]):
         """(group overrides, config overrides) of a list, split the way Hydra splits them."""
-        groups, values = [], []
-        for ov in OverridesParser.create().parse_overrides(list(overrides)):
-            is_group = self.repository.group_exists(ov.key_or_group) \
-                and not isinstance(ov.value(), dict)
-            (groups if is_group else values).append(ov)
-        return groups, values
+        return split_overrides(self, overrides)
 
     def load_sweep_config(self, master_config: DictConfig, sweep_overrides: List[str]) -> DictConfig:
         if master_config.hydra.get("searchpath"):
@@ -127,11 +133,9 @@ class CachingConfigLoader(ConfigLoaderImpl):
 
 
 def group_key(loader, overrides: List[str]) -> tuple[str, ...]:
-    """The overrides of a job that choose configs (``controller=smc_rbf``), as Hydra splits
-    them: jobs with the same key share one composition."""
-    parsed = OverridesParser.create().parse_overrides(list(overrides))
-    return tuple(ov.input_line for ov in parsed
-                 if loader.repository.group_exists(ov.key_or_group) and not isinstance(ov.value(), dict))
+    """The overrides of a job that choose configs (``controller=smc_rbf``): jobs with the same
+    key share one composition."""
+    return tuple(ov.input_line for ov in split_overrides(loader, overrides)[0])
 
 
 from hydra.errors import CompactHydraException  # noqa: E402
