@@ -120,7 +120,7 @@ def _expand(overrides: List[str]) -> tuple[list[list[str]], bool]:
     """Job configs to pre-validate for a sweep: the first value of every sweep axis, plus one
     combination per other value of each *group* axis (e.g. ``controller=a,b,c``).
 
-    Composing a config costs ~0.4 s, so value axes (``gains.alpha=0.3,0.5``, ``seed=range(100)``)
+    Composing a config costs ~0.1 s, so value axes (``gains.alpha=0.3,0.5``, ``seed=range(100)``)
     are not enumerated here: a bad value there fails its own job, which is recorded as failed
     while the others run.  Returns the combinations and whether they are all the sweep's jobs.
     """
@@ -261,24 +261,20 @@ def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
     ``tests/test_sweeper.py`` checks that the jobs' ``.hydra/*.yaml`` equal those of Hydra's
     own entry point (``python -m nhmr_exp.app``).
     """
-    import copy
-
     from hydra._internal.callbacks import Callbacks
     from hydra._internal.hydra import Hydra
     from hydra._internal.utils import (create_automatic_config_search_path,
                                        detect_calling_file_or_module_from_task_function,
                                        detect_task_name, run_and_report)
     from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.hydra_config import HydraConfig
     from hydra.core.plugins import Plugins
     from hydra.core.utils import run_job
     from hydra.types import HydraContext, RunMode
-    from omegaconf import OmegaConf, open_dict
+    from omegaconf import OmegaConf
 
     from nhmr_exp import app as task_app
-    from nhmr_exp.experiment import ConfigError, build
     from nhmr_exp.paths import CONF_DIR
-    from nhmr_exp.sweeping import SweepCheckError
+    from nhmr_exp.sweeping import SweepCheckError, build_error
 
     calling_file, calling_module = detect_calling_file_or_module_from_task_function(task_app.task)
     task_name = detect_task_name(calling_file, calling_module)
@@ -303,16 +299,9 @@ def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
         except Exception as exc:  # bad input: one line, exit 2 (with --debug too, as _validate)
             _err(_describe_compose_error(exc, list(overrides)))
         if not multirun:
-            HydraConfig.instance().set_config(cfg)  # as run_job does first: ${hydra:...} resolves
-            task_cfg = copy.deepcopy(cfg)  # what the task receives: the config without hydra
-            with open_dict(task_cfg):
-                del task_cfg["hydra"]
-            try:
-                build(task_cfg)
-            except ConfigError as exc:
-                _err(str(exc))
-            except Exception:  # noqa: BLE001 - not checkable before the run; the task reports it
-                pass
+            error = build_error(cfg)  # run_job sets the same Hydra config again
+            if error is not None:
+                _err(error)
             # the rest of Hydra.run
             try:
                 callbacks = Callbacks(cfg)
@@ -329,9 +318,9 @@ def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
             return
         sweeper_cfg = cfg.hydra.sweeper
         ours = str(sweeper_cfg.get("_target_", "")) == OUR_SWEEPER and sweeper_cfg.get("validate") == "all"
-        if str(sweeper_cfg.get("_target_", "")).endswith("BasicSweeper"):
+        if ours:
             _check_sweep_syntax(list(overrides), dict(sweeper_cfg.get("params") or {}))
-        if not ours:
+        else:  # _validate checks the syntax for any basic sweeper, then the jobs
             GlobalHydra.instance().clear()
             _validate(list(overrides), multirun=True)
             hydra = Hydra.create_main_hydra2(task_name=task_name, config_search_path=search_path)

@@ -55,7 +55,8 @@ from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_d
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "check_jobs", "execute_job", "group_key", "launch",
+__all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "build_error", "check_jobs", "execute_job", "group_key",
+           "launch",
            "pool_launch", "split_overrides", "warm_up"]
 
 #: (loader token, group overrides) -> composed config, for this process
@@ -146,6 +147,29 @@ class SweepCheckError(CompactHydraException):
     entry point prints it as such, without a traceback)."""
 
 
+def build_error(cfg: DictConfig) -> str | None:
+    """Build a job's config (with its ``hydra`` node) as its task will see it: Hydra's config
+    set (so ``${hydra:...}`` values resolve), the task's copy without ``hydra``. Returns the
+    one-line :class:`~nhmr_exp.experiment.ConfigError` message, or None if the config is valid
+    or cannot be checked before the job runs (then the job builds again and reports it)."""
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
+
+    from nhmr_exp.experiment import ConfigError, build
+
+    HydraConfig.instance().set_config(cfg)
+    task_cfg = copy.deepcopy(cfg)
+    with open_dict(task_cfg):
+        del task_cfg["hydra"]
+    try:
+        build(task_cfg)
+    except ConfigError as exc:
+        return str(exc)
+    except Exception:  # noqa: BLE001 - e.g. a resolver that needs the job's own run
+        return None
+    return None
+
+
 def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -> int:
     """The check a sweep runs before its first job (``hydra.sweeper.validate=all``).
 
@@ -160,12 +184,10 @@ def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -
     """
     import sys
 
+    from hydra.core.hydra_config import HydraConfig
     from omegaconf import open_dict
 
-    from nhmr_exp.experiment import ConfigError, build
     from nhmr_exp.hydra_errors import describe_compose_error
-
-    from hydra.core.hydra_config import HydraConfig
 
     errors: list[str] = []
     seen: set[tuple[str, ...]] = set()
@@ -183,20 +205,12 @@ def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -
             if key in seen:
                 continue
             seen.add(key)
-            # as the job will see it: its Hydra config set (${hydra:job.num} and the like resolve)
-            with open_dict(cfg):
+            with open_dict(cfg):  # the job's id and number, as the launcher sets them
                 cfg.hydra.job.id = f"{cfg.hydra.job.name}_{idx}"
                 cfg.hydra.job.num = idx
-            hydra_config.set_config(cfg)
-            task_cfg = copy.deepcopy(cfg)  # what the task receives: the job's config without hydra
-            with open_dict(task_cfg):
-                del task_cfg["hydra"]
-            try:
-                build(task_cfg)
-            except ConfigError as exc:
-                errors.append(f"{label}: {exc}")
-            except Exception:  # noqa: BLE001 - not checkable before the job runs (e.g. a resolver
-                pass           # that needs the job's own run); the job builds again and reports it
+            error = build_error(cfg)
+            if error is not None:
+                errors.append(f"{label}: {error}")
     finally:
         hydra_config.cfg = previous
     if errors and len(errors) == len(seen) == len(jobs):
