@@ -70,7 +70,7 @@ def _cli(args, cwd) -> float:
 
 def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     """Run every benchmark; print a line per figure; return the figures as a dict."""
-    from nhmr_exp.experiment import CHANNELS
+    from nhmr_exp.experiment import CHANNELS, LAYOUTS
     from nhmr_exp.fractional import GLDerivative
     from nhmr_exp.recording import RunWriter
 
@@ -166,18 +166,22 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     n_msg = len(CHANNELS) * sig["time"].size
 
     sizes: dict[str, int] = {}
+    # log=fast: CDR, one /step channel, uncompressed chunks (conf/log/fast.yaml)
+    logs = {"json": ("json", "families", "zstd"), "cdr": ("cdr", "families", "zstd"), "fast": ("cdr", "step", "none")}
 
-    def write_mcap(encoding="json"):
+    def write_mcap(key="json"):
+        encoding, layout, compression = logs[key]
+        channels = LAYOUTS[layout]
         with tempfile.TemporaryDirectory() as d:
-            with RunWriter(Path(d) / "run.mcap", channels=CHANNELS, encoding=encoding) as w:
+            with RunWriter(Path(d) / "run.mcap", channels=channels, encoding=encoding, compression=compression) as w:
                 for k0 in range(0, sig["time"].size, 1000):
                     k1 = min(k0 + 1000, sig["time"].size)
                     w.write_block(sig["time"][k0:k1], {tp: {f: sig[f][k0:k1] for f in fl}
-                                                      for tp, fl in CHANNELS.items()})
-            sizes[encoding] = (Path(d) / "run.mcap").stat().st_size
+                                                      for tp, fl in channels.items()})
+            sizes[key] = (Path(d) / "run.mcap").stat().st_size
 
-    for encoding in ("json", "cdr"):
-        write_mcap(encoding)  # load (or compile) the encoder's numba cache outside the timing
+    for key in logs:
+        write_mcap(key)  # load (or compile) the encoder's numba cache outside the timing
     t = _median(write_mcap, max(3, rep // 2))
     res["mcap_write_s"] = t[0]
     res["mcap_msgs_per_s"] = n_msg / t[0]
@@ -190,6 +194,19 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     res["mcap_cdr_bytes"] = sizes["cdr"]
     out(f"  the same with log.encoding=cdr (ROS 2 CDR)     {_fmt(t)}  = {n_msg / t[0]:,.0f} messages/s, "
         f"{sizes['cdr'] / 1e6:.1f} MB; adds {t[0] / t_fast[0] * 100:.0f} % [target <= 50 %]")
+    # the simulation again, interleaved with log=fast: the ratio should not ride on the machine's drift
+    t_sim2, t_w = [], []
+    for _ in range(max(5, rep)):
+        t_sim2.append(_median(lambda: _sim(exp), 1)[0])
+        t_w.append(_median(lambda: write_mcap("fast"), 1)[0])
+    t = (statistics.median(t_w), min(t_w), max(t_w))
+    ratio = statistics.median(w / s_ for w, s_ in zip(t_w, t_sim2))
+    res["mcap_fast_write_s"] = t[0]
+    res["mcap_fast_bytes"] = sizes["fast"]
+    res["mcap_fast_ratio"] = ratio
+    out(f"  log=fast (CDR, one /step message per step, no compression) {_fmt(t)}  = {sig['time'].size / t[0]:,.0f} "
+        f"messages/s, {sizes['fast'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % (vs simulations interleaved with it) "
+        "[target <= 50 %]")
 
     # -- per-job pipeline work, in-process ---------------------------------------------------------
     res["per_job"] = _per_job(exp, t_fast[0], res["mcap_write_s"], max(3, rep // 2), out)
@@ -198,14 +215,15 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     with tempfile.TemporaryDirectory() as d:
         quiet = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
         _cli(["run", "hydra.run.dir=warm", *quiet], d)  # warm the numba cache and the file system
-        runs: dict[str, list[float]] = {"on": [], "off": [], "cdr": []}
+        runs: dict[str, list[float]] = {"on": [], "off": [], "cdr": [], "fast": []}
         for i in range(max(rep, 3)):  # interleaved: the machine's speed drifts
-            for key, extra in (("on", []), ("off", ["log=off"]), ("cdr", ["log.encoding=cdr"])):
+            for key, extra in (("on", []), ("off", ["log=off"]), ("cdr", ["log.encoding=cdr"]), ("fast", ["log=fast"])):
                 runs[key].append(_cli(["run", *extra, f"hydra.run.dir={key}{i}", *quiet], d))
-        t_on, t_off, t_cdr = (statistics.median(runs[k]) for k in ("on", "off", "cdr"))
+        t_on, t_off, t_cdr, t_fl = (statistics.median(runs[k]) for k in ("on", "off", "cdr", "fast"))
         res["process_log_on_s"], res["process_log_off_s"], res["process_log_cdr_s"] = t_on, t_off, t_cdr
+        res["process_log_fast_s"] = t_fl
         out(f"whole `nhmr-exp run` process: MCAP full rate {t_on:6.2f} s, log.encoding=cdr {t_cdr:6.2f} s, "
-            f"log=off {t_off:6.2f} s (start-up, compose, simulate, metrics)")
+            f"log=fast {t_fl:6.2f} s, log=off {t_off:6.2f} s (start-up, compose, simulate, metrics)")
 
         # -- sweep speed-up ------------------------------------------------------------------------
         # Interleaved repetitions (this machine's speed drifts by ~20 % over minutes), medians.
@@ -216,7 +234,7 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
             "Hydra's joblib launcher + basic sweeper": ["hydra/launcher=joblib", "hydra/sweeper=hydra_basic"],
             "nhmr_joblib launcher + nhmr sweeper": ["hydra/launcher=nhmr_joblib"],
             "nhmr_pool launcher + nhmr sweeper": ["hydra/launcher=nhmr_pool"],
-            "nhmr_pool, log.encoding=cdr": ["hydra/launcher=nhmr_pool", "log.encoding=cdr"],
+            "nhmr_pool, log=fast": ["hydra/launcher=nhmr_pool", "log=fast"],
         }
         res["sweep"] = {"jobs": n_jobs, "repetitions": reps}
         times: dict = {}

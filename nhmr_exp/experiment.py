@@ -46,6 +46,14 @@ CHANNELS: dict[str, list[str]] = {
     "/disturbance": ["dist_x", "dist_y", "dist_theta"],
 }
 
+#: ``log.layout`` -> MCAP channels. ``families``: one channel per signal family (above);
+#: ``step``: one channel ``/step`` whose message carries every signal of a control step (one
+#: record per step instead of seven: half the bytes with CDR, see docs/performance.md).
+LAYOUTS: dict[str, dict[str, list[str]]] = {
+    "families": CHANNELS,
+    "step": {"/step": [name for fields in CHANNELS.values() for name in fields]},
+}
+
 STATUSES = ("completed", "diverged", "interrupted", "failed")
 
 
@@ -70,6 +78,8 @@ class Experiment:
     log_decimation: int
     log_block_s: float
     log_encoding: str = "json"
+    log_layout: str = "families"
+    log_compression: str = "zstd"
 
 
 def _first_line(exc: BaseException) -> str:
@@ -205,15 +215,19 @@ def build(cfg: DictConfig) -> Experiment:
     lg = cfg.log
     _check(int(lg.decimation) >= 1, f"log.decimation={lg.decimation!r}: must be an integer >= 1")
     _check(float(lg.block_s) > 0, f"log.block_s={lg.block_s!r}: must be > 0 [s]")
-    from nhmr_exp.recording import ENCODINGS
+    from nhmr_exp.recording import COMPRESSIONS, ENCODINGS
 
     _check(str(lg.encoding) in ENCODINGS, f"log.encoding={str(lg.encoding)!r}: must be one of {', '.join(ENCODINGS)}")
+    _check(str(lg.layout) in LAYOUTS, f"log.layout={str(lg.layout)!r}: must be one of {', '.join(LAYOUTS)}")
+    _check(str(lg.compression) in COMPRESSIONS,
+           f"log.compression={str(lg.compression)!r}: must be one of {', '.join(COMPRESSIONS)}")
     seed = int(cfg.seed)
     _check(seed >= 0, f"seed={seed!r}: must be an integer >= 0")
     return Experiment(robot=robot, trajectory=trajectory, disturbance=disturbance, controller=controller,
                       sim=sim, initial=initial, measurement=measurement, seed=seed,
                       steady_state_from=ssf, log_mcap=bool(lg.mcap), log_decimation=int(lg.decimation),
-                      log_block_s=float(lg.block_s), log_encoding=str(lg.encoding))
+                      log_block_s=float(lg.block_s), log_encoding=str(lg.encoding),
+                      log_layout=str(lg.layout), log_compression=str(lg.compression))
 
 
 # ---------------------------------------------------------------------------
@@ -371,10 +385,12 @@ def run_job(
     last_report = [time.perf_counter()]
     writer = None
 
+    channels = LAYOUTS[exp.log_layout]
+
     def on_block(sig, k0, k1):
         if writer is not None:
             writer.write_block(sig["time"][k0:k1],
-                               {topic: {f: sig[f][k0:k1] for f in fields} for topic, fields in CHANNELS.items()})
+                               {topic: {f: sig[f][k0:k1] for f in fields} for topic, fields in channels.items()})
         if progress is not None and time.perf_counter() - last_report[0] > 2.0:
             last_report[0] = time.perf_counter()
             progress(f"t = {sig['time'][k1 - 1]:.1f} / {exp.sim.duration:g} s")
@@ -386,8 +402,8 @@ def run_job(
             from nhmr_exp.recording import RunWriter
 
             writer = RunWriter(
-                out_dir / "run.mcap", channels=CHANNELS, decimation=exp.log_decimation, profile="nhmr-exp",
-                encoding=exp.log_encoding,
+                out_dir / "run.mcap", channels=channels, decimation=exp.log_decimation, profile="nhmr-exp",
+                encoding=exp.log_encoding, compression=exp.log_compression,
                 metadata={
                     "config": {"yaml": resolved, "config_hash": record["config_hash"]},
                     "provenance": provenance(),

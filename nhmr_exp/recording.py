@@ -54,6 +54,7 @@ from nhmr_exp.mcap_encode import Layout
 __all__ = [
     "CDR_MESSAGE_ENCODING",
     "CDR_SCHEMA_ENCODING",
+    "COMPRESSIONS",
     "ENCODINGS",
     "MESSAGE_ENCODING",
     "SCHEMA_ENCODING",
@@ -71,6 +72,8 @@ CDR_SCHEMA_ENCODING = "ros2msg"
 CDR_MESSAGE_ENCODING = "cdr"
 #: RunWriter's ``encoding`` values
 ENCODINGS = ("json", "cdr")
+#: chunk compressions (``RunWriter(compression=)``, ``log.compression``)
+COMPRESSIONS = ("zstd", "none")
 
 #: The 8-byte magic that starts (and ends) every MCAP file.
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -103,7 +106,8 @@ ZSTD_LEVEL_CDR = -1
 
 class _ChunkWriter(Writer):
     """mcap's ``Writer``, finishing chunks with a reusable zstd compressor at
-    :data:`ZSTD_LEVEL` instead of ``zstandard.compress`` at its default level.
+    :data:`ZSTD_LEVEL` instead of ``zstandard.compress`` at its default level (uncompressed
+    chunks, ``compression=CompressionType.NONE``, take the same path).
 
     The override re-implements mcap 1.x's private ``__finalize_chunk`` (same records, same
     order); if this mcap does not have the private attributes it uses, the base method runs
@@ -125,16 +129,17 @@ class _ChunkWriter(Writer):
 
     def _Writer__finalize_chunk(self) -> None:  # overrides the name-mangled private method
         if not getattr(self, "_own_chunks", False) \
-                or self._Writer__compression != CompressionType.ZSTD:
+                or self._Writer__compression not in (CompressionType.ZSTD, CompressionType.NONE):
             return Writer._Writer__finalize_chunk(self)
         cb = self._Writer__chunk_builder
         if not cb or cb.num_messages == 0:
             return None
         self._Writer__statistics.chunk_count += 1
         chunk_data = cb.end()
-        compressed = self._zstd.compress(chunk_data)
+        zstd = self._Writer__compression == CompressionType.ZSTD
+        compressed = self._zstd.compress(chunk_data) if zstd else chunk_data
         chunk = Chunk(
-            compression="zstd",
+            compression="zstd" if zstd else "",
             data=compressed,
             message_start_time=cb.message_start_time,
             message_end_time=cb.message_end_time,
@@ -285,6 +290,10 @@ class RunWriter:
         the 4-byte little-endian CDR header and the float64 values, bit for bit (NaN and
         infinities kept); field names must then be ROS 2 names (lower case, digits, single
         underscores). Both open in Foxglove; ``"cdr"`` is ~10x cheaper to write and smaller.
+    compression : {"zstd", "none"}, default "zstd"
+        Chunk compression. ``"none"`` writes the records as they are (MCAP's empty
+        compression): with CDR float64 payloads zstd saves only ~10-20 % of the bytes of a
+        one-channel layout but is most of the writing time; JSON text shrinks ~3x with zstd.
 
     Notes
     -----
@@ -302,9 +311,12 @@ class RunWriter:
         profile: str = "",
         chunk_size: int = 256 * 1024,
         encoding: str = "json",
+        compression: str = "zstd",
     ) -> None:
         if encoding not in ENCODINGS:
             raise ValueError(f"encoding={encoding!r}: must be one of {', '.join(ENCODINGS)}")
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression={compression!r}: must be one of {', '.join(COMPRESSIONS)}")
         if not isinstance(channels, dict) or not channels:
             raise ValueError("channels must be a non-empty dict {topic: [field, ...]}")
         specs: list[tuple[str, list[str]]] = []
@@ -351,7 +363,7 @@ class RunWriter:
                 self._file,
                 zstd_level=ZSTD_LEVEL_CDR if encoding == "cdr" else ZSTD_LEVEL,
                 chunk_size=int(chunk_size),
-                compression=CompressionType.ZSTD,
+                compression=CompressionType.ZSTD if compression == "zstd" else CompressionType.NONE,
                 index_types=IndexType.ALL,
                 repeat_channels=True,
                 repeat_schemas=True,

@@ -37,6 +37,8 @@ class LogConf:
     decimation: int = 1
     block_s: float = 1.0
     encoding: str = "json"
+    layout: str = "families"
+    compression: str = "zstd"
 
 
 @dataclass

@@ -25,11 +25,12 @@ def test_bench_quick_prints_every_figure(tmp_path):
         assert line in out, line
     assert figures["mcap_write_s"] > 0 and figures["mcap_msgs_per_s"] > 0
     assert figures["mcap_cdr_write_s"] > 0 and 0 < figures["mcap_cdr_bytes"] and 0 < figures["mcap_bytes"]
-    assert "log.encoding=cdr" in out
-    assert figures["process_log_cdr_s"] > 0
+    assert "log.encoding=cdr" in out and "log=fast" in out
+    assert figures["mcap_fast_write_s"] > 0 and figures["mcap_fast_bytes"] > 0 and figures["mcap_fast_ratio"] > 0
+    assert figures["process_log_cdr_s"] > 0 and figures["process_log_fast_s"] > 0
     sweep = figures["sweep"]
     for setup in ("Hydra's joblib launcher + basic sweeper", "nhmr_joblib launcher + nhmr sweeper",
-                  "nhmr_pool launcher + nhmr sweeper", "nhmr_pool, log.encoding=cdr"):
+                  "nhmr_pool launcher + nhmr sweeper", "nhmr_pool, log=fast"):
         assert sweep[setup]["1"] > 0 and sweep[setup]["2"] > 0
     assert set(figures["per_job"]) >= {"compose_hydra_s", "compose_cached_s", "build_s", "simulate_s",
                                        "mcap_s", "metrics_s"}

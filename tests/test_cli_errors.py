@@ -27,6 +27,8 @@ BAD = [
     ("gains.memory_s=0.0001", "controller.memory_s=0.0001: shorter than one step"),
     ("log.decimation=0", "log.decimation=0: must be an integer >= 1"),
     ("log.encoding=protobuf", "log.encoding='protobuf': must be one of json, cdr"),
+    ("log.layout=flat", "log.layout='flat': must be one of families, step"),
+    ("log.compression=lz4", "log.compression='lz4': must be one of zstd, none"),
     ("seed=-1", "seed=-1: must be an integer >= 0"),
     ("gains.definition=riemann", "controller.definition='riemann': must be one of caputo, gl, ramped"),
     ("gains.switching=sgn", "controller.switching='sgn': must be one of sign, sat, tanh"),

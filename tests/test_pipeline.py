@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 
 from nhmr_exp.experiment import CHANNELS
@@ -154,23 +155,30 @@ def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
     pd.testing.assert_frame_equal(tables["1"], tables["2"])
 
 
-def test_cdr_log_holds_the_same_run_and_feeds_the_report(cli, tmp_path):
-    """log.encoding=cdr: the same signals bit for bit (the run is finite), the same metrics,
-    and report / inspect work from it."""
+@pytest.mark.parametrize("log, topics", [
+    ("log.encoding=cdr", ["/state", "/reference", "/error", "/sliding", "/control", "/adaptation", "/disturbance"]),
+    ("log=fast", ["/step"]),
+])
+def test_cdr_log_holds_the_same_run_and_feeds_the_report(cli, tmp_path, log, topics):
+    """log.encoding=cdr, and log=fast (CDR, one /step channel, uncompressed chunks): the same
+    signals bit for bit as the default JSON log (the run is finite), the same metrics, and
+    report / inspect work from it."""
     from nhmr_exp.recording import read_run
 
     base = [*SHORT, "controller=smc_rbf,fosmc_rbf", "seed=2"]
-    for enc in ("json", "cdr"):
-        res = cli("sweep", *base, f"log.encoding={enc}", f"hydra.sweep.dir=sw_{enc}")
+    for name, extra in (("json", []), ("other", [log])):
+        res = cli("sweep", *base, *extra, f"hydra.sweep.dir=sw_{name}")
         assert res.exit_code == 0, res.output
     for job in ("0", "1"):
         j = read_run(tmp_path / "sw_json" / job / "run.mcap").signals()
-        c = read_run(tmp_path / "sw_cdr" / job / "run.mcap").signals()
+        other = read_run(tmp_path / "sw_other" / job / "run.mcap")
+        assert list(other.channels) == topics
+        c = other.signals()
         assert list(j) == list(c)
         for name in j:
             assert np.array_equal(j[name].view(np.uint64), c[name].view(np.uint64)), name
-        assert _metrics(tmp_path / "sw_json" / job)["metrics"] == _metrics(tmp_path / "sw_cdr" / job)["metrics"]
-    table = (tmp_path / "sw_cdr" / "report" / "table1.csv").read_text()
+        assert _metrics(tmp_path / "sw_json" / job)["metrics"] == _metrics(tmp_path / "sw_other" / job)["metrics"]
+    table = (tmp_path / "sw_other" / "report" / "table1.csv").read_text()
     assert table == (tmp_path / "sw_json" / "report" / "table1.csv").read_text()
-    shown = cli("inspect", "sw_cdr/1/run.mcap")
-    assert shown.exit_code == 0 and "/error" in shown.output and "eta1, eta2" in shown.output
+    shown = cli("inspect", "sw_other/1/run.mcap")
+    assert shown.exit_code == 0 and topics[-1] in shown.output and "eta1, eta2" in shown.output

@@ -623,9 +623,16 @@ def test_fast_reader_declines_other_json_layouts(tmp_path):
 
 
 # ------------------------------------------------------------------------- log.encoding=cdr
-def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch):
+def _chunk_compressions(path):
+    with open(path, "rb") as f:
+        return {ci.compression for ci in make_reader(f).get_summary().chunk_indexes}
+
+
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch, compression):
     """CDR payloads are the float64 values themselves: NaN payloads, infinities, -0.0 and
-    subnormals come back bit for bit (the JSON log maps non-finite values to null/NaN)."""
+    subnormals come back bit for bit (the JSON log maps non-finite values to null/NaN), from
+    compressed and uncompressed chunks."""
     from nhmr_exp import recording
 
     rng = np.random.default_rng(11)
@@ -633,7 +640,8 @@ def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch
     for _t, data in blocks:  # random bit patterns: every kind of double, NaN payloads included
         data["/state"]["x"] = rng.integers(0, 2**64, size=len(_t), dtype=np.uint64).view(np.float64)
     path = tmp_path / "run.mcap"
-    write_run(path, blocks, encoding="cdr", decimation=2, metadata={"run": {"seed": "9"}})
+    write_run(path, blocks, encoding="cdr", decimation=2, metadata={"run": {"seed": "9"}}, compression=compression)
+    assert _chunk_compressions(path) == {"zstd" if compression == "zstd" else ""}
     assert recording._read_fast(path) is not None  # the compiled path reads it
     fast = read_run(path)
     keep = slice(0, None, 2)
@@ -646,14 +654,15 @@ def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch
     _same_runlog(fast, read_run(path))
 
 
-def test_cdr_file_is_ros2_that_a_ros2_decoder_reads(tmp_path):
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+def test_cdr_file_is_ros2_that_a_ros2_decoder_reads(tmp_path, compression):
     """Schema ``ros2msg``, messages ``cdr``: mcap's own ROS 2 decoder (mcap-ros2-support, an
     independent implementation of CDR) gives the values written."""
     from mcap_ros2.decoder import DecoderFactory
 
     blocks = make_blocks([30, 20], seed=4)
     path = tmp_path / "run.mcap"
-    write_run(path, blocks, encoding="cdr")
+    write_run(path, blocks, encoding="cdr", compression=compression)
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
@@ -671,11 +680,12 @@ def test_cdr_file_is_ros2_that_a_ros2_decoder_reads(tmp_path):
             assert np.array_equal(values.view(np.uint64), concat(blocks, topic, name).view(np.uint64))
 
 
-def test_cdr_truncated_file_recovers_complete_chunks(tmp_path):
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+def test_cdr_truncated_file_recovers_complete_chunks(tmp_path, compression):
     blocks = make_blocks([40] * 4, seed=6)
     path = tmp_path / "run.mcap"
     sizes = []
-    with RunWriter(path, channels=CHANNELS, encoding="cdr") as w:
+    with RunWriter(path, channels=CHANNELS, encoding="cdr", compression=compression) as w:
         for t, data in blocks:
             w.write_block(t, data)
             sizes.append(path.stat().st_size)
@@ -701,8 +711,26 @@ def test_cdr_is_smaller_and_reads_like_json_for_finite_values(tmp_path):
     assert (tmp_path / "c.mcap").stat().st_size < (tmp_path / "j.mcap").stat().st_size
 
 
+def test_uncompressed_json_reads_like_compressed(tmp_path, monkeypatch):
+    """compression="none" stores the same records in chunks MCAP marks as uncompressed; both
+    readers (and mcap's own, in _same_runlog's general path) give the same run."""
+    from nhmr_exp import recording
+
+    blocks = make_blocks([300, 200], seed=5)
+    write_run(tmp_path / "z.mcap", blocks)
+    write_run(tmp_path / "n.mcap", blocks, compression="none")
+    assert _chunk_compressions(tmp_path / "n.mcap") == {""}
+    assert _chunk_compressions(tmp_path / "z.mcap") == {"zstd"}
+    assert [m.data for *_, m in raw_messages(tmp_path / "n.mcap")] == [m.data for *_, m in raw_messages(tmp_path / "z.mcap")]
+    fast = read_run(tmp_path / "n.mcap")
+    _same_runlog(read_run(tmp_path / "z.mcap"), fast)
+    monkeypatch.setattr(recording, "_read_fast", lambda p: None)
+    _same_runlog(fast, read_run(tmp_path / "n.mcap"))
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"encoding": "protobuf"}, "encoding='protobuf': must be one of json, cdr"),
+    ({"compression": "lz4"}, "compression='lz4': must be one of zstd, none"),
     ({"encoding": "cdr", "channels": {"/s": ["Theta"]}}, "ROS 2 field names"),
     ({"encoding": "cdr", "channels": {"/s": ["a__b"]}}, "ROS 2 field names"),
     ({"encoding": "cdr", "channels": {"/s": ["_a"]}}, "ROS 2 field names"),

@@ -3,3 +3,5 @@ mcap: true
 decimation: 10
 block_s: 1.0
 encoding: json
+layout: families
+compression: zstd

@@ -3,3 +3,5 @@ mcap: false
 decimation: 1
 block_s: 1.0
 encoding: json
+layout: families
+compression: zstd
