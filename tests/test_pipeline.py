@@ -178,6 +178,15 @@ def test_cdr_log_holds_the_same_run_and_feeds_the_report(cli, tmp_path, log, top
         for name in j:
             assert np.array_equal(j[name].view(np.uint64), c[name].view(np.uint64)), name
         assert _metrics(tmp_path / "sw_json" / job)["metrics"] == _metrics(tmp_path / "sw_other" / job)["metrics"]
+    # an independent CDR decoder (mcap-ros2-support) reads the same values
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(tmp_path / "sw_other" / "1" / "run.mcap", "rb") as f:
+        decoded = [(ch.topic, m) for _s, ch, _m, m in
+                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=False)]
+    topic = topics[0] if log == "log=fast" else "/error"
+    eta1 = np.array([m.eta1 for tp, m in decoded if tp == topic])
+    assert np.array_equal(eta1, read_run(tmp_path / "sw_json" / "1" / "run.mcap").signals()["eta1"])
     table = (tmp_path / "sw_other" / "report" / "table1.csv").read_text()
     assert table == (tmp_path / "sw_json" / "report" / "table1.csv").read_text()
     shown = cli("inspect", "sw_other/1/run.mcap")
