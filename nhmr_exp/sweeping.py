@@ -53,7 +53,7 @@ from typing import List
 
 from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 __all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "build_error", "check_jobs", "execute_job", "group_key",
            "launch",
@@ -61,8 +61,11 @@ __all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "build_error", "ch
 
 #: (loader token, group overrides) -> composed config, for this process
 _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
-#: counts for tests and benchmarks: configs composed by Hydra, jobs built from a cached one
-STATS = {"composed": 0, "from_cache": 0, "uncached": 0, "state_set": 0}
+#: the same compositions without their ``hydra`` node, for checking config overrides
+_TASKS: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
+#: counts for tests and benchmarks: configs composed by Hydra, jobs built from a cached one,
+#: jobs whose overrides were checked on a cached composition's task config
+STATS = {"composed": 0, "from_cache": 0, "uncached": 0, "state_set": 0, "checked": 0}
 #: keep at most this many composed configs per process
 MAX_BASES = 256
 
@@ -108,15 +111,7 @@ class CachingConfigLoader(ConfigLoaderImpl):
             STATS["uncached"] += 1
             return super().load_sweep_config(master_config, sweep_overrides)
         key = (self._token, tuple(ov.input_line for ov in groups))
-        base = _BASES.get(key)
-        if base is None:
-            base = super().load_sweep_config(master_config, list(key[1]))
-            if len(_BASES) >= MAX_BASES:
-                _BASES.clear()
-            _BASES[key] = base
-            STATS["composed"] += 1
-        else:
-            STATS["from_cache"] += 1
+        base = self._base(master_config, key)
         cfg = copy.deepcopy(base)
         ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
         # what Hydra's _load_configuration_impl derives from the whole list of overrides
@@ -131,6 +126,44 @@ class CachingConfigLoader(ConfigLoaderImpl):
             exclude_keys=dirname.exclude_keys)
         OmegaConf.copy_cache(from_config=master_config, to_config=cfg)
         return cfg
+
+
+    def _base(self, master_config: DictConfig, key) -> DictConfig:
+        """The cached composition of a group key (composed by Hydra on first use)."""
+        base = _BASES.get(key)
+        if base is None:
+            base = super().load_sweep_config(master_config, list(key[1]))
+            if len(_BASES) >= MAX_BASES:
+                _BASES.clear()
+                _TASKS.clear()
+            _BASES[key] = base
+            STATS["composed"] += 1
+        else:
+            STATS["from_cache"] += 1
+        return base
+
+    def check_sweep_config(self, master_config: DictConfig, sweep_overrides: List[str]) -> None:
+        """Raise what :meth:`load_sweep_config` would raise for these overrides, at a fraction
+        of its cost when their composition is cached: the overrides are parsed and split, and
+        the config overrides applied to a copy of the composition without its ``hydra`` node
+        (a tenth of the nodes; config overrides cannot reach it, ``hydra.*`` overrides take
+        the full path). Anything that is not cached is composed in full."""
+        if master_config.hydra.get("searchpath"):
+            self.load_sweep_config(master_config, sweep_overrides)
+            return
+        groups, values = self.split(sweep_overrides)
+        if any(ov.is_hydra_override() for ov in values):
+            self.load_sweep_config(master_config, sweep_overrides)
+            return
+        key = (self._token, tuple(ov.input_line for ov in groups))
+        task = _TASKS.get(key)
+        if task is None:
+            task = copy.deepcopy(self._base(master_config, key))
+            with open_dict(task):
+                del task["hydra"]
+            _TASKS[key] = task
+        STATS["checked"] += 1
+        ConfigLoaderImpl._apply_overrides_to_config(values, copy.deepcopy(task))
 
 
 def group_key(loader, overrides: List[str]) -> tuple[str, ...]:
@@ -194,14 +227,18 @@ def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -
     hydra_config = HydraConfig.instance()
     previous = hydra_config.cfg
     try:
+        check = getattr(loader, "check_sweep_config", None)
         for idx, job in enumerate(jobs):
             job = list(job)
             label = " ".join(job) or "(defaults)"
             try:
+                key = group_key(loader, job)
+                if key in seen and check is not None:  # composition cached: check the overrides only
+                    check(master, job)
+                    continue
                 cfg = loader.load_sweep_config(master, job)
             except Exception as exc:
                 raise SweepCheckError(f"{label}: {describe_compose_error(exc, job)}") from exc
-            key = group_key(loader, job)
             if key in seen:
                 continue
             seen.add(key)

@@ -91,6 +91,42 @@ def test_cached_loader_raises_like_hydra(loaders, bad, match):
         caching.load_sweep_config(master, ["controller=smc_rbf", bad])
 
 
+CHECKED = [
+    *JOBS,
+    ["controller=smc_rbf", "seed=abc"],                            # wrong type
+    ["controller=smc_rbf", "gains.no_such_gain=1"],                # not in the struct
+    ["~no_such_node"],                                             # delete what is not there
+    ["seed=3", "+seed=4"],                                         # append what exists
+    ["controller=smc_rbf", "controller.alpha=0.5"],                # a key of another option only
+    ["initial.offset=[0.1,"],                                      # not an override
+    ["hydra.job.chdir=maybe"],                                     # a hydra key: composed by Hydra
+]
+
+
+@pytest.mark.parametrize("overrides", CHECKED, ids=[" ".join(j) for j in CHECKED])
+def test_override_check_raises_what_composition_raises(loaders, overrides):
+    """check_sweep_config (the sweep check's path for jobs whose composition is cached) fails
+    exactly where Hydra's composition fails, with the same exception and message."""
+    hydra_loader, _, master = loaders
+    caching = sweeping.CachingConfigLoader.wrap(hydra_loader)
+    caching.load_sweep_config(master, ["seed=0"])  # the cache holds the default composition ...
+    caching.load_sweep_config(master, ["controller=smc_rbf"])  # ... and the smc_rbf one
+
+    def outcome(fn):
+        try:
+            fn(master, list(overrides))
+        except Exception as exc:  # noqa: BLE001 - compared, not swallowed
+            return type(exc), str(exc)
+        return None
+
+    before = sweeping.STATS["checked"]
+    expected = outcome(hydra_loader.load_sweep_config)
+    assert outcome(caching.check_sweep_config) == expected
+    assert outcome(caching.check_sweep_config) == expected  # from the cached task config
+    if not any(o.startswith("hydra.") for o in overrides) and "[0.1," not in str(overrides):
+        assert sweeping.STATS["checked"] > before  # the cheap path was taken
+
+
 def test_wrap_leaves_other_loaders_alone(loaders):
     class Other:
         pass
