@@ -182,31 +182,38 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
 
     for key in logs:
         write_mcap(key)  # load (or compile) the encoder's numba cache outside the timing
-    t = _median(write_mcap, max(3, rep // 2))
+    # each log interleaved with simulations: the ratio should not ride on the machine's drift
+    t_w: dict[str, list[float]] = {key: [] for key in logs}
+    t_s: dict[str, list[float]] = {key: [] for key in logs}
+    for _ in range(max(5, rep)):
+        for key in logs:
+            t_s[key].append(_median(lambda: _sim(exp), 1)[0])
+            t_w[key].append(_median(lambda: write_mcap(key), 1)[0])
+    stats = {}
+    for key in logs:
+        w = t_w[key]
+        stats[key] = ((statistics.median(w), min(w), max(w)),
+                      statistics.median(x / y for x, y in zip(w, t_s[key])))
+    (t, ratio) = stats["json"]
     res["mcap_write_s"] = t[0]
     res["mcap_msgs_per_s"] = n_msg / t[0]
     res["mcap_bytes"] = sizes["json"]
-    out(f"MCAP writing alone, {n_msg} messages ({len(CHANNELS)} channels x {sig['time'].size})  {_fmt(t)}  "
-        f"= {n_msg / t[0]:,.0f} messages/s, {sizes['json'] / 1e6:.1f} MB; adds {t[0] / t_fast[0] * 100:.0f} % "
-        "to the fast simulation [target <= 50 %]")
-    t = _median(lambda: write_mcap("cdr"), max(3, rep // 2))
+    res["mcap_json_ratio"] = ratio
+    out("MCAP writing alone (each log interleaved with simulations; 'adds' = median of write / simulation time)")
+    out(f"  default (JSON), {n_msg} messages ({len(CHANNELS)} channels x {sig['time'].size})  {_fmt(t)}  "
+        f"= {n_msg / t[0]:,.0f} messages/s, {sizes['json'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % [target <= 50 %]")
+    (t, ratio) = stats["cdr"]
     res["mcap_cdr_write_s"] = t[0]
     res["mcap_cdr_bytes"] = sizes["cdr"]
-    out(f"  the same with log.encoding=cdr (ROS 2 CDR)     {_fmt(t)}  = {n_msg / t[0]:,.0f} messages/s, "
-        f"{sizes['cdr'] / 1e6:.1f} MB; adds {t[0] / t_fast[0] * 100:.0f} % [target <= 50 %]")
-    # the simulation again, interleaved with log=fast: the ratio should not ride on the machine's drift
-    t_sim2, t_w = [], []
-    for _ in range(max(5, rep)):
-        t_sim2.append(_median(lambda: _sim(exp), 1)[0])
-        t_w.append(_median(lambda: write_mcap("fast"), 1)[0])
-    t = (statistics.median(t_w), min(t_w), max(t_w))
-    ratio = statistics.median(w / s_ for w, s_ in zip(t_w, t_sim2))
+    res["mcap_cdr_ratio"] = ratio
+    out(f"  log.encoding=cdr (ROS 2 CDR, same channels)      {_fmt(t)}  = {n_msg / t[0]:,.0f} messages/s, "
+        f"{sizes['cdr'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % [target <= 50 %]")
+    (t, ratio) = stats["fast"]
     res["mcap_fast_write_s"] = t[0]
     res["mcap_fast_bytes"] = sizes["fast"]
     res["mcap_fast_ratio"] = ratio
-    out(f"  log=fast (CDR, one /step message per step, no compression) {_fmt(t)}  = {sig['time'].size / t[0]:,.0f} "
-        f"messages/s, {sizes['fast'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % (vs simulations interleaved with it) "
-        "[target <= 50 %]")
+    out(f"  log=fast (CDR, one /step message a step, no compression) {_fmt(t)}  = {sig['time'].size / t[0]:,.0f} "
+        f"messages/s, {sizes['fast'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % [target <= 50 %]")
 
     # -- per-job pipeline work, in-process ---------------------------------------------------------
     res["per_job"] = _per_job(exp, t_fast[0], res["mcap_write_s"], max(3, rep // 2), out)
