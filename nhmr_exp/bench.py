@@ -194,26 +194,18 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
         w = t_w[key]
         stats[key] = ((statistics.median(w), min(w), max(w)),
                       statistics.median(x / y for x, y in zip(w, t_s[key])))
-    (t, ratio) = stats["json"]
-    res["mcap_write_s"] = t[0]
-    res["mcap_msgs_per_s"] = n_msg / t[0]
-    res["mcap_bytes"] = sizes["json"]
-    res["mcap_json_ratio"] = ratio
+    res["mcap_msgs_per_s"] = n_msg / stats["json"][0][0]
+    labels = {"json": f"default (JSON), {n_msg} messages ({len(CHANNELS)} channels x {sig['time'].size})",
+              "cdr": "log.encoding=cdr (ROS 2 CDR, same channels)    ",
+              "fast": "log=fast (CDR, one /step message a step, no compression)"}
     out("MCAP writing alone (each log interleaved with simulations; 'adds' = median of write / simulation time)")
-    out(f"  default (JSON), {n_msg} messages ({len(CHANNELS)} channels x {sig['time'].size})  {_fmt(t)}  "
-        f"= {n_msg / t[0]:,.0f} messages/s, {sizes['json'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % [target <= 50 %]")
-    (t, ratio) = stats["cdr"]
-    res["mcap_cdr_write_s"] = t[0]
-    res["mcap_cdr_bytes"] = sizes["cdr"]
-    res["mcap_cdr_ratio"] = ratio
-    out(f"  log.encoding=cdr (ROS 2 CDR, same channels)      {_fmt(t)}  = {n_msg / t[0]:,.0f} messages/s, "
-        f"{sizes['cdr'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % [target <= 50 %]")
-    (t, ratio) = stats["fast"]
-    res["mcap_fast_write_s"] = t[0]
-    res["mcap_fast_bytes"] = sizes["fast"]
-    res["mcap_fast_ratio"] = ratio
-    out(f"  log=fast (CDR, one /step message a step, no compression) {_fmt(t)}  = {sig['time'].size / t[0]:,.0f} "
-        f"messages/s, {sizes['fast'] / 1e6:.1f} MB; adds {ratio * 100:.0f} % [target <= 50 %]")
+    for key, label in labels.items():
+        (t, ratio) = stats[key]
+        prefix = "mcap" if key == "json" else f"mcap_{key}"
+        res[f"{prefix}_write_s"], res[f"{prefix}_bytes"], res[f"mcap_{key}_ratio"] = t[0], sizes[key], ratio
+        n = n_msg if key != "fast" else sig["time"].size
+        out(f"  {label}  {_fmt(t)}  = {n / t[0]:,.0f} messages/s, {sizes[key] / 1e6:.1f} MB; "
+            f"adds {ratio * 100:.0f} % [target <= 50 %]")
 
     # -- per-job pipeline work, in-process ---------------------------------------------------------
     res["per_job"] = _per_job(exp, t_fast[0], res["mcap_write_s"], max(3, rep // 2), out)
