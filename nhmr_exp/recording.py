@@ -20,7 +20,8 @@ schema encoding ``ros2msg`` (``float64 t`` then a ``float64`` per field), messag
 ``cdr`` (the 4-byte little-endian CDR header, then the values, bit for bit: NaN and infinities
 kept). Foxglove opens both; CDR costs ~4x less to write and is smaller (docs/performance.md).
 
-Chunks are zstd-compressed (level :data:`ZSTD_LEVEL`, :data:`ZSTD_LEVEL_CDR` for CDR). :class:`RunWriter` closes and flushes
+Chunks are zstd-compressed (level :data:`ZSTD_LEVEL`, :data:`ZSTD_LEVEL_CDR` for CDR), or stored
+as they are with ``compression="none"`` (``log.compression``). :class:`RunWriter` closes and flushes
 the current chunk after every :meth:`RunWriter.write_block`, so a run killed with SIGKILL loses at most the block in
 progress; :func:`read_run` and :func:`summarize` recover everything before it from files
 without a summary/footer.
@@ -292,8 +293,8 @@ class RunWriter:
         underscores). Both open in Foxglove; ``"cdr"`` is ~10x cheaper to write and smaller.
     compression : {"zstd", "none"}, default "zstd"
         Chunk compression. ``"none"`` writes the records as they are (MCAP's empty
-        compression): with CDR float64 payloads zstd saves only ~10-20 % of the bytes of a
-        one-channel layout but is most of the writing time; JSON text shrinks ~3x with zstd.
+        compression): with CDR float64 payloads in the one-channel layout (``log=fast``) zstd
+        saves 12 % of the bytes for ~40-50 % of the writing time; JSON text shrinks ~3x.
 
     Notes
     -----

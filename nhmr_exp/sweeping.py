@@ -64,8 +64,9 @@ _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
 #: the same compositions without their ``hydra`` node, for checking config overrides
 _TASKS: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
 #: counts for tests and benchmarks: configs composed by Hydra, jobs built from a cached one,
-#: jobs whose overrides were checked on a cached composition's task config
-STATS = {"composed": 0, "from_cache": 0, "uncached": 0, "state_set": 0, "checked": 0}
+#: jobs whose overrides were checked on a cached composition's task config (and of those, the
+#: ones composed in full after all because the cheap path failed)
+STATS = {"composed": 0, "from_cache": 0, "uncached": 0, "state_set": 0, "checked": 0, "checked_in_full": 0}
 #: keep at most this many composed configs per process
 MAX_BASES = 256
 
@@ -146,14 +147,17 @@ class CachingConfigLoader(ConfigLoaderImpl):
         """Raise what :meth:`load_sweep_config` would raise for these overrides, at a fraction
         of its cost when their composition is cached: the overrides are parsed and split, and
         the config overrides applied to a copy of the composition without its ``hydra`` node
-        (a tenth of the nodes; config overrides cannot reach it, ``hydra.*`` overrides take
-        the full path). Anything that is not cached is composed in full."""
+        (121 of the default composition's 275 nodes; a copy costs 2.8 ms instead of 8.8 ms).
+        The cheap path only ever confirms: overrides that can reach the ``hydra`` node
+        (``hydra.*``, ``hydra=...``) are composed by Hydra from the start, and if applying the
+        overrides fails here (e.g. ``~key`` of a value that interpolates ``${hydra.x}``), Hydra
+        composes the job, so that the error raised, if any, is Hydra's own."""
         if master_config.hydra.get("searchpath"):
             self.load_sweep_config(master_config, sweep_overrides)
             return
         groups, values = self.split(sweep_overrides)
-        if any(ov.is_hydra_override() for ov in values):
-            self.load_sweep_config(master_config, sweep_overrides)
+        if any(ov.key_or_group.split(".")[0] == "hydra" for ov in values):
+            super().load_sweep_config(master_config, sweep_overrides)
             return
         key = (self._token, tuple(ov.input_line for ov in groups))
         task = _TASKS.get(key)
@@ -163,7 +167,11 @@ class CachingConfigLoader(ConfigLoaderImpl):
                 del task["hydra"]
             _TASKS[key] = task
         STATS["checked"] += 1
-        ConfigLoaderImpl._apply_overrides_to_config(values, copy.deepcopy(task))
+        try:
+            ConfigLoaderImpl._apply_overrides_to_config(values, copy.deepcopy(task))
+        except Exception:  # noqa: BLE001 - Hydra decides, with its own error
+            STATS["checked_in_full"] += 1
+            super().load_sweep_config(master_config, sweep_overrides)
 
 
 def group_key(loader, overrides: List[str]) -> tuple[str, ...]:
@@ -206,9 +214,11 @@ def build_error(cfg: DictConfig) -> str | None:
 def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -> int:
     """The check a sweep runs before its first job (``hydra.sweeper.validate=all``).
 
-    Every job's config is composed, as Hydra's ``validate_batch_is_legal`` does (from the
-    composition cache when ``loader`` is a :class:`CachingConfigLoader`): a job that cannot be
-    composed at all (unknown group option, key or type) stops the sweep. The first job of
+    Every job is checked as Hydra's ``validate_batch_is_legal`` does, by composing it (with a
+    :class:`CachingConfigLoader`: the first job of every combination of group choices is
+    composed, the others have their config overrides checked on that composition,
+    :meth:`CachingConfigLoader.check_sweep_config`): a job that cannot be composed at all
+    (unknown group option, key or type) stops the sweep. The first job of
     every composition is also built (``experiment.build``: every value checked): an invalid one
     is reported on ``out`` (default stderr) and will be recorded as failed while the others
     run, unless every job was built and every one is invalid, which stops the sweep. Other

@@ -100,6 +100,10 @@ CHECKED = [
     ["controller=smc_rbf", "controller.alpha=0.5"],                # a key of another option only
     ["initial.offset=[0.1,"],                                      # not an override
     ["hydra.job.chdir=maybe"],                                     # a hydra key: composed by Hydra
+    ["hydra={job:{chdir:false}}", "seed=1"],                       # the hydra node as a dict
+    ["+tag=${hydra.sweep.dir}", "~tag"],                           # deleting a value that needs hydra
+    ["+tag=${hydra.job.chdir}", "+tag=[1]"],                       # appending over one
+    ["seed=choice(1)"],                                            # sweep syntax in a job
 ]
 
 
@@ -119,12 +123,14 @@ def test_override_check_raises_what_composition_raises(loaders, overrides):
             return type(exc), str(exc)
         return None
 
-    before = sweeping.STATS["checked"]
+    before = dict(sweeping.STATS)
     expected = outcome(hydra_loader.load_sweep_config)
     assert outcome(caching.check_sweep_config) == expected
     assert outcome(caching.check_sweep_config) == expected  # from the cached task config
-    if not any(o.startswith("hydra.") for o in overrides) and "[0.1," not in str(overrides):
-        assert sweeping.STATS["checked"] > before  # the cheap path was taken
+    if not any(o.startswith("hydra") for o in overrides) and "[0.1," not in str(overrides):
+        assert sweeping.STATS["checked"] > before["checked"]  # the cheap path was tried
+    if expected is None and "${hydra" not in str(overrides):
+        assert sweeping.STATS["checked_in_full"] == before["checked_in_full"]  # ... and was enough
 
 
 def test_wrap_leaves_other_loaders_alone(loaders):

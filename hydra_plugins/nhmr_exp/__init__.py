@@ -21,9 +21,10 @@ one change: the Hydra context it hands to its launcher carries
 :class:`nhmr_exp.sweeping.CachingConfigLoader`, which composes each combination of
 config-group choices once per process and builds every job from a copy of it with Hydra's
 own override functions (same config, checked by the tests). The check before launching
-then still builds every job's config -- an unknown key, a value of the wrong type, a bad
-``+``/``~`` stops the sweep before any job runs, as with Hydra -- but a 3 x 8 grid composes
-3 configs instead of 24, and the workers compose each combination once instead of per job.
+still checks every job -- an unknown key, a value of the wrong type, a bad ``+``/``~`` stops
+the sweep before any job runs, as with Hydra -- but a 3 x 8 grid composes 3 configs instead
+of 24 (the other jobs' overrides are applied to a copy of their combination's config), and
+the workers compose each combination once instead of per job.
 
 Options (``hydra.sweeper.*``):
 
