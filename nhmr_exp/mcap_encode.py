@@ -11,8 +11,8 @@ for the default 20 s run. Two steps, each done for the whole block at once:
    float64 array: shortest text that round-trips exactly (Ryu), non-finite values as
    ``null``, at ~35 ns a number (Python's ``repr`` costs ~450 ns). The text is one JSON
    array of rows, ``[[t,x,y,...],[t,x,y,...],...]``.
-2. **Records** -- a compiled pass (:func:`_assemble`) walks those rows and writes, sample by
-   sample and channel by channel, the complete Message record (opcode, length, channel id,
+2. **Records** -- a compiled pass (:func:`_assemble`) walks those rows once and writes, sample
+   by sample and channel by channel, the complete Message record (opcode, length, channel id,
    sequence, log time, publish time) whose payload is the row with its keys put back,
    ``{"t":...,"x":...,...}``, and the offset of each record for the chunk's message index.
 
@@ -81,46 +81,29 @@ def _assemble_py(src, src_start, n_vals, frags, frag_pos, frag_first, channel_id
     ``frags[frag_pos[frag_first[c] + j]:frag_pos[frag_first[c] + j + 1]]``. ``offsets[c, i]``
     is the position of the record of (channel ``c``, sample ``i``) plus ``base_offset``.
     ``error`` is 0, or 1 when the text does not have the expected shape.
+
+    One walk over the text: each channel keeps a cursor at its next row, and the bytes of a
+    value are copied as they are scanned. The output size is known beforehand: a row
+    ``[v0,...,vn]`` (``n + 2`` bytes of brackets and commas) becomes a 31-byte header and
+    the values with their key fragments; the outer brackets and the row separators go.
     """
     n_ch = src_start.shape[0] - 1
     n_rows = sequences.shape[0]
     offsets = np.empty((n_ch, n_rows), dtype=np.int64)
-    # value boundaries: value j of (c, i) is src[bounds[c][i, j] : bounds[c][i, j + 1] - 1]
-    # (each value is followed by one separator byte, ',' or ']')
-    v_max = 0
-    for c in range(n_ch):
-        v_max = max(v_max, n_vals[c])
-    bounds = np.empty((n_ch, n_rows, v_max + 1), dtype=np.int64)
+    bad = (np.empty(0, np.uint8), offsets, 1)
     total = 0
     for c in range(n_ch):
         nv = n_vals[c]
         keys_len = frag_pos[frag_first[c] + nv + 1] - frag_pos[frag_first[c]]
-        p = src_start[c] + 1  # skip the outer '['
-        end = src_start[c + 1]
-        for i in range(n_rows):
-            if p >= end or src[p] != 91:  # '[' opens a row
-                return np.empty(0, np.uint8), offsets, 1
-            p += 1
-            bounds[c, i, 0] = p
-            j = 0
-            while p < end:
-                ch = src[p]
-                p += 1
-                if ch == 44:  # ','
-                    j += 1
-                    if j >= nv:
-                        return np.empty(0, np.uint8), offsets, 1
-                    bounds[c, i, j] = p
-                elif ch == 93:  # ']' closes the row
-                    break
-            if j != nv - 1 or src[p - 1] != 93:
-                return np.empty(0, np.uint8), offsets, 1
-            bounds[c, i, nv] = p
-            p += 1  # the ',' before the next row (or the outer ']')
-            total += 31 + (bounds[c, i, nv] - bounds[c, i, 0]) - nv + keys_len
-        if p != end:
-            return np.empty(0, np.uint8), offsets, 1
+        total += (src_start[c + 1] - src_start[c]) - 2 - (n_rows - 1) + n_rows * (31 + keys_len - nv - 1)
+    if total < 0:
+        return bad
     out = np.empty(total, dtype=np.uint8)
+    cur = np.empty(n_ch, dtype=np.int64)
+    for c in range(n_ch):
+        if src_start[c + 1] - src_start[c] < 2 or src[src_start[c]] != 91:  # the outer '['
+            return bad
+        cur[c] = src_start[c] + 1
     o = 0
     for i in range(n_rows):
         seq = np.int64(sequences[i])
@@ -128,22 +111,48 @@ def _assemble_py(src, src_start, n_vals, frags, frag_pos, frag_first, channel_id
         for c in range(n_ch):
             nv = n_vals[c]
             f = frag_first[c]
-            keys_len = frag_pos[f + nv + 1] - frag_pos[f]
-            rec_len = 22 + (bounds[c, i, nv] - bounds[c, i, 0]) - nv + keys_len
-            offsets[c, i] = base_offset + o
-            _put_header(out, o, np.int64(rec_len), np.int64(channel_ids[c]), seq, lt)
+            p = cur[c]
+            end = src_start[c + 1]
+            if p >= end or src[p] != 91:  # '[' opens a row
+                return bad
+            p += 1
+            start = o
             o += 31
             # payload: fragment 0, value 0, fragment 1 (starts with ','), value 1, ..., '}'
             for j in range(nv + 1):
                 a = frag_pos[f + j]
-                length = frag_pos[f + j + 1] - a
-                out[o:o + length] = frags[a:a + length]
-                o += length
-                if j < nv:
-                    a = bounds[c, i, j]
-                    length = bounds[c, i, j + 1] - 1 - a
-                    out[o:o + length] = src[a:a + length]
-                    o += length
+                b = frag_pos[f + j + 1]
+                if o + (b - a) > total:
+                    return bad
+                for q in range(a, b):
+                    out[o] = frags[q]
+                    o += 1
+                if j == nv:
+                    break
+                while True:  # value j: the bytes up to the next ',' (or the ']' after the last)
+                    if p >= end:
+                        return bad
+                    ch = src[p]
+                    p += 1
+                    if ch == 44 or ch == 93:
+                        break
+                    if o >= total:
+                        return bad
+                    out[o] = ch
+                    o += 1
+                if (ch == 93) != (j == nv - 1):  # too few or too many values in the row
+                    return bad
+            # then the ',' before the next row, or the outer ']' after the last one
+            if p >= end or src[p] != (93 if i == n_rows - 1 else 44):
+                return bad
+            cur[c] = p + 1
+            offsets[c, i] = base_offset + start
+            _put_header(out, start, np.int64(o - start - 9), np.int64(channel_ids[c]), seq, lt)
+    for c in range(n_ch):
+        if cur[c] != src_start[c + 1]:
+            return bad
+    if o != total:
+        return bad
     return out, offsets, 0
 
 

@@ -519,7 +519,9 @@ def test_encoder_rejects_text_of_the_wrong_shape():
 
     lay = mcap_encode.Layout([(1, ["a", "b"])])
     kernel = mcap_encode._assemble()
-    for text in (b"[[1.0,2.0]]", b"[[1.0,2.0,3.0,4.0]]", b"[1.0,2.0,3.0]", b"[[1.0,2.0,3.0]"):
+    for text in (b"[[1.0,2.0]]", b"[[1.0,2.0,3.0,4.0]]", b"[1.0,2.0,3.0]", b"[[1.0,2.0,3.0]",
+                 b"[[1.0,2.0,3.0],[4.0,5.0,6.0]]", b"[[1.0,2.0,3.0]]]", b"[[1.0,2.0,3.0],",
+                 b"[[1.0,2.0,3.0]x", b"[[1.0,2.0,3.0,]]", b"[[1.0,2.0]3.0]", b"[", b"", b"[]"):
         src = np.frombuffer(text, dtype=np.uint8)
         _out, _off, err = kernel(src, np.array([0, len(text)]), lay.n_vals, lay.frags,
                                  lay.frag_pos, lay.frag_first, lay.channel_ids,
