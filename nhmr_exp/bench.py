@@ -267,11 +267,16 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
             n_big = 96
             big = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", f"seed=range(0,{n_big // 3})", *quiet,
                    "hydra/launcher=nhmr_pool"]
-            t_big = {w: _cli(["sweep", "--no-report", *big, f"hydra.launcher.n_jobs={w}",
-                              f"hydra.sweep.dir=big{w}"], d) for w in (1, 2)}
-            res["sweep"]["big"] = {"jobs": n_big, "1": t_big[1], "2": t_big[2]}
-            out(f"{n_big}-job sweep, MCAP full rate, nhmr_pool: 1 worker {t_big[1]:6.2f} s, 2 workers "
-                f"{t_big[2]:6.2f} s, speed-up {t_big[1] / t_big[2]:.2f}x (one run each)")
+            pairs = []  # two interleaved repetitions: one pair alone has swung from 1.5x to 1.8x
+            for r in range(2):
+                pairs.append(tuple(_cli(["sweep", "--no-report", *big, f"hydra.launcher.n_jobs={w}",
+                                         f"hydra.sweep.dir=big{r}_{w}"], d) for w in (1, 2)))
+            t1 = statistics.median(p[0] for p in pairs)
+            t2 = statistics.median(p[1] for p in pairs)
+            res["sweep"]["big"] = {"jobs": n_big, "1": t1, "2": t2, "speedups": [a / b for a, b in pairs]}
+            out(f"{n_big}-job sweep, MCAP full rate, nhmr_pool: 1 worker {t1:6.2f} s, 2 workers {t2:6.2f} s, "
+                f"speed-up {t1 / t2:.2f}x (medians of 2 interleaved runs; per run "
+                f"{', '.join(f'{a / b:.2f}x' for a, b in pairs)})")
     return res
 
 
