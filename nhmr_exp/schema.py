@@ -25,7 +25,9 @@ def _sim_conf():
     hints = typing.get_type_hints(SimSettings)
     spec = [(f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(SimSettings)]
     spec.append(("steady_state_from", float, field(default=10.0)))
-    return dataclasses.make_dataclass("SimConf", spec)
+    cls = dataclasses.make_dataclass("SimConf", spec)
+    cls.__module__, cls.__qualname__ = __name__, "SimConf"  # picklable (configs cross processes)
+    return cls
 
 
 SimConf = _sim_conf()

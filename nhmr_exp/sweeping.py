@@ -267,6 +267,127 @@ def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -
     return len(seen)
 
 
+def _die_with_parent() -> None:
+    """In a forked child: SIGKILL when the parent dies (Linux ``PR_SET_PDEATHSIG``), so that
+    no child outlives a killed sweep. Elsewhere a no-op."""
+    import signal
+
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def check_jobs_beside(loader, master: DictConfig, jobs: List[List[str]], warm, *, out=None) -> int:
+    """:func:`check_jobs` in a forked process while this one runs ``warm()`` (loading numba's
+    code, which the pool's workers then inherit): used when a sweep has two or more workers,
+    so that the check and the warm-up take one core each instead of running one after the
+    other. Same outcome as :func:`check_jobs` -- its warnings printed here, in order, its
+    :class:`SweepCheckError` raised here -- and the compositions the check made are added to
+    this process's cache (the jobs use them). If the child fails in any other way, the check
+    runs here. Linux (``fork``) only; the caller decides."""
+    import io
+    import os
+    import pickle
+    import signal
+    import sys
+
+    token = getattr(loader, "_token", None)
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: check, send the outcome, leave without any teardown
+        code = 1
+        try:
+            os.close(read_fd)
+            _die_with_parent()
+            text = io.StringIO()
+            try:
+                built = check_jobs(loader, master, jobs, out=text)
+                bases = {k: v for k, v in _BASES.items() if k[0] == token}
+                payload = ("ok", built, text.getvalue(), bases)
+            except SweepCheckError as exc:
+                payload = ("error", str(exc), text.getvalue(), {})
+            data = pickle.dumps(payload)
+            with os.fdopen(write_fd, "wb") as f:
+                f.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(write_fd)
+    try:
+        warm()
+        with os.fdopen(read_fd, "rb") as f:
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+    except BaseException:
+        try:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        except (ProcessLookupError, ChildProcessError):
+            pass
+        raise
+    try:
+        kind, value, warnings, bases = pickle.loads(data)
+    except Exception:  # noqa: BLE001 - the child died or sent nothing usable: check here
+        logging.getLogger("hydra_plugins.nhmr_exp").debug(
+            "check in a child process failed (status %s); checking here", status)
+        return check_jobs(loader, master, jobs, out=out)
+    if warnings:
+        print(warnings, end="", file=out or sys.stderr, flush=True)
+    if kind == "error":
+        raise SweepCheckError(value)
+    for key, cfg in bases.items():
+        if len(_BASES) >= MAX_BASES:
+            break
+        _BASES.setdefault(key, cfg)
+    return value
+
+
+def warm_numba(master: DictConfig) -> None:
+    """Load numba's compiled code in this process by building the sweep's master config (the
+    defaults and the fixed overrides) and simulating 100 steps of it. Best effort: nothing is
+    reported if it fails (the jobs load what they need)."""
+    import dataclasses
+
+    import numpy as np
+
+    try:
+        from nhmr_exp.experiment import build
+        from nhmr_exp.mcap_encode import Layout, encode_block, encode_block_cdr
+        from nhmr_exp.simulate import simulate
+
+        task = copy.deepcopy(master)
+        with open_dict(task):
+            del task["hydra"]
+        exp = build(task)
+        sim = dataclasses.replace(exp.sim, duration=100 * exp.sim.dt)
+        simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+                 disturbance=exp.disturbance, sim=sim, initial=exp.initial,
+                 measurement=exp.measurement, rng=np.random.default_rng(0))
+        for encode in (encode_block, encode_block_cdr):
+            encode(Layout([(1, ["a"])]), [np.zeros((1, 2))], np.zeros(1, np.int64), np.zeros(1, np.int64), 0)
+    except Exception as exc:  # noqa: BLE001
+        logging.getLogger("hydra_plugins.nhmr_exp").debug("warm-up from the master config skipped: %s", exc)
+
+
+def pool_workers(launcher, n_jobs_total: int) -> int:
+    """How many worker processes ``nhmr_pool`` will fork for a sweep of ``n_jobs_total`` jobs
+    (0: it will run the jobs in the launching process, or without ``fork``)."""
+    import multiprocessing as mp
+    import os
+    import sys
+
+    n = int(getattr(launcher, "n_jobs", 1))
+    if n <= 0:
+        n = os.cpu_count() or 1
+    n = max(1, min(n, n_jobs_total))
+    if n == 1 or "fork" not in mp.get_all_start_methods() or sys.platform == "darwin":
+        return 0
+    return n
+
+
 #: (token, (hydra_context, config, task_function)) of the sweep this process holds (job runner)
 _STATE: list = [None, None]
 

@@ -504,6 +504,77 @@ def test_sweeper_check_warns_about_an_invalid_composition_and_runs_the_rest(cli,
     assert res.exit_code == 1
 
 
+# ------------------------------------------------ the check beside numba's start (two or more workers)
+
+GRID = [[f"controller={c}", f"seed={s}"] for c in ("smc_rbf", "fosmc_rbf") for s in range(3)]
+
+
+def test_check_beside_gives_the_check_and_fills_this_process_cache(loaders):
+    """check_jobs_beside (the check in a forked child while this process runs warm()) returns
+    what check_jobs returns, prints its warnings here and leaves the child's compositions in
+    this process's cache, so the workers forked next need not compose them."""
+    import io
+
+    hydra_loader, _, master = loaders
+    jobs = [[*j, "gains.memory_s=100"] for j in GRID]  # invalid for fosmc_rbf only: a warning
+    here = sweeping.CachingConfigLoader.wrap(hydra_loader)
+    out_here = io.StringIO()
+    built = sweeping.check_jobs(here, master, jobs, out=out_here)
+
+    beside = sweeping.CachingConfigLoader.wrap(hydra_loader)
+    warmed = []
+    out_beside = io.StringIO()
+    assert sweeping.check_jobs_beside(beside, master, jobs, lambda: warmed.append(1), out=out_beside) == built == 2
+    assert warmed == [1]
+    assert out_beside.getvalue() == out_here.getvalue() and "controller.memory_s=100" in out_here.getvalue()
+    keys = {k[1] for k in sweeping._BASES if k[0] == beside._token}
+    assert keys == {("controller=smc_rbf",), ("controller=fosmc_rbf",)}
+    before = dict(sweeping.STATS)
+    cfg = beside.load_sweep_config(master, ["controller=smc_rbf", "seed=7"])
+    assert sweeping.STATS["composed"] == before["composed"]  # from the child's composition
+    assert OmegaConf.to_yaml(cfg) == OmegaConf.to_yaml(
+        hydra_loader.load_sweep_config(master, ["controller=smc_rbf", "seed=7"]))
+
+
+def test_check_beside_raises_the_check_error_and_survives_a_failed_child(loaders, monkeypatch):
+    import os
+
+    hydra_loader, _, master = loaders
+    bad = [*GRID, ["controller=smc_rbf", "seed=abc"]]
+    with pytest.raises(sweeping.SweepCheckError, match="seed=abc"):
+        sweeping.check_jobs_beside(sweeping.CachingConfigLoader.wrap(hydra_loader), master, bad, lambda: None)
+    # a child that dies before it reports: the check runs in this process instead
+    parent, real = os.getpid(), sweeping.check_jobs
+
+    def dies_in_child(*args, **kwargs):
+        if os.getpid() != parent:
+            os._exit(3)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sweeping, "check_jobs", dies_in_child)
+    assert sweeping.check_jobs_beside(sweeping.CachingConfigLoader.wrap(hydra_loader), master, GRID,
+                                      lambda: None) == 2
+    with pytest.raises(sweeping.SweepCheckError, match="seed=abc"):
+        sweeping.check_jobs_beside(sweeping.CachingConfigLoader.wrap(hydra_loader), master, bad, lambda: None)
+
+
+def test_pool_sweeps_check_beside_the_warm_up(cli, tmp_path, monkeypatch):
+    """With nhmr_pool and two workers the sweeper checks beside numba's start: a bad value
+    stops the sweep with one line before any job, an invalid composition is announced, and
+    one worker keeps the check in-process."""
+    calls = []
+    real = sweeping.check_jobs_beside
+    monkeypatch.setattr(sweeping, "check_jobs_beside", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    res = cli("sweep", "--no-report", "-j", "2", *SHORT, "seed=0,1,abc", "hydra.sweep.dir=bad")
+    assert res.exit_code == 2 and "seed=abc" in res.output and "Traceback" not in res.output
+    assert _jobs(tmp_path / "bad") == [] and len(calls) == 1
+    res = cli("sweep", "--no-report", "-j", "2", *SHORT, "controller=smc_rbf,fosmc_rbf",
+              "gains.memory_s=100", "hydra.sweep.dir=warn")
+    assert res.exit_code == 1 and "warning: invalid job" in res.output and len(calls) == 2
+    res = cli("sweep", "--no-report", "-j", "1", *SHORT, "seed=0,1", "hydra.sweep.dir=one")
+    assert res.exit_code == 0 and len(calls) == 2
+
+
 def test_no_config_of_ours_sets_the_run_mode(loaders):
     """cli._direct appends hydra.mode=RUN|MULTIRUN as Hydra's _run_app does when the composed
     config leaves hydra.mode unset; that holds for the root config and every experiment."""

@@ -24,7 +24,10 @@ own override functions (same config, checked by the tests). The check before lau
 still checks every job -- an unknown key, a value of the wrong type, a bad ``+``/``~`` stops
 the sweep before any job runs, as with Hydra -- but a 3 x 8 grid composes 3 configs instead
 of 24 (the other jobs' overrides are applied to a copy of their combination's config), and
-the workers compose each combination once instead of per job.
+the workers compose each combination once instead of per job. When the sweep runs on
+``nhmr_pool`` with two or more workers, the check runs in a forked process while the
+launching process loads numba's code for the workers (one core each instead of one after the
+other; :func:`nhmr_exp.sweeping.check_jobs_beside`).
 
 Options (``hydra.sweeper.*``):
 
@@ -122,14 +125,20 @@ class NhmrBasicSweeper(BasicSweeper):
         sweep folder is created and before the first batch is launched."""
         from hydra.core.override_parser.overrides_parser import OverridesParser
 
-        from nhmr_exp.sweeping import check_jobs
+        from nhmr_exp.sweeping import check_jobs, check_jobs_beside, pool_workers, warm_numba
 
         tic = time.perf_counter()
         params_conf = self._parse_config() + list(arguments)
         parser = OverridesParser.create(config_loader=self.hydra_context.config_loader)
         batches = self.split_arguments(parser.parse_overrides(params_conf), None)
         jobs = [job for batch in batches for job in batch]
-        built = check_jobs(self.hydra_context.config_loader, self.config, jobs)
+        launcher = getattr(self, "launcher", None)
+        if isinstance(launcher, NhmrPoolLauncher) and pool_workers(launcher, len(jobs)) >= 2:
+            # two cores or more: the check in a forked process, numba's start here meanwhile
+            built = check_jobs_beside(self.hydra_context.config_loader, self.config, jobs,
+                                      lambda: warm_numba(self.config))
+        else:
+            built = check_jobs(self.hydra_context.config_loader, self.config, jobs)
         self._checked = True
         log.debug("checked the configs of %d jobs (%d built) before launching in %.2f s",
                   len(jobs), built, time.perf_counter() - tic)
