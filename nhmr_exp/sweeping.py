@@ -345,29 +345,36 @@ def check_jobs_beside(loader, master: DictConfig, jobs: List[List[str]], warm, *
     return value
 
 
-def warm_numba(master: DictConfig) -> None:
-    """Load numba's compiled code in this process by building the sweep's master config (the
-    defaults and the fixed overrides) and simulating 100 steps of it. Best effort: nothing is
-    reported if it fails (the jobs load what they need)."""
+def _warm(cfg: DictConfig) -> None:
+    """Build ``cfg`` and simulate 100 of its steps, and run both MCAP encoders once: what a
+    job loads on first use (numba's compiled code from its cache, the modules)."""
     import dataclasses
 
     import numpy as np
 
-    try:
-        from nhmr_exp.experiment import build
-        from nhmr_exp.mcap_encode import Layout, encode_block, encode_block_cdr
-        from nhmr_exp.simulate import simulate
+    from nhmr_exp.experiment import build
+    from nhmr_exp.mcap_encode import Layout, encode_block, encode_block_cdr
+    from nhmr_exp.simulate import simulate
 
+    exp = build(cfg)
+    sim = dataclasses.replace(exp.sim, duration=100 * exp.sim.dt)
+    simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
+             disturbance=exp.disturbance, sim=sim, initial=exp.initial,
+             measurement=exp.measurement, rng=np.random.default_rng(0))
+    for encode in (encode_block, encode_block_cdr):
+        encode(Layout([(1, ["a"])]), [np.zeros((1, 2))], np.zeros(1, np.int64), np.zeros(1, np.int64), 0)
+    import nhmr_exp.recording  # noqa: F401
+
+
+def warm_numba(master: DictConfig) -> None:
+    """Load numba's compiled code in this process by building the sweep's master config (the
+    defaults and the fixed overrides) and simulating 100 steps of it (:func:`_warm`). Best
+    effort: nothing is reported if it fails (the jobs load what they need)."""
+    try:
         task = copy.deepcopy(master)
         with open_dict(task):
             del task["hydra"]
-        exp = build(task)
-        sim = dataclasses.replace(exp.sim, duration=100 * exp.sim.dt)
-        simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                 disturbance=exp.disturbance, sim=sim, initial=exp.initial,
-                 measurement=exp.measurement, rng=np.random.default_rng(0))
-        for encode in (encode_block, encode_block_cdr):
-            encode(Layout([(1, ["a"])]), [np.zeros((1, 2))], np.zeros(1, np.int64), np.zeros(1, np.int64), 0)
+        _warm(task)
     except Exception as exc:  # noqa: BLE001
         logging.getLogger("hydra_plugins.nhmr_exp").debug("warm-up from the master config skipped: %s", exc)
 
@@ -580,25 +587,10 @@ def _stop_pool(pool, futures, stop, grace_s: float = 10.0) -> None:
 def warm_up(hydra_context, config, overrides) -> None:
     """Load, in this process, what a job loads on first use -- numba's compiled loop for the
     job's controller (from numba's cache), the MCAP encoder, the modules -- by building the
-    first job and simulating 100 of its steps, so that workers forked afterwards start warm.
-    Best effort: if that job's config is invalid, its own run reports it."""
-    import dataclasses
-
-    import numpy as np
-
+    first job and simulating 100 of its steps (:func:`_warm`), so that workers forked
+    afterwards start warm. Best effort: if that job's config is invalid, its own run reports it."""
     try:
-        from nhmr_exp.experiment import build
-        from nhmr_exp.mcap_encode import Layout, encode_block, encode_block_cdr
-        from nhmr_exp.simulate import simulate
-
-        exp = build(hydra_context.config_loader.load_sweep_config(config, list(overrides)))
-        sim = dataclasses.replace(exp.sim, duration=100 * exp.sim.dt)
-        simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                 disturbance=exp.disturbance, sim=sim, initial=exp.initial,
-                 measurement=exp.measurement, rng=np.random.default_rng(0))
-        for encode in (encode_block, encode_block_cdr):
-            encode(Layout([(1, ["a"])]), [np.zeros((1, 2))], np.zeros(1, np.int64), np.zeros(1, np.int64), 0)
-        import nhmr_exp.recording  # noqa: F401
+        _warm(hydra_context.config_loader.load_sweep_config(config, list(overrides)))
     except Exception as exc:  # the job itself will say what is wrong
         logging.getLogger("hydra_plugins.nhmr_exp").debug("warm-up skipped: %s", exc)
 
