@@ -55,9 +55,9 @@ from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_d
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-__all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "build_error", "check_jobs", "execute_job", "group_key",
-           "launch",
-           "pool_launch", "split_overrides", "warm_up"]
+__all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "build_error", "check_jobs", "check_jobs_beside",
+           "execute_job", "group_key", "launch", "pool_launch", "pool_workers", "split_overrides", "warm_numba",
+           "warm_up"]
 
 #: (loader token, group overrides) -> composed config, for this process
 _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
@@ -128,7 +128,6 @@ class CachingConfigLoader(ConfigLoaderImpl):
         OmegaConf.copy_cache(from_config=master_config, to_config=cfg)
         return cfg
 
-
     def _base(self, master_config: DictConfig, key) -> DictConfig:
         """The cached composition of a group key (composed by Hydra on first use)."""
         base = _BASES.get(key)
@@ -194,7 +193,6 @@ def build_error(cfg: DictConfig) -> str | None:
     one-line :class:`~nhmr_exp.experiment.ConfigError` message, or None if the config is valid
     or cannot be checked before the job runs (then the job builds again and reports it)."""
     from hydra.core.hydra_config import HydraConfig
-    from omegaconf import open_dict
 
     from nhmr_exp.experiment import ConfigError, build
 
@@ -228,7 +226,6 @@ def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -
     import sys
 
     from hydra.core.hydra_config import HydraConfig
-    from omegaconf import open_dict
 
     from nhmr_exp.hydra_errors import describe_compose_error
 
@@ -267,15 +264,13 @@ def check_jobs(loader, master: DictConfig, jobs: List[List[str]], *, out=None) -
     return len(seen)
 
 
-def _die_with_parent() -> None:
-    """In a forked child: SIGKILL when the parent dies (Linux ``PR_SET_PDEATHSIG``), so that
-    no child outlives a killed sweep. Elsewhere a no-op."""
-    import signal
-
+def _set_parent_death_signal(sig) -> None:
+    """In a forked process: receive ``sig`` when the parent dies (Linux ``PR_SET_PDEATHSIG``),
+    so that no child outlives a killed sweep. Elsewhere a no-op."""
     try:
         import ctypes
 
-        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+        ctypes.CDLL(None).prctl(1, int(sig))  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
 
@@ -301,7 +296,7 @@ def check_jobs_beside(loader, master: DictConfig, jobs: List[List[str]], warm, *
         code = 1
         try:
             os.close(read_fd)
-            _die_with_parent()
+            _set_parent_death_signal(signal.SIGKILL)
             text = io.StringIO()
             try:
                 built = check_jobs(loader, master, jobs, out=text)
@@ -379,20 +374,30 @@ def warm_numba(master: DictConfig) -> None:
         logging.getLogger("hydra_plugins.nhmr_exp").debug("warm-up from the master config skipped: %s", exc)
 
 
+def _n_workers(launcher, n_jobs_total: int) -> int:
+    """``hydra.launcher.n_jobs`` for a sweep of ``n_jobs_total`` jobs: -1 is one per CPU, and
+    never more workers than jobs."""
+    import os
+
+    n = int(launcher.n_jobs)
+    if n <= 0:
+        n = os.cpu_count() or 1
+    return max(1, min(n, n_jobs_total))
+
+
+def _can_fork() -> bool:
+    """Whether ``nhmr_pool`` forks its workers here (Linux; not macOS, where it is unsafe)."""
+    import multiprocessing as mp
+    import sys
+
+    return "fork" in mp.get_all_start_methods() and sys.platform != "darwin"
+
+
 def pool_workers(launcher, n_jobs_total: int) -> int:
     """How many worker processes ``nhmr_pool`` will fork for a sweep of ``n_jobs_total`` jobs
     (0: it will run the jobs in the launching process, or without ``fork``)."""
-    import multiprocessing as mp
-    import os
-    import sys
-
-    n = int(getattr(launcher, "n_jobs", 1))
-    if n <= 0:
-        n = os.cpu_count() or 1
-    n = max(1, min(n, n_jobs_total))
-    if n == 1 or "fork" not in mp.get_all_start_methods() or sys.platform == "darwin":
-        return 0
-    return n
+    n = _n_workers(launcher, n_jobs_total)
+    return n if n > 1 and _can_fork() else 0
 
 
 #: (token, (hydra_context, config, task_function)) of the sweep this process holds (job runner)
@@ -523,12 +528,7 @@ def _pool_worker_init() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    _set_parent_death_signal(signal.SIGTERM)
 
 
 def _pool_job(idx, overrides, pickled: bool = False):
@@ -612,16 +612,12 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
     import os
     import pickle
     import signal
-    import sys
     from concurrent.futures import ProcessPoolExecutor
 
     from hydra.core.utils import filter_overrides
 
     log, sweep_dir = _start(launcher)
-    n_jobs = int(launcher.n_jobs)
-    if n_jobs <= 0:
-        n_jobs = os.cpu_count() or 1
-    n_jobs = max(1, min(n_jobs, len(job_overrides)))
+    n_jobs = _n_workers(launcher, len(job_overrides))
     log.info("nhmr_pool is launching %d jobs on %d worker(s), sweep output dir : %s",
              len(job_overrides), n_jobs, sweep_dir)
     for idx, overrides in enumerate(job_overrides):
@@ -630,7 +626,7 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
     try:
         if n_jobs == 1:
             return [_pool_job(initial_job_idx + i, ovs) for i, ovs in enumerate(job_overrides)]
-        if "fork" not in mp.get_all_start_methods() or sys.platform == "darwin":
+        if not _can_fork():
             launcher.joblib = {"n_jobs": n_jobs}
             return launch(launcher, job_overrides, initial_job_idx)
         warm_up(launcher.hydra_context, launcher.config, job_overrides[0])
