@@ -46,18 +46,20 @@ sweep (a token again); the rest (compose, ``HydraConfig``, ``run_job``) is Hydra
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import logging
 import uuid
 from typing import List
 
 from hydra._internal.config_loader_impl import ConfigLoaderImpl, get_overrides_dirname
+from hydra.core.utils import JobReturn
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 __all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "build_error", "check_jobs", "check_jobs_beside",
-           "execute_job", "group_key", "launch", "pool_launch", "pool_workers", "split_overrides", "warm_numba",
-           "warm_up"]
+           "execute_job", "group_key", "launch", "PooledJobReturn", "pool_launch", "pool_workers", "split_overrides",
+           "warm_numba", "warm_up"]
 
 #: (loader token, group overrides) -> composed config, for this process
 _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
@@ -531,11 +533,45 @@ def _pool_worker_init() -> None:
     _set_parent_death_signal(signal.SIGTERM)
 
 
+class PooledJobReturn(JobReturn):
+    """The ``JobReturn`` of a job run by a pool worker, as the launching process receives it:
+    every field as Hydra's, but ``cfg`` and ``hydra_cfg`` travel as one cloudpickled blob
+    (their configs hold dynamically created structured-config classes, which the standard
+    pickle of ``concurrent.futures`` cannot serialise) that is unpickled on first access.
+
+    Unpickling a job's two configs costs ~6 ms; the launching process would pay it for every
+    job, on a core the workers need, while Hydra's sweepers read only ``status`` and
+    ``return_value`` (``tests/test_sweeper.py`` checks the configs equal the job's own)."""
+
+    def __init__(self, ret: JobReturn) -> None:  # noqa: D107 - not the dataclass __init__
+        import cloudpickle
+
+        self.overrides = ret.overrides
+        self.working_dir = ret.working_dir
+        self.task_name = ret.task_name
+        self.status = ret.status
+        self._return_value = ret._return_value
+        self._configs = cloudpickle.dumps((ret.cfg, ret.hydra_cfg))
+        self._loaded: list | None = None
+
+    def _configs_loaded(self) -> list:
+        if self._loaded is None:
+            import pickle
+
+            self._loaded = list(pickle.loads(self._configs))
+        return self._loaded
+
+    def _set(self, i: int, value) -> None:
+        self._configs_loaded()[i] = value
+
+    cfg = property(lambda self: self._configs_loaded()[0], lambda self, v: self._set(0, v))
+    hydra_cfg = property(lambda self: self._configs_loaded()[1], lambda self, v: self._set(1, v))
+
+
 def _pool_job(idx, overrides, pickled: bool = False):
-    """One job, as Hydra's joblib ``execute_job`` runs it; in a worker the JobReturn comes back
-    cloudpickled (its configs hold dynamically created structured-config classes that the
-    standard pickle of ``concurrent.futures`` cannot serialise). A queued job does not start
-    once the sweep is stopping."""
+    """One job, as Hydra's joblib ``execute_job`` runs it; in a worker it comes back as a
+    cloudpickled :class:`PooledJobReturn`. A queued job does not start once the sweep is
+    stopping."""
     import os
 
     stop, parent = _POOL_CONTROL
@@ -545,7 +581,7 @@ def _pool_job(idx, overrides, pickled: bool = False):
     if pickled:
         import cloudpickle
 
-        return cloudpickle.dumps(ret)
+        return cloudpickle.dumps(PooledJobReturn(ret))
     return ret
 
 
@@ -582,6 +618,27 @@ def _stop_pool(pool, futures, stop, grace_s: float = 10.0) -> None:
     for p in procs:
         p.join(timeout=5.0)
     pool.shutdown(wait=False, cancel_futures=True)
+
+
+@contextlib.contextmanager
+def _gc_frozen():
+    """Python's garbage collector ignores every object alive on entry (``gc.freeze``) until
+    exit; entered right before the pool's workers are forked. What they inherit -- modules,
+    numba's code, Hydra's state -- is never garbage, yet each full collection in a worker
+    walked all of it and, by writing to each object's header, copied the memory pages the
+    worker shares with the launching process (``gc.freeze``'s documentation). Objects freed by
+    reference counting are freed as before. A no-op where something else froze objects.
+    (Jobs run in the launching process, ``n_jobs=1``, measured no faster with it.)"""
+    import gc
+
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def warm_up(hydra_context, config, overrides) -> None:
@@ -623,6 +680,7 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
     for idx, overrides in enumerate(job_overrides):
         log.info("\t#%d : %s", idx, " ".join(filter_overrides(overrides)))
     _POOL_SWEEP[0] = (launcher.hydra_context, launcher.config, launcher.task_function)
+    frozen = contextlib.ExitStack()
     try:
         if n_jobs == 1:
             return [_pool_job(initial_job_idx + i, ovs) for i, ovs in enumerate(job_overrides)]
@@ -630,6 +688,7 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
             launcher.joblib = {"n_jobs": n_jobs}
             return launch(launcher, job_overrides, initial_job_idx)
         warm_up(launcher.hydra_context, launcher.config, job_overrides[0])
+        frozen.enter_context(_gc_frozen())
         ctx = mp.get_context("fork")
         stop = ctx.Event()
         _POOL_CONTROL[:] = [stop, os.getpid()]
@@ -658,5 +717,6 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
         pool.shutdown(wait=True)
         return results
     finally:
+        frozen.close()
         _POOL_SWEEP[0] = None
         _POOL_CONTROL[:] = [None, None]

@@ -256,6 +256,82 @@ def test_nhmr_pool_gives_the_jobs_of_the_basic_launcher(cli, tmp_path, workers):
         assert (p.parent / ".hydra" / "config.yaml").is_file()
 
 
+def test_nhmr_pool_workers_return_hydras_job_returns(cli, tmp_path, monkeypatch):
+    """What the pool's workers send back (PooledJobReturn: the configs unpickled on first
+    access) equals the JobReturns of the same jobs run in the launching process."""
+    from hydra.core.utils import JobStatus
+
+    got = {}
+    real = sweeping.pool_launch
+
+    def spy(launcher, job_overrides, initial_job_idx):
+        rets = real(launcher, job_overrides, initial_job_idx)
+        got[int(launcher.n_jobs)] = rets
+        return rets
+
+    monkeypatch.setattr(sweeping, "pool_launch", spy)
+    for workers in (2, 1):
+        res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1",
+                  "hydra/launcher=nhmr_pool", f"hydra.launcher.n_jobs={workers}", f"hydra.sweep.dir=sw{workers}")
+        assert res.exit_code == 0, res.output
+    pooled, local = got[2], got[1]
+    assert [type(r) for r in pooled] == [sweeping.PooledJobReturn] * 4
+    assert all(type(r) is not sweeping.PooledJobReturn for r in local)
+    assert all(r._loaded is None for r in pooled)  # nothing unpickled by the sweep itself
+    for p, q in zip(pooled, local):
+        assert p.status == q.status == JobStatus.COMPLETED
+        assert p.return_value == q.return_value and p.task_name == q.task_name
+        assert list(p.overrides) == list(q.overrides)
+        assert p.working_dir == q.working_dir.replace("sw1", "sw2")
+        assert OmegaConf.to_yaml(p.cfg) == OmegaConf.to_yaml(q.cfg)
+        assert p.hydra_cfg.hydra.job.num == q.hydra_cfg.hydra.job.num
+        same = {"sw2": "sw1", "n_jobs: 2": "n_jobs: 1", "n_jobs=2": "n_jobs=1"}  # the two sweeps' differences
+        text = OmegaConf.to_yaml(p.hydra_cfg)
+        for a, b in same.items():
+            text = text.replace(a, b)
+        assert text == OmegaConf.to_yaml(q.hydra_cfg)
+    # settable like a JobReturn's fields
+    pooled[0].cfg = None
+    assert pooled[0].cfg is None and pooled[0].hydra_cfg is not None
+
+
+def test_nhmr_pool_workers_run_with_the_inherited_objects_frozen(cli, tmp_path, monkeypatch):
+    """The workers' collector ignores what they inherit (gc.freeze before the fork); the
+    launching process is unfrozen again once the sweep returns."""
+    import gc
+    import os
+
+    real = sweeping._run_one
+
+    def spy(*args, **kwargs):
+        (tmp_path / f"freeze_{os.getpid()}_{args[3]}").write_text(str(gc.get_freeze_count()))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sweeping, "_run_one", spy)
+    assert gc.get_freeze_count() == 0
+    res = cli("sweep", "--no-report", *SHORT, "seed=0,1,2,3", "-j", "2", "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output
+    counts = [int(p.read_text()) for p in tmp_path.glob("freeze_*")]
+    assert len(counts) == 4 and min(counts) > 10_000  # the modules, numba's code, Hydra's state
+    assert gc.get_freeze_count() == 0
+
+
+def test_gc_frozen_leaves_an_existing_freeze_alone():
+    import gc
+
+    gc.freeze()
+    try:
+        n = gc.get_freeze_count()
+        with sweeping._gc_frozen():
+            assert gc.get_freeze_count() == n
+        assert gc.get_freeze_count() == n
+    finally:
+        gc.unfreeze()
+    with sweeping._gc_frozen():
+        assert gc.get_freeze_count() > 0
+    assert gc.get_freeze_count() == 0
+
+
 def test_nhmr_pool_records_an_invalid_job_and_runs_the_others(cli, tmp_path):
     res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf", "gains.k1=1.0,-1.0",
               "hydra/launcher=nhmr_pool", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw")
