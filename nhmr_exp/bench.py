@@ -12,6 +12,7 @@ import os
 import platform
 import statistics
 import subprocess
+import shutil
 import sys
 import tempfile
 import time
@@ -61,11 +62,18 @@ def _sim(exp):
 
 
 def _cli(args, cwd) -> float:
+    """Wall time of one ``nhmr-exp`` command in ``cwd``; its run or sweep folder is removed
+    afterwards (a full bench writes ~9 GB of logs otherwise, ~1 GB at a time this way)."""
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", *args], cwd=cwd, capture_output=True, text=True)
+    elapsed = time.perf_counter() - t0
+    for a in args:
+        key, _, value = a.partition("=")
+        if key in ("hydra.run.dir", "hydra.sweep.dir") and value:
+            shutil.rmtree(Path(cwd) / value, ignore_errors=True)
     if proc.returncode != 0:
         raise RuntimeError(f"nhmr-exp {' '.join(args)} failed: {proc.stderr.strip().splitlines()[-1:]}")
-    return time.perf_counter() - t0
+    return elapsed
 
 
 def run_benchmarks(*, quick: bool = False, out=print) -> dict:
@@ -80,8 +88,8 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     out(f"nhmr-exp bench on {res['machine']}  (medians over {rep} runs, min-max in brackets)")
 
     # -- compile cost of the compiled loop -----------------------------------------------
-    cold_env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(prefix="nhmr-numba-"))
-    t_cold = _subprocess_sim_time(cold_env)
+    with tempfile.TemporaryDirectory(prefix="nhmr-numba-") as cold:
+        t_cold = _subprocess_sim_time(dict(os.environ, NUMBA_CACHE_DIR=cold))
     t_warm = _subprocess_sim_time(dict(os.environ))
     res["first_run_compile_s"] = t_cold
     res["cached_run_s"] = t_warm

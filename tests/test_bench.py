@@ -5,6 +5,7 @@ checks a speed: figures are for reading, not for asserting."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -13,9 +14,14 @@ import pytest
 
 @pytest.mark.slow
 def test_bench_quick_prints_every_figure(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
     proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "bench", "--quick", "--json"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=1200)
+                          cwd=tmp_path, capture_output=True, text=True, timeout=1200,
+                          env=dict(os.environ, TMPDIR=str(tmp)))
     assert proc.returncode == 0, proc.stderr[-2000:]
+    assert sorted(p.name for p in tmp.iterdir()) == []  # its temporary folders (logs, numba cache) removed
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tmp"]
     out = proc.stdout
     start = out.index("{\n")
     figures = json.loads(out[start:])
