@@ -257,6 +257,10 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
             times.setdefault("one job", []).append(_cli(
                 ["sweep", "--no-report", "seed=0", *quiet, "hydra/launcher=nhmr_pool",
                  "hydra.launcher.n_jobs=1", f"hydra.sweep.dir=one{k}"], d))
+            # two jobs on two workers: the 2-worker fixed cost (the check runs beside numba's start)
+            times.setdefault("two jobs", []).append(_cli(
+                ["sweep", "--no-report", "seed=0,1", *quiet, "hydra/launcher=nhmr_pool",
+                 "hydra.launcher.n_jobs=2", f"hydra.sweep.dir=two{k}"], d))
         for label in setups:
             t1 = statistics.median(times[(label, 1)])
             t2 = statistics.median(times[(label, 2)])
@@ -266,11 +270,16 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
         ours = res["sweep"]["nhmr_pool launcher + nhmr sweeper"]
         fixed = statistics.median(times["one job"])
         per_job = max(ours["1"] - fixed, 0.0) / max(n_jobs - 1, 1)
-        bound = (fixed + (n_jobs - 1) * per_job) / (fixed + (n_jobs - 1) * per_job / 2)
-        res["sweep"].update(fixed_s=fixed, per_job_s=per_job, amdahl_bound=bound)
+        fixed2 = statistics.median(times["two jobs"])
+        serial = (fixed + (n_jobs - 1) * per_job) / (fixed + (n_jobs - 1) * per_job / 2)
+        model = (fixed + (n_jobs - 1) * per_job) / (fixed2 + (n_jobs - 2) * per_job / 2)
+        res["sweep"].update(fixed_s=fixed, fixed_2_workers_s=fixed2, per_job_s=per_job,
+                            amdahl_bound=serial, model_speedup=model)
         out(f"  fixed cost of a sweep (a 1-job sweep: process start, config checks, worker warm-up) {fixed:.2f} s; "
             f"each further job {per_job:.3f} s on 1 worker (of which {t_fast[0]:.3f} s simulation); "
-            f"with that fixed cost 2 workers can give at most {bound:.2f}x on {n_jobs} jobs (Amdahl)")
+            f"were that fixed cost serial on 2 workers too, they could give at most {serial:.2f}x on {n_jobs} jobs (Amdahl)")
+        out(f"  on 2 workers, where the check runs beside numba's start: a 2-job sweep {fixed2:.2f} s, so that "
+            f"model gives {model:.2f}x on {n_jobs} jobs")
         if not quick:  # a longer sweep: the fixed cost amortised
             n_big = 96
             big = ["controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", f"seed=range(0,{n_big // 3})", *quiet,

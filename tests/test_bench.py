@@ -27,7 +27,8 @@ def test_bench_quick_prints_every_figure(tmp_path):
     figures = json.loads(out[start:])
     for line in ("fast loop", "reference loop", "horizon   200 s", "fractional operator alone",
                  "RBF layer", "plant RK4 step", "MCAP writing alone", "per-job work",
-                 "whole `nhmr-exp run` process", "8-job sweep", "fixed cost of a sweep"):
+                 "whole `nhmr-exp run` process", "8-job sweep", "fixed cost of a sweep",
+                 "a 2-job sweep"):
         assert line in out, line
     assert figures["mcap_write_s"] > 0 and figures["mcap_msgs_per_s"] > 0
     assert figures["mcap_cdr_write_s"] > 0 and 0 < figures["mcap_cdr_bytes"] and 0 < figures["mcap_bytes"]
@@ -38,5 +39,6 @@ def test_bench_quick_prints_every_figure(tmp_path):
     for setup in ("Hydra's joblib launcher + basic sweeper", "nhmr_joblib launcher + nhmr sweeper",
                   "nhmr_pool launcher + nhmr sweeper", "nhmr_pool, log=fast"):
         assert sweep[setup]["1"] > 0 and sweep[setup]["2"] > 0
+    assert sweep["fixed_s"] > 0 and sweep["fixed_2_workers_s"] > 0 and sweep["model_speedup"] > 0
     assert set(figures["per_job"]) >= {"compose_hydra_s", "compose_cached_s", "build_s", "simulate_s",
                                        "mcap_s", "metrics_s"}
