@@ -63,14 +63,18 @@ def _sim(exp):
 
 def _cli(args, cwd) -> float:
     """Wall time of one ``nhmr-exp`` command in ``cwd``; its run or sweep folder is removed
-    afterwards (a full bench writes ~9 GB of logs otherwise, ~1 GB at a time this way)."""
+    afterwards if it lies inside ``cwd`` (a full bench writes ~9 GB of logs otherwise, ~1 GB at
+    a time this way)."""
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", *args], cwd=cwd, capture_output=True, text=True)
     elapsed = time.perf_counter() - t0
+    root = Path(cwd).resolve()
     for a in args:
         key, _, value = a.partition("=")
         if key in ("hydra.run.dir", "hydra.sweep.dir") and value:
-            shutil.rmtree(Path(cwd) / value, ignore_errors=True)
+            folder = (root / value).resolve()
+            if root in folder.parents:
+                shutil.rmtree(folder, ignore_errors=True)
     if proc.returncode != 0:
         raise RuntimeError(f"nhmr-exp {' '.join(args)} failed: {proc.stderr.strip().splitlines()[-1:]}")
     return elapsed

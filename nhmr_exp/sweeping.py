@@ -535,30 +535,40 @@ def _pool_worker_init() -> None:
 
 class PooledJobReturn(JobReturn):
     """The ``JobReturn`` of a job run by a pool worker, as the launching process receives it:
-    every field as Hydra's, but ``cfg`` and ``hydra_cfg`` travel as one cloudpickled blob
-    (their configs hold dynamically created structured-config classes, which the standard
-    pickle of ``concurrent.futures`` cannot serialise) that is unpickled on first access.
+    every field as Hydra's, but ``cfg`` and ``hydra_cfg`` travel as one cloudpickled blob,
+    unpickled on first access (:meth:`of`). Built with Hydra's fields (the dataclass
+    ``__init__``, ``dataclasses.replace``) it holds them as a ``JobReturn`` does.
 
-    Unpickling a job's two configs costs ~6 ms; the launching process would pay it for every
-    job, on a core the workers need, while Hydra's sweepers read only ``status`` and
-    ``return_value`` (``tests/test_sweeper.py`` checks the configs equal the job's own)."""
+    Unpickling a job's two configs cost the launching process ~6 ms a job (timed around
+    ``pickle.loads`` there: 0.17 s for a 24-job sweep, against 6 ms now), on a core the
+    workers need, while Hydra's sweepers read only ``status`` and ``return_value``
+    (``tests/test_sweeper.py`` checks the configs equal those of the same jobs run in-process)."""
 
-    def __init__(self, ret: JobReturn) -> None:  # noqa: D107 - not the dataclass __init__
+    _configs: bytes | None = None  # the cloudpickled (cfg, hydra_cfg), until first accessed
+    _loaded: list | None = None    # [cfg, hydra_cfg] once accessed or set
+
+    @classmethod
+    def of(cls, ret: JobReturn) -> "PooledJobReturn":
         import cloudpickle
 
-        self.overrides = ret.overrides
-        self.working_dir = ret.working_dir
-        self.task_name = ret.task_name
-        self.status = ret.status
-        self._return_value = ret._return_value
-        self._configs = cloudpickle.dumps((ret.cfg, ret.hydra_cfg))
-        self._loaded: list | None = None
+        new = cls.__new__(cls)
+        new.overrides = ret.overrides
+        new.working_dir = ret.working_dir
+        new.task_name = ret.task_name
+        new.status = ret.status
+        new._return_value = ret._return_value
+        new._configs = cloudpickle.dumps((ret.cfg, ret.hydra_cfg))
+        return new
 
     def _configs_loaded(self) -> list:
         if self._loaded is None:
-            import pickle
+            if self._configs is None:
+                self._loaded = [None, None]
+            else:
+                import pickle
 
-            self._loaded = list(pickle.loads(self._configs))
+                self._loaded = list(pickle.loads(self._configs))
+                self._configs = None
         return self._loaded
 
     def _set(self, i: int, value) -> None:
@@ -581,7 +591,7 @@ def _pool_job(idx, overrides, pickled: bool = False):
     if pickled:
         import cloudpickle
 
-        return cloudpickle.dumps(PooledJobReturn(ret))
+        return cloudpickle.dumps(PooledJobReturn.of(ret))
     return ret
 
 

@@ -42,3 +42,20 @@ def test_bench_quick_prints_every_figure(tmp_path):
     assert sweep["fixed_s"] > 0 and sweep["fixed_2_workers_s"] > 0 and sweep["model_speedup"] > 0
     assert set(figures["per_job"]) >= {"compose_hydra_s", "compose_cached_s", "build_s", "simulate_s",
                                        "mcap_s", "metrics_s"}
+
+
+def test_bench_cli_removes_the_folder_it_timed_and_nothing_outside(tmp_path):
+    from nhmr_exp.bench import _cli
+
+    cwd = tmp_path / "bench"
+    cwd.mkdir()
+    (tmp_path / "keep").write_text("a file beside the bench's folder")
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    assert _cli(["run", "sim=short", "log=off", "hydra/hydra_logging=disabled", "hydra/job_logging=disabled",
+                 "hydra.run.dir=r1"], cwd) > 0
+    assert list(cwd.iterdir()) == []  # the run happened (it did not raise) and its folder is gone
+    for bad in ("..", ".", str(outside)):  # a failing command naming folders that are not its own
+        with pytest.raises(RuntimeError):
+            _cli(["run", "no_such_key=1", f"hydra.run.dir={bad}"], cwd)
+    assert (tmp_path / "keep").is_file() and outside.is_dir() and cwd.is_dir()

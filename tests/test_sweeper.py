@@ -316,20 +316,52 @@ def test_nhmr_pool_workers_run_with_the_inherited_objects_frozen(cli, tmp_path, 
     assert gc.get_freeze_count() == 0
 
 
-def test_gc_frozen_leaves_an_existing_freeze_alone():
+def test_gc_frozen_leaves_an_existing_freeze_alone(monkeypatch):
     import gc
 
-    gc.freeze()
+    calls = []
+    real_freeze, real_unfreeze = gc.freeze, gc.unfreeze
+    monkeypatch.setattr(gc, "freeze", lambda: (calls.append("freeze"), real_freeze())[1])
+    monkeypatch.setattr(gc, "unfreeze", lambda: (calls.append("unfreeze"), real_unfreeze())[1])
+    real_freeze()
     try:
-        n = gc.get_freeze_count()
         with sweeping._gc_frozen():
-            assert gc.get_freeze_count() == n
-        assert gc.get_freeze_count() == n
+            assert gc.get_freeze_count() > 0
+        assert calls == [] and gc.get_freeze_count() > 0  # someone else's freeze: untouched
     finally:
-        gc.unfreeze()
+        real_unfreeze()
     with sweeping._gc_frozen():
         assert gc.get_freeze_count() > 0
-    assert gc.get_freeze_count() == 0
+    assert calls == ["freeze", "unfreeze"] and gc.get_freeze_count() == 0
+
+
+def test_pooled_job_return_of_a_failed_job_reraises_and_behaves_as_a_job_return():
+    import copy
+    import dataclasses
+    import pickle
+
+    import cloudpickle
+    from hydra.core.utils import JobReturn, JobStatus
+
+    cfg, hydra_cfg = OmegaConf.create({"seed": 3}), OmegaConf.create({"hydra": {"job": {"num": 7}}})
+    failed = JobReturn(overrides=["seed=3"], cfg=cfg, hydra_cfg=hydra_cfg, working_dir="sw/7",
+                       task_name="app", status=JobStatus.FAILED, _return_value=ValueError("boom"))
+    got = pickle.loads(cloudpickle.dumps(sweeping.PooledJobReturn.of(failed)))  # as pool_launch gets it
+    assert got._loaded is None and got.status == JobStatus.FAILED
+    with pytest.raises(ValueError, match="boom"):
+        got.return_value
+    assert got.cfg == cfg and got.hydra_cfg == hydra_cfg and got.overrides == ["seed=3"]
+    assert got.working_dir == "sw/7" and got.task_name == "app"
+    # once loaded, the blob is gone: pickling it again carries the configs once
+    assert got._configs is None and pickle.loads(cloudpickle.dumps(got)).cfg == cfg
+    # Hydra's dataclass interface
+    done = dataclasses.replace(got, status=JobStatus.COMPLETED, _return_value=0.5)
+    assert type(done) is sweeping.PooledJobReturn and done.return_value == 0.5 and done.cfg == cfg
+    assert dataclasses.asdict(got)["hydra_cfg"] == {"hydra": {"job": {"num": 7}}}
+    assert [f.name for f in dataclasses.fields(got)] == [f.name for f in dataclasses.fields(JobReturn)]
+    assert copy.deepcopy(got).cfg == cfg
+    empty = sweeping.PooledJobReturn(status=JobStatus.COMPLETED, _return_value=1.0)
+    assert empty.cfg is None and empty.hydra_cfg is None and empty.return_value == 1.0
 
 
 def test_nhmr_pool_records_an_invalid_job_and_runs_the_others(cli, tmp_path):
