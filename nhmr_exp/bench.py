@@ -10,9 +10,9 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
 import statistics
 import subprocess
-import shutil
 import sys
 import tempfile
 import time

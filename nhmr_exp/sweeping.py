@@ -59,7 +59,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 __all__ = ["CachingConfigLoader", "STATS", "SweepCheckError", "build_error", "check_jobs", "check_jobs_beside",
            "execute_job", "group_key", "launch", "PooledJobReturn", "pool_launch", "pool_workers", "split_overrides",
-           "warm_numba", "warm_up"]
+           "task_config", "warm_numba", "warm_up"]
 
 #: (loader token, group overrides) -> composed config, for this process
 _BASES: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
@@ -71,6 +71,14 @@ _TASKS: dict[tuple[str, tuple[str, ...]], DictConfig] = {}
 STATS = {"composed": 0, "from_cache": 0, "uncached": 0, "state_set": 0, "checked": 0, "checked_in_full": 0}
 #: keep at most this many composed configs per process
 MAX_BASES = 256
+
+
+def task_config(cfg: DictConfig) -> DictConfig:
+    """A copy of a job's composed config without its ``hydra`` node: what the task receives."""
+    task = copy.deepcopy(cfg)
+    with open_dict(task):
+        del task["hydra"]
+    return task
 
 
 def split_overrides(loader, overrides: List[str]):
@@ -163,10 +171,7 @@ class CachingConfigLoader(ConfigLoaderImpl):
         key = (self._token, tuple(ov.input_line for ov in groups))
         task = _TASKS.get(key)
         if task is None:
-            task = copy.deepcopy(self._base(master_config, key))
-            with open_dict(task):
-                del task["hydra"]
-            _TASKS[key] = task
+            task = _TASKS[key] = task_config(self._base(master_config, key))
         STATS["checked"] += 1
         try:
             ConfigLoaderImpl._apply_overrides_to_config(values, copy.deepcopy(task))
@@ -199,11 +204,8 @@ def build_error(cfg: DictConfig) -> str | None:
     from nhmr_exp.experiment import ConfigError, build
 
     HydraConfig.instance().set_config(cfg)
-    task_cfg = copy.deepcopy(cfg)
-    with open_dict(task_cfg):
-        del task_cfg["hydra"]
     try:
-        build(task_cfg)
+        build(task_config(cfg))
     except ConfigError as exc:
         return str(exc)
     except Exception:  # noqa: BLE001 - e.g. a resolver that needs the job's own run
@@ -368,10 +370,7 @@ def warm_numba(master: DictConfig) -> None:
     defaults and the fixed overrides) and simulating 100 steps of it (:func:`_warm`). Best
     effort: nothing is reported if it fails (the jobs load what they need)."""
     try:
-        task = copy.deepcopy(master)
-        with open_dict(task):
-            del task["hydra"]
-        _warm(task)
+        _warm(task_config(master))
     except Exception as exc:  # noqa: BLE001
         logging.getLogger("hydra_plugins.nhmr_exp").debug("warm-up from the master config skipped: %s", exc)
 
@@ -690,7 +689,6 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
     for idx, overrides in enumerate(job_overrides):
         log.info("\t#%d : %s", idx, " ".join(filter_overrides(overrides)))
     _POOL_SWEEP[0] = (launcher.hydra_context, launcher.config, launcher.task_function)
-    frozen = contextlib.ExitStack()
     try:
         if n_jobs == 1:
             return [_pool_job(initial_job_idx + i, ovs) for i, ovs in enumerate(job_overrides)]
@@ -698,35 +696,34 @@ def pool_launch(launcher, job_overrides, initial_job_idx):
             launcher.joblib = {"n_jobs": n_jobs}
             return launch(launcher, job_overrides, initial_job_idx)
         warm_up(launcher.hydra_context, launcher.config, job_overrides[0])
-        frozen.enter_context(_gc_frozen())
-        ctx = mp.get_context("fork")
-        stop = ctx.Event()
-        _POOL_CONTROL[:] = [stop, os.getpid()]
-        pool = ProcessPoolExecutor(max_workers=n_jobs, mp_context=ctx, initializer=_pool_worker_init)
-        futures = []
-        previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+        with _gc_frozen():  # entered before the workers are forked (on the first submit)
+            ctx = mp.get_context("fork")
+            stop = ctx.Event()
+            _POOL_CONTROL[:] = [stop, os.getpid()]
+            pool = ProcessPoolExecutor(max_workers=n_jobs, mp_context=ctx, initializer=_pool_worker_init)
+            futures = []
+            previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
 
-        def on_signal(signum, frame):  # SIGTERM, or SIGINT even where it was inherited ignored
-            raise KeyboardInterrupt
+            def on_signal(signum, frame):  # SIGTERM, or SIGINT even where it was inherited ignored
+                raise KeyboardInterrupt
 
-        # the jobs stop on SIGINT whatever the launching environment did with it (their own
-        # handler, experiment._StopFlag): so does the launcher, or a script that started the
-        # sweep in the background (SIGINT ignored) would see its jobs stop and new ones start
-        for sig in previous:
-            signal.signal(sig, on_signal)
-        try:
-            futures = [pool.submit(_pool_job, initial_job_idx + i, ovs, True)
-                       for i, ovs in enumerate(job_overrides)]
-            results = [pickle.loads(f.result()) for f in futures]
-        except BaseException:
-            _stop_pool(pool, futures, stop)
-            raise
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, signal.SIG_DFL if handler is None else handler)  # None: set from C
-        pool.shutdown(wait=True)
-        return results
+            # the jobs stop on SIGINT whatever the launching environment did with it (their own
+            # handler, experiment._StopFlag): so does the launcher, or a script that started the
+            # sweep in the background (SIGINT ignored) would see its jobs stop and new ones start
+            for sig in previous:
+                signal.signal(sig, on_signal)
+            try:
+                futures = [pool.submit(_pool_job, initial_job_idx + i, ovs, True)
+                           for i, ovs in enumerate(job_overrides)]
+                results = [pickle.loads(f.result()) for f in futures]
+            except BaseException:
+                _stop_pool(pool, futures, stop)
+                raise
+            finally:
+                for sig, handler in previous.items():
+                    signal.signal(sig, signal.SIG_DFL if handler is None else handler)  # None: set from C
+            pool.shutdown(wait=True)
+            return results
     finally:
-        frozen.close()
         _POOL_SWEEP[0] = None
         _POOL_CONTROL[:] = [None, None]
