@@ -32,7 +32,7 @@ test-all: $(STAMP) ## Run every test
 	$(BIN)/python -m pytest -m '' $(PYTEST_FLAGS)
 
 bench: $(STAMP) ## Print benchmark figures for this machine (medians)
-	$(BIN)/nhmr-exp bench
+	$(BIN)/python benchmarks/bench.py
 
 clean: ## Remove the virtualenv, caches and run outputs
 	rm -rf $(VENV) .pytest_cache runs build dist *.egg-info

@@ -447,7 +447,7 @@ def _finish_sweep(out: Path, *, build: bool = True) -> None:
 
 
 def _build_report(sweep_dir: Path, out: Optional[Path]) -> Path:
-    from nhmr_exp.report import NotASweep, build_report
+    from nhmr_exp.report.tables import NotASweep, build_report
 
     try:
         return build_report(sweep_dir, out)

@@ -28,14 +28,14 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from nhmr_exp.disturbances import Disturbance, MeasurementNoise
-from nhmr_exp.robot import Robot
-from nhmr_exp.simulate import InitialCondition, SimSettings, simulate
-from nhmr_exp.trajectories import Trajectory
+from nhmr_exp.model.disturbances import Disturbance, MeasurementNoise
+from nhmr_exp.model.robot import Robot
+from nhmr_exp.model.simulate import InitialCondition, SimSettings, simulate
+from nhmr_exp.model.trajectories import Trajectory
 
 log = logging.getLogger("nhmr_exp")
 
-#: MCAP channels: topic -> signal names (see nhmr_exp.simulate.SIGNALS)
+#: MCAP channels: topic -> signal names (see nhmr_exp.model.simulate.SIGNALS)
 CHANNELS: dict[str, list[str]] = {
     "/state": ["x", "y", "theta", "arc", "v1", "v2", "nu1", "nu2"],
     "/reference": ["vd1", "vd2", "vd_dot1", "vd_dot2", "vd_ddot1", "vd_ddot2"],
@@ -156,9 +156,9 @@ def build(cfg: DictConfig) -> Experiment:
     trajectory = _instantiate("trajectory", cfg.trajectory)
     disturbance = _instantiate("disturbance", cfg.disturbance)
     controller = _instantiate("controller", cfg.controller)
-    _check(isinstance(robot, Robot), f"robot: _target_ must build a nhmr_exp.robot.Robot, got {type(robot).__name__}")
-    _check(isinstance(trajectory, Trajectory), "trajectory: _target_ must build a nhmr_exp.trajectories.Trajectory")
-    _check(isinstance(disturbance, Disturbance), "disturbance: _target_ must build a nhmr_exp.disturbances.Disturbance")
+    _check(isinstance(robot, Robot), f"robot: _target_ must build a nhmr_exp.model.robot.Robot, got {type(robot).__name__}")
+    _check(isinstance(trajectory, Trajectory), "trajectory: _target_ must build a nhmr_exp.model.trajectories.Trajectory")
+    _check(isinstance(disturbance, Disturbance), "disturbance: _target_ must build a nhmr_exp.model.disturbances.Disturbance")
     for meth in ("reset", "step"):
         _check(callable(getattr(controller, meth, None)), f"controller: {type(controller).__name__} has no {meth}()")
     s = cfg.sim
@@ -179,7 +179,7 @@ def build(cfg: DictConfig) -> Experiment:
                f"trajectory: min |sin theta_d| = {smin:.3g} on [0, {sim.duration:g}] s comes within the "
                f"y_theta singularity margin sim.sin_min={sim.sin_min:g}; keep theta_d away from 0 and pi")
     if sim.engine == "fast":
-        from nhmr_exp.simulate import resolve_engine
+        from nhmr_exp.model.simulate import resolve_engine
 
         try:
             resolve_engine(sim, controller)
@@ -202,7 +202,7 @@ def build(cfg: DictConfig) -> Experiment:
     initial = InitialCondition(offset=tuple(map(float, ini.offset)), nu0=tuple(map(float, ini.nu0)),
                                offset_std=tuple(map(float, ini.offset_std)), x0=float(ini.x0), y0=float(ini.y0))
     if robot.reduction == "y_theta":
-        from nhmr_exp.simulate import initial_state
+        from nhmr_exp.model.simulate import initial_state
 
         th0 = float(initial_state(trajectory, robot.reduction, initial)[2])
         _check(abs(math.sin(th0)) > sim.sin_min,
@@ -349,7 +349,7 @@ def run_job(
     Returns the metrics record (the content of ``metrics.json``).  A config
     error raises :class:`ConfigError` *after* writing a ``failed`` record.
     """
-    from nhmr_exp.metrics import compute_metrics
+    from nhmr_exp.model.metrics import compute_metrics
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

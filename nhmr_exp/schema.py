@@ -16,11 +16,11 @@ from hydra.core.config_store import ConfigStore
 
 
 def _sim_conf():
-    """``sim.*``: every field of :class:`nhmr_exp.simulate.SimSettings` (one source of truth
+    """``sim.*``: every field of :class:`nhmr_exp.model.simulate.SimSettings` (one source of truth
     for names, types and defaults) plus ``steady_state_from`` for the metrics."""
     import typing
 
-    from nhmr_exp.simulate import SimSettings
+    from nhmr_exp.model.simulate import SimSettings
 
     hints = typing.get_type_hints(SimSettings)
     spec = [(f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(SimSettings)]

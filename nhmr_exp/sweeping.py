@@ -353,7 +353,7 @@ def _warm(cfg: DictConfig) -> None:
 
     from nhmr_exp.experiment import build
     from nhmr_exp.mcap_encode import Layout, encode_block, encode_block_cdr
-    from nhmr_exp.simulate import simulate
+    from nhmr_exp.model.simulate import simulate
 
     exp = build(cfg)
     sim = dataclasses.replace(exp.sim, duration=100 * exp.sim.dt)

@@ -35,9 +35,9 @@ def run_variant(controller: str, extra: list[str] | None = None):
 
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
-    from nhmr_exp.metrics import compute_metrics
+    from nhmr_exp.model.metrics import compute_metrics
     from nhmr_exp.paths import CONF_DIR
-    from nhmr_exp.simulate import simulate
+    from nhmr_exp.model.simulate import simulate
 
     schema.register()
     GlobalHydra.instance().clear()

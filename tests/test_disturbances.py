@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.disturbances: bounds (Assumption 2), seeding, timing."""
+"""Tests of nhmr_exp.model.disturbances: bounds (Assumption 2), seeding, timing."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from nhmr_exp.disturbances import (
+from nhmr_exp.model.disturbances import (
     BandLimitedNoise,
     MeasurementNoise,
     NoDisturbance,

@@ -1,4 +1,4 @@
-"""The compiled loop (nhmr_exp.fast) and the exact blocked-FFT memory against the references."""
+"""The compiled loop (nhmr_exp.model.fast) and the exact blocked-FFT memory against the references."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from closed_loop import run_variant
-from nhmr_exp.fractional import FarField, GLDerivative, gl_weights
+from nhmr_exp.model.fractional import FarField, GLDerivative, gl_weights
 
 FIVE = ["sim.duration=5.0", "sim.steady_state_from=2.5"]
 
@@ -93,8 +93,8 @@ def test_proposed_controller_agrees_within_its_own_round_off_sensitivity():
 
 
 def test_auto_falls_back_for_unknown_controllers_and_rk45():
-    from nhmr_exp.controllers import FOSMCRBF
-    from nhmr_exp.simulate import SimSettings, resolve_engine
+    from nhmr_exp.model.controllers import FOSMCRBF
+    from nhmr_exp.model.simulate import SimSettings, resolve_engine
 
     class Custom(FOSMCRBF):
         pass
@@ -113,7 +113,7 @@ def test_fast_on_block_and_interrupt():
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
     from nhmr_exp.paths import CONF_DIR
-    from nhmr_exp.simulate import simulate
+    from nhmr_exp.model.simulate import simulate
 
     schema.register()
     GlobalHydra.instance().clear()

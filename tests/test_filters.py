@@ -1,10 +1,10 @@
-"""nhmr_exp.filters against scipy.signal (the closed-form design and the recursion)."""
+"""nhmr_exp.model.filters against scipy.signal (the closed-form design and the recursion)."""
 
 import numpy as np
 import pytest
 import scipy.signal as ss
 
-from nhmr_exp.filters import butter_lowpass_sos, sosfilt
+from nhmr_exp.model.filters import butter_lowpass_sos, sosfilt
 
 
 @pytest.mark.parametrize("order", [2, 4, 6])

@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.fractional against closed forms of the GL/RL/Caputo derivatives."""
+"""Tests of nhmr_exp.model.fractional against closed forms of the GL/RL/Caputo derivatives."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.special import binom, gamma as Gamma
 
-from nhmr_exp.fractional import (
+from nhmr_exp.model.fractional import (
     DEFINITIONS,
     GLDerivative,
     gl_derivative,

@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.metrics against closed forms."""
+"""Tests of nhmr_exp.model.metrics against closed forms."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from nhmr_exp.metrics import compute_metrics, l2_norm, rms, total_variation_rate
-from nhmr_exp.simulate import SIGNALS, SimulationResult
+from nhmr_exp.model.metrics import compute_metrics, l2_norm, rms, total_variation_rate
+from nhmr_exp.model.simulate import SIGNALS, SimulationResult
 
 KEYS = [
     "l2.eta1", "l2.eta2", "l2.eta_dot1", "l2.eta_dot2",
@@ -77,10 +77,10 @@ def test_compute_metrics_closed_forms_on_synthetic_result():
 
 
 def test_compute_metrics_on_short_simulation():
-    from nhmr_exp import robot as rb
-    from nhmr_exp.controllers import FOSMCRBF
-    from nhmr_exp.simulate import SimSettings, simulate
-    from nhmr_exp.trajectories import SinusoidYTheta
+    from nhmr_exp.model import robot as rb
+    from nhmr_exp.model.controllers import FOSMCRBF
+    from nhmr_exp.model.simulate import SimSettings, simulate
+    from nhmr_exp.model.trajectories import SinusoidYTheta
 
     res = simulate(robot=rb.make_robot(), controller=FOSMCRBF(), trajectory=SinusoidYTheta(),
                    sim=SimSettings(duration=1.0))

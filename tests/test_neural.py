@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.neural: centres, Gaussian features and update law (19)."""
+"""Tests of nhmr_exp.model.neural: centres, Gaussian features and update law (19)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from nhmr_exp.neural import RBFNetwork, make_centres
+from nhmr_exp.model.neural import RBFNetwork, make_centres
 
 
 def test_make_centres_line_shape_and_values():

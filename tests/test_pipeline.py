@@ -53,7 +53,7 @@ def test_mcap_round_trip_equals_simulation(cli, tmp_path):
     from nhmr_exp.experiment import build
     from nhmr_exp.paths import CONF_DIR
     from nhmr_exp.recording import read_run
-    from nhmr_exp.simulate import simulate
+    from nhmr_exp.model.simulate import simulate
 
     overrides = SHORT + ["controller=fosmc_rbf_nochi", "seed=3"]
     res = cli("run", *overrides, "hydra.run.dir=out/rt")
@@ -134,7 +134,7 @@ def test_default_run_dirs_do_not_collide(cli, tmp_path):
 def test_cfg_job_flag_passes_through(cli):
     res = cli("run", "--cfg", "job", "controller=smc_rbf", quiet=False)
     assert res.exit_code == 0, res.output
-    assert "nhmr_exp.controllers.smc_rbf.SMCRBF" in res.output
+    assert "nhmr_exp.model.controllers.smc_rbf.SMCRBF" in res.output
 
 
 def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):

@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.plots on synthetic signals."""
+"""Tests of nhmr_exp.report.plots on synthetic signals."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from nhmr_exp import plots
-from nhmr_exp.plots import FIGURES, controller_colors, make_figures
+from nhmr_exp.report import plots
+from nhmr_exp.report.plots import FIGURES, controller_colors, make_figures
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 STEMS = [

@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.report on synthetic sweep folders (no simulation, no MCAP)."""
+"""Tests of nhmr_exp.report.tables on synthetic sweep folders (no simulation, no MCAP)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from nhmr_exp import report
-from nhmr_exp.report import NotASweep, build_report, find_jobs, metrics_frame, table1, write_tables
+from nhmr_exp.report import tables as report
+from nhmr_exp.report.tables import NotASweep, build_report, find_jobs, metrics_frame, table1, write_tables
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -374,7 +374,7 @@ def test_build_report_tables_written_beside_report(built):
 
 
 def test_build_report_plots_diverged_run_up_to_its_end(sweep, tmp_path, monkeypatch):
-    from nhmr_exp import plots
+    from nhmr_exp.report import plots
 
     seen = {}
 
@@ -393,7 +393,7 @@ def test_build_report_plots_diverged_run_up_to_its_end(sweep, tmp_path, monkeypa
 
 
 def test_build_report_splits_figures_by_reduction(sweep, tmp_path, monkeypatch):
-    from nhmr_exp import plots
+    from nhmr_exp.report import plots
 
     m = json.loads((sweep / "2" / "metrics.json").read_text())
     m["reduction"] = "v_omega"

@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.robot: Properties 1 and 2, closed forms, physical consistency."""
+"""Tests of nhmr_exp.model.robot: Properties 1 and 2, closed forms, physical consistency."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from nhmr_exp import robot as rb
+from nhmr_exp.model import robot as rb
 
 REDUCTIONS = rb.REDUCTIONS
 
@@ -300,9 +300,9 @@ def test_kinetic_energy_conserved_without_torque_friction_disturbance(reduction)
 
 
 def test_nonholonomic_constraint_along_closed_loop_run():
-    from nhmr_exp.controllers import FOSMCRBF
-    from nhmr_exp.simulate import SimSettings, simulate
-    from nhmr_exp.trajectories import FigureEight, SinusoidYTheta
+    from nhmr_exp.model.controllers import FOSMCRBF
+    from nhmr_exp.model.simulate import SimSettings, simulate
+    from nhmr_exp.model.trajectories import FigureEight, SinusoidYTheta
 
     for reduction, traj in (("y_theta", SinusoidYTheta()), ("v_omega", FigureEight())):
         robot = rb.make_robot(reduction=reduction)

@@ -15,7 +15,7 @@ from hydra.core.global_hydra import GlobalHydra
 from nhmr_exp import schema
 from nhmr_exp.experiment import build
 from nhmr_exp.paths import CONF_DIR
-from nhmr_exp.report import (
+from nhmr_exp.report.tables import (
     build_report,
     extra_outputs,
     find_jobs,
@@ -25,7 +25,7 @@ from nhmr_exp.report import (
     robustness_table,
     t_interval,
 )
-from nhmr_exp.robot import make_robot
+from nhmr_exp.model.robot import make_robot
 
 TINY = ["sim.duration=1", "sim.steady_state_from=0.5"]
 VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")

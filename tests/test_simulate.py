@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.simulate (the sampled-data loop) and of the controllers."""
+"""Tests of nhmr_exp.model.simulate (the sampled-data loop) and of the controllers."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from nhmr_exp import robot as rb
-from nhmr_exp.controllers import FOSMCRBF, SMCRBF, FOSMCRBFNoChi
-from nhmr_exp.disturbances import BandLimitedNoise, MeasurementNoise, Sinusoid, Sum
-from nhmr_exp.fractional import gl_derivative
-from nhmr_exp.simulate import SIGNALS, InitialCondition, SimSettings, SimulationResult, simulate
-from nhmr_exp.trajectories import Circle, FigureEight, SinusoidYTheta
+from nhmr_exp.model import robot as rb
+from nhmr_exp.model.controllers import FOSMCRBF, SMCRBF, FOSMCRBFNoChi
+from nhmr_exp.model.disturbances import BandLimitedNoise, MeasurementNoise, Sinusoid, Sum
+from nhmr_exp.model.fractional import gl_derivative
+from nhmr_exp.model.simulate import SIGNALS, InitialCondition, SimSettings, SimulationResult, simulate
+from nhmr_exp.model.trajectories import Circle, FigureEight, SinusoidYTheta
 
 CONTROLLERS = {"fosmc_rbf": FOSMCRBF, "fosmc_rbf_nochi": FOSMCRBFNoChi, "smc_rbf": SMCRBF}
 

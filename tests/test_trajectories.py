@@ -1,4 +1,4 @@
-"""Tests of nhmr_exp.trajectories: analytic derivatives, geometry, arc length."""
+"""Tests of nhmr_exp.model.trajectories: analytic derivatives, geometry, arc length."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from nhmr_exp.trajectories import Circle, FigureEight, SinusoidYTheta
+from nhmr_exp.model.trajectories import Circle, FigureEight, SinusoidYTheta
 
 TRAJECTORIES = {
     "sinusoid": SinusoidYTheta(),

@@ -1,5 +1,5 @@
 # Proposed RBF-network fractional-order SMC (eq. 7, 15-17, 19, 20); every gain comes from the shared `gains` node.
-_target_: nhmr_exp.controllers.fosmc_rbf.FOSMCRBF
+_target_: nhmr_exp.model.controllers.fosmc_rbf.FOSMCRBF
 alpha: ${gains.alpha}
 definition: ${gains.definition}
 ramp_s: ${gains.ramp_s}

@@ -1,5 +1,5 @@
 # The proposed controller with the adaptive compensator off (chi = 0, no phi_hat): the paper's "Delta = 0" row.
-_target_: nhmr_exp.controllers.fosmc_rbf_nochi.FOSMCRBFNoChi
+_target_: nhmr_exp.model.controllers.fosmc_rbf_nochi.FOSMCRBFNoChi
 alpha: ${gains.alpha}
 definition: ${gains.definition}
 ramp_s: ${gains.ramp_s}

@@ -1,2 +1,2 @@
 # No external disturbance (T_d = 0).
-_target_: nhmr_exp.disturbances.NoDisturbance
+_target_: nhmr_exp.model.disturbances.NoDisturbance

@@ -1,5 +1,5 @@
 # Differential-drive robot of eq. (1) in the paper's reduced coordinates v = [y, theta]; parameters after Fierro & Lewis (ours).
-_target_: nhmr_exp.robot.make_robot
+_target_: nhmr_exp.model.robot.make_robot
 reduction: y_theta         # y_theta (paper: v = [y, theta], singular at sin(theta) = 0) | v_omega (v = [s, theta])
 m: 10.0                    # [kg] total mass
 inertia: 5.0               # [kg m^2] moment of inertia about the axle midpoint (the I of M(q) in eq. 1)

@@ -1,5 +1,5 @@
 # Paper-style reference in v = [y, theta]: y_d = y0 + a_y sin(w_y t), theta_d = theta0 + a_theta sin(w_theta t) (ours).
-_target_: nhmr_exp.trajectories.SinusoidYTheta
+_target_: nhmr_exp.model.trajectories.SinusoidYTheta
 y0: 0.0                    # [m]
 a_y: 1.0                   # [m]
 w_y: 0.2                   # [rad/s]

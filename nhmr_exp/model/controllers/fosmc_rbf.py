@@ -7,7 +7,7 @@ control law (17), update laws (19)-(20).
 
 from __future__ import annotations
 
-from nhmr_exp.controllers.base import FractionalSurfaceMixin, NeuralSlidingModeController
+from nhmr_exp.model.controllers.base import FractionalSurfaceMixin, NeuralSlidingModeController
 
 
 class FOSMCRBF(FractionalSurfaceMixin, NeuralSlidingModeController):
@@ -19,13 +19,13 @@ class FOSMCRBF(FractionalSurfaceMixin, NeuralSlidingModeController):
         Fractional order, in (0, 1): the surface uses D^{alpha+1}.
     definition : {"ramped", "caputo", "gl"}
         Start-up handling of the GL derivatives (see
-        :mod:`nhmr_exp.fractional`; default ``ramped``).
+        :mod:`nhmr_exp.model.fractional`; default ``ramped``).
     ramp_s : float
         Fade-in time [s] of ``ramped``.
     memory_s : float or None
         Short-memory window [s]; ``None`` = full memory.
     **gains
-        See :class:`~nhmr_exp.controllers.base.NeuralSlidingModeController`.
+        See :class:`~nhmr_exp.model.controllers.base.NeuralSlidingModeController`.
     """
 
     compensator = True

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nhmr_exp.controllers.base import NeuralSlidingModeController
+from nhmr_exp.model.controllers.base import NeuralSlidingModeController
 
 
 class SMCRBF(NeuralSlidingModeController):

@@ -54,7 +54,7 @@ def _experiment(overrides):
 
 
 def _sim(exp):
-    from nhmr_exp.simulate import simulate
+    from nhmr_exp.model.simulate import simulate
 
     return simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
                     disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
@@ -83,7 +83,7 @@ def _cli(args, cwd) -> float:
 def run_benchmarks(*, quick: bool = False, out=print) -> dict:
     """Run every benchmark; print a line per figure; return the figures as a dict."""
     from nhmr_exp.experiment import CHANNELS, LAYOUTS
-    from nhmr_exp.fractional import GLDerivative
+    from nhmr_exp.model.fractional import GLDerivative
     from nhmr_exp.recording import RunWriter
 
     rep = 3 if quick else 7
@@ -164,7 +164,7 @@ def run_benchmarks(*, quick: bool = False, out=print) -> dict:
 
     def plant_step():
         for _ in range(1000):
-            from nhmr_exp.simulate import _rk4
+            from nhmr_exp.model.simulate import _rk4
 
             _rk4(z, tau, p, "y_theta", td, 1e-3, 1)
 
@@ -311,7 +311,7 @@ def _per_job(exp, t_sim: float, t_mcap: float, rep: int, out) -> dict:
 
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
-    from nhmr_exp.metrics import compute_metrics
+    from nhmr_exp.model.metrics import compute_metrics
     from nhmr_exp.paths import CONF_DIR
     from nhmr_exp.sweeping import CachingConfigLoader
 

@@ -108,7 +108,7 @@ class BandLimitedNoise(Disturbance):
             raise ValueError(f"disturbance.clip={clip!r}: must be > 0")
 
     def sample(self, t, rng):
-        from nhmr_exp.filters import butter_lowpass_sos, sosfilt
+        from nhmr_exp.model.filters import butter_lowpass_sos, sosfilt
 
         t = np.asarray(t, dtype=float)
         n = t.size

@@ -40,7 +40,7 @@ def total_variation_rate(t: np.ndarray, x: np.ndarray) -> float:
 
 
 def compute_metrics(result, *, steady_state_from: float = 10.0) -> dict[str, float]:
-    """All metrics of a :class:`~nhmr_exp.simulate.SimulationResult`.
+    """All metrics of a :class:`~nhmr_exp.model.simulate.SimulationResult`.
 
     Parameters
     ----------

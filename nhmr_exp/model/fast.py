@@ -1,15 +1,15 @@
 """Compiled closed loop for the RBF sliding mode controllers (numba).
 
-The reference loop (:func:`nhmr_exp.simulate.simulate` with
+The reference loop (:func:`nhmr_exp.model.simulate.simulate` with
 ``engine="reference"``) is plain Python around small NumPy arrays: clear,
 but it spends most of its time on call overhead.  This module runs the same
 sampled-data loop -- measurement, control law (7), (15)-(17), (19), (20),
 wheel-torque conversion, RK4 plant step, divergence checks -- as one
 compiled kernel with scalar arithmetic, for the controllers derived from
-:class:`~nhmr_exp.controllers.base.NeuralSlidingModeController` whose
+:class:`~nhmr_exp.model.controllers.base.NeuralSlidingModeController` whose
 ``surface`` is one of the two built-in ones.  The fractional sums keep the
 full history exactly: the last ``block`` (256) lags are summed in the kernel and
-the far history by blocked FFT (:class:`~nhmr_exp.fractional.FarField`)
+the far history by blocked FFT (:class:`~nhmr_exp.model.fractional.FarField`)
 between chunks of ``block`` steps.
 
 Results equal the reference loop to round-off (tested); any other
@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from nhmr_exp.robot import rhs_scalar
+from nhmr_exp.model.robot import rhs_scalar
 
 try:  # numba is a dependency, but keep the reference path usable without it
     from numba import njit
@@ -45,7 +45,7 @@ except ImportError:  # pragma: no cover
 OK, DONE, NONFINITE_TAU, TAU_MAX, NONFINITE_STATE, STATE_MAX, SINGULAR = range(7)
 
 
-#: the plant of nhmr_exp.robot, compiled (one source for both loops); numpy's error model
+#: the plant of nhmr_exp.model.robot, compiled (one source for both loops); numpy's error model
 #: turns a division by zero into inf/nan, which the kernel reports as a non-finite state
 _rhs6 = njit(cache=True, fastmath=False, error_model="numpy")(rhs_scalar)
 
@@ -278,8 +278,8 @@ def supports(controller) -> bool:
     Only the verified built-in classes qualify (a subclass may override any
     method the kernel replaces); everything else runs on the reference loop.
     """
-    from nhmr_exp.controllers import FOSMCRBF, SMCRBF, FOSMCRBFNoChi
-    from nhmr_exp.neural import RBFNetwork
+    from nhmr_exp.model.controllers import FOSMCRBF, SMCRBF, FOSMCRBFNoChi
+    from nhmr_exp.model.neural import RBFNetwork
 
     return (HAVE_NUMBA and type(controller) in (FOSMCRBF, FOSMCRBFNoChi, SMCRBF)
             and type(controller.rbf) is RBFNetwork)
@@ -291,12 +291,12 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, bl
     status and reason of the reference loop, the number of valid samples and the end of the
     last block already handed to ``on_block``.
 
-    ``sig`` is the dict of signal arrays of :data:`nhmr_exp.simulate.SIGNALS`
+    ``sig`` is the dict of signal arrays of :data:`nhmr_exp.model.simulate.SIGNALS`
     (full length; the caller truncates to ``k_done``).
     """
-    from nhmr_exp.controllers.base import FractionalSurfaceMixin
-    from nhmr_exp.fractional import FarField, gl_weights, smooth_ramp
-    from nhmr_exp.simulate import allocate_signals
+    from nhmr_exp.model.controllers.base import FractionalSurfaceMixin
+    from nhmr_exp.model.fractional import FarField, gl_weights, smooth_ramp
+    from nhmr_exp.model.simulate import allocate_signals
 
     n_rec = t.size
     n = n_rec - 1

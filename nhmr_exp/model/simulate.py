@@ -26,9 +26,9 @@ from typing import Callable
 
 import numpy as np
 
-from nhmr_exp import robot as rb
-from nhmr_exp.disturbances import Disturbance, MeasurementNoise, NoDisturbance
-from nhmr_exp.trajectories import Trajectory
+from nhmr_exp.model import robot as rb
+from nhmr_exp.model.disturbances import Disturbance, MeasurementNoise, NoDisturbance
+from nhmr_exp.model.trajectories import Trajectory
 
 INTEGRATORS = ("rk4", "rk45")
 ENGINES = ("auto", "fast", "reference")
@@ -99,7 +99,7 @@ class SimSettings:
         Divergence limit on |state entries|.
     engine : {"auto", "fast", "reference"}
         ``reference``: the Python loop below; ``fast``: the compiled loop of
-        :mod:`nhmr_exp.fast` (RK4 only, the built-in RBF sliding mode
+        :mod:`nhmr_exp.model.fast` (RK4 only, the built-in RBF sliding mode
         controllers); ``auto``: fast where supported, else reference.
     """
 
@@ -307,7 +307,7 @@ def simulate(
 
     engine = resolve_engine(sim, controller)
     if engine == "fast":
-        from nhmr_exp import fast
+        from nhmr_exp.model import fast
 
         sig, status, reason, k_done, k_block = fast.run(
             robot=robot, controller=controller, t=t, vd=vd, vdd=vdd, vddd=vddd, td=td, noise=noise, z0=z,
@@ -425,7 +425,7 @@ def resolve_engine(sim: SimSettings, controller) -> str:
         if sim.engine == "fast":
             raise ValueError(f"sim.engine='fast' needs sim.integrator='rk4', got {sim.integrator!r}")
         return "reference"
-    from nhmr_exp import fast
+    from nhmr_exp.model import fast
 
     ok = fast.supports(controller)
     if sim.engine == "fast" and not ok:

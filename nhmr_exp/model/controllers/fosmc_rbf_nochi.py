@@ -6,7 +6,7 @@ everything else (surface, network, K1, K2) as in :class:`FOSMCRBF`.
 
 from __future__ import annotations
 
-from nhmr_exp.controllers.fosmc_rbf import FOSMCRBF
+from nhmr_exp.model.controllers.fosmc_rbf import FOSMCRBF
 
 
 class FOSMCRBFNoChi(FOSMCRBF):

@@ -409,7 +409,7 @@ def rhs(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str
 def rhs_scalar(th, n1, n2, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta):
     """The arithmetic of :func:`rhs` on plain floats; returns the 6 derivatives.
 
-    Shared by the reference loop and the compiled loop (:mod:`nhmr_exp.fast`
+    Shared by the reference loop and the compiled loop (:mod:`nhmr_exp.model.fast`
     compiles this very function with numba), so the plant is written once.
     """
     s = math.sin(th)

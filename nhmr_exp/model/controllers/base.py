@@ -13,7 +13,7 @@ compensator (16) is on (:attr:`compensator`).
 
 Adaptive states (forward Euler at the control rate ``dt``):
 
-* ``W_hat_dot = gamma_w xi S^T`` (19), in :class:`~nhmr_exp.neural.RBFNetwork`;
+* ``W_hat_dot = gamma_w xi S^T`` (19), in :class:`~nhmr_exp.model.neural.RBFNetwork`;
 * ``phi_hat_dot = Lambda_phi H ||S||`` (20), ``H = [1, ||nu||, 1, 1]`` (15);
 * ``delta(t) = delta0 exp(-beta t)`` (exact solution of ``delta_dot = -beta delta``).
 """
@@ -25,7 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from nhmr_exp.neural import RBFNetwork, make_centres
+from nhmr_exp.model.neural import RBFNetwork, make_centres
 
 SWITCHING = ("sign", "sat", "tanh")
 
@@ -57,7 +57,7 @@ class NeuralSlidingModeController:
         phi > 0, in the units of S.
     rbf : mapping
         ``kind, n_nodes, low, high, levels, explicit`` for the centres (see
-        :func:`nhmr_exp.neural.make_centres`), ``width`` (sigma), ``gain``
+        :func:`nhmr_exp.model.neural.make_centres`), ``width`` (sigma), ``gain``
         (gamma_w) and ``input_scale`` (``{eta, eta_dot, frac1, frac2}``:
         divisors of each input family, default 1).
     gamma_phi : float or 4 floats
@@ -236,7 +236,7 @@ class FractionalSurfaceMixin:
     """Fractional-order sliding surface (7): ``S = D^{alpha+1} eta + eta_dot + lam eta``.
 
     The fractional derivatives come from online GL operators
-    (:class:`~nhmr_exp.fractional.GLDerivative`): ``definition="ramped"``
+    (:class:`~nhmr_exp.model.fractional.GLDerivative`): ``definition="ramped"``
     (default) differentiates ``rho(t) eta(t)`` with a quintic fade-in over
     ``ramp_s``; ``"caputo"`` removes the Taylor polynomial
     ``eta(0) + eta_dot(0) t`` built from the measured initial errors (the
@@ -252,7 +252,7 @@ class FractionalSurfaceMixin:
         self.ramp_s = float(ramp_s)
         if not (math.isfinite(self.ramp_s) and self.ramp_s > 0):
             raise ValueError(f"controller.ramp_s={ramp_s!r}: must be > 0 [s]")
-        from nhmr_exp.fractional import DEFINITIONS
+        from nhmr_exp.model.fractional import DEFINITIONS
 
         alpha = float(alpha)
         if not (0.0 < alpha < 1.0):
@@ -266,7 +266,7 @@ class FractionalSurfaceMixin:
         self.memory_s = memory_s
 
     def _start_surface(self, eta0, eta_dot0):
-        from nhmr_exp.fractional import GLDerivative
+        from nhmr_exp.model.fractional import GLDerivative
 
         if self.memory_s is not None and self.memory_s < self._dt:
             raise ValueError(
