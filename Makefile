@@ -2,37 +2,51 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed-stamp
+RUN_STAMP  := $(VENV)/.run-stamp
+TEST_STAMP := $(VENV)/.test-stamp
 PYTEST_FLAGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup run test test-slow test-all bench clean
+.PHONY: help setup run test test-slow test-all lint bench clean
 
 help: ## Show this help
-	@awk 'BEGIN {FS = ":.*## "} /^[a-zA-Z_-]+:.*## / {printf "  \033[36m%-10s\033[0m %s\n", $$1, $$2}' $(MAKEFILE_LIST)
+	@awk 'BEGIN {FS = ":.*## "} /^[a-zA-Z_-]+:.*## / {printf "  \033[36m%-12s\033[0m %s\n", $$1, $$2}' $(MAKEFILE_LIST)
 
-$(STAMP): pyproject.toml
+$(BIN)/python:
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "nhmr-exp needs Python >= 3.11, found " + sys.version.split()[0])'
-	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv $(VENV)
+
+# `make run` needs only the project's own dependencies; the test extras (pytest, the submitit and
+# Optuna sweepers, ruff, mypy, ...) are installed by the test targets alone.
+$(RUN_STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e .
+	@touch $(RUN_STAMP)
+
+$(TEST_STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
-	@touch $(STAMP)
+	@touch $(TEST_STAMP) $(RUN_STAMP)
 
-setup: $(STAMP) ## Create .venv and install the project with its test extras (run/test do this for you)
+setup: $(TEST_STAMP) ## Create .venv and install the project with its test extras (run/test do this for you)
 
-run: $(STAMP) ## Reproduce Table 1 and Figures 1-6 of the paper (nhmr-exp paper), report under runs/paper/
+run: $(RUN_STAMP) ## Reproduce Table 1 and Figures 1-6 of the paper (nhmr-exp paper), report under runs/paper/
 	$(BIN)/nhmr-exp paper
 
-test: $(STAMP) ## Run the test suite (fast tests; slow ones are in test-slow)
+test: $(TEST_STAMP) ## Run the default test suite (slow ones are in test-slow)
 	$(BIN)/python -m pytest $(PYTEST_FLAGS)
 
-test-slow: $(STAMP) ## Run only the tests marked slow (CI runs them too)
+test-slow: $(TEST_STAMP) ## Run only the tests marked slow (CI runs them too)
 	$(BIN)/python -m pytest -m slow $(PYTEST_FLAGS) || test $$? -eq 5
 
-test-all: $(STAMP) ## Run every test
+test-all: $(TEST_STAMP) ## Run every test
 	$(BIN)/python -m pytest -m '' $(PYTEST_FLAGS)
 
-bench: $(STAMP) ## Print benchmark figures for this machine (medians)
+lint: $(TEST_STAMP) ## ruff (lint + format check) and mypy only
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+bench: $(RUN_STAMP) ## Print benchmark figures for this machine (medians)
 	$(BIN)/python benchmarks/bench.py
 
 clean: ## Remove the virtualenv, caches and run outputs
-	rm -rf $(VENV) .pytest_cache runs build dist *.egg-info
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache runs build dist *.egg-info
