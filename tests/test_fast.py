@@ -92,18 +92,55 @@ def test_proposed_controller_agrees_within_its_own_round_off_sensitivity():
         assert mf[k] == pytest.approx(mr[k], rel=2e-2), k
 
 
-def test_auto_falls_back_for_unknown_controllers_and_rk45():
+def test_engine_follows_the_declared_compiled_form_and_rk45():
+    """A subclass that only changes defaults keeps its compiled form; one that overrides step()
+    (or a foreign controller without compiled_law()) runs the reference loop; so does rk45."""
     from nhmr_exp.model.controllers import FOSMCRBF
     from nhmr_exp.model.simulate import SimSettings, resolve_engine
 
-    class Custom(FOSMCRBF):
+    class Defaults(FOSMCRBF):
         pass
 
+    class OwnStep(FOSMCRBF):
+        def step(self, eta, eta_dot, nu, **kw):
+            return super().step(eta, eta_dot, nu, **kw)
+
+    class Foreign:
+        def reset(self, *, dt, n_steps):
+            pass
+
+        def step(self, eta, eta_dot, nu):
+            return np.zeros(2)
+
     assert resolve_engine(SimSettings(), FOSMCRBF()) == "fast"
-    assert resolve_engine(SimSettings(), Custom()) == "reference"
+    assert resolve_engine(SimSettings(), Defaults()) == "fast"
+    assert resolve_engine(SimSettings(), OwnStep()) == "reference"
+    assert resolve_engine(SimSettings(), Foreign()) == "reference"
     assert resolve_engine(SimSettings(integrator="rk45"), FOSMCRBF()) == "reference"
-    with pytest.raises(ValueError, match="sim.engine='fast'"):
-        resolve_engine(SimSettings(engine="fast"), Custom())
+    with pytest.raises(ValueError, match="sim.engine='fast'.*overrides step"):
+        resolve_engine(SimSettings(engine="fast"), OwnStep())
+
+
+def test_reference_fallback_warns_once_per_run(caplog):
+    import logging
+
+    from nhmr_exp.model import robot as rb
+    from nhmr_exp.model.controllers import SMCRBF
+    from nhmr_exp.model.simulate import SimSettings, simulate
+    from nhmr_exp.model.trajectories import SinusoidYTheta
+
+    class OwnStep(SMCRBF):
+        def step(self, eta, eta_dot, nu, **kw):
+            return super().step(eta, eta_dot, nu, **kw)
+
+    with caplog.at_level(logging.INFO, logger="nhmr_exp.model.simulate"):
+        res = simulate(robot=rb.make_robot(), controller=OwnStep(), trajectory=SinusoidYTheta(),
+                       sim=SimSettings(duration=0.5))
+    assert res.info["engine"] == "reference"
+    warnings = [r for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1
+    assert "OwnStep" in warnings[0].getMessage() and "overrides step()" in warnings[0].getMessage()
+    assert "reference loop" in warnings[0].getMessage()
 
 
 def test_fast_on_block_and_interrupt():

@@ -1,21 +1,20 @@
-"""Compiled closed loop for the RBF sliding mode controllers (numba).
+"""Compiled closed loop (numba).
 
 The reference loop (:func:`nhmr_exp.model.simulate.simulate` with
-``engine="reference"``) is plain Python around small NumPy arrays: clear,
-but it spends most of its time on call overhead.  This module runs the same
-sampled-data loop -- measurement, control law (7), (15)-(17), (19), (20),
-wheel-torque conversion, RK4 plant step, divergence checks -- as one
-compiled kernel with scalar arithmetic, for the controllers derived from
-:class:`~nhmr_exp.model.controllers.base.NeuralSlidingModeController` whose
-``surface`` is one of the two built-in ones.  The fractional sums keep the
-full history exactly: the last ``block`` (256) lags are summed in the kernel and
-the far history by blocked FFT (:class:`~nhmr_exp.model.fractional.FarField`)
-between chunks of ``block`` steps.
+``engine="reference"``) is plain Python around the controller's ``step()``:
+clear, but it spends most of its time on call overhead.  This module runs
+the same sampled-data loop -- measurement, control law, wheel-torque
+conversion, RK4 plant step, divergence checks -- as one compiled kernel.
+It writes neither law: the plant is :func:`nhmr_exp.model.robot.rhs_scalar`
+and the wheel conversion :func:`nhmr_exp.model.robot.wheel_torques_scalar`
+(compiled here), the control law is
+:func:`nhmr_exp.model.controllers.law.law_step`, which the controller classes
+call too.  A controller declares its compiled form with ``compiled_law()``
+(see :class:`~nhmr_exp.model.controllers.base.CompiledController`).
 
-Results equal the reference loop to round-off (tested); any other
-controller falls back to the reference loop (``engine="auto"``).
-
-The kernel is compiled on first use and cached on disk by numba
+The kernel is compiled with ``nogil=True``: simulations on a thread pool run
+in parallel (each with its own objects; nothing here is shared between
+calls).  It is compiled on first use and cached on disk by numba
 (``cache=True``, in ``__pycache__``); the first run in a fresh install pays
 the compile time (a few seconds, see docs/performance.md).
 """
@@ -26,51 +25,33 @@ import math
 
 import numpy as np
 
-from nhmr_exp.model.robot import rhs_scalar
+from nhmr_exp.model.controllers.law import HAVE_NUMBA, law_step, njit
+from nhmr_exp.model.robot import rhs_scalar, wheel_torques_scalar
 
-try:  # numba is a dependency, but keep the reference path usable without it
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):
-        def deco(f):
-            return f
-        return deco if not (args and callable(args[0])) else args[0]
-
+__all__ = ["HAVE_NUMBA", "run"]
 
 # status codes returned by the kernel
 OK, DONE, NONFINITE_TAU, TAU_MAX, NONFINITE_STATE, STATE_MAX, SINGULAR = range(7)
 
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 #: the plant of nhmr_exp.model.robot, compiled (one source for both loops); numpy's error model
 #: turns a division by zero into inf/nan, which the kernel reports as a non-finite state
-_rhs6 = njit(cache=True, fastmath=False, error_model="numpy")(rhs_scalar)
+_rhs6 = njit(**_JIT)(rhs_scalar)
+_wheel = njit(**_JIT)(wheel_torques_scalar)
 
 
-@njit(cache=True, fastmath=False, error_model="numpy")
+@njit(**_JIT)
 def _rhs(z, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta, out):
     d = _rhs6(z[2], z[4], z[5], tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta)
     for i in range(6):
         out[i] = d[i]
 
 
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _kernel(k0, k1, n_last, z, dt, h_sub, substeps,
-            vd, vdd, td, noise, pm, pI, ph, geo, ytheta,
-            fractional, compensator, switching, bl, lam, k1g, k2g,
-            centres, inv_sigma2, in_scale, gain, w_hat,
-            gamma_phi, phi, delta0, beta,
-            definition, ramp, poly, hist, wn1, wn2, acc1, acc2, scale1, scale2,
-            tau_max, sin_min, state_max,
-            S, F1, F2, CHI, WN, MU, DEL, ST, ETA, V, TAUB, TAU, bad):
+@njit(**_JIT)
+def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, vd, vdd, vddd, td, noise, pm, pI, ph, geo, ytheta,
+            law, tau_max, sin_min, state_max, ST, ETA, V, TAUB, TAU, bad):
     r, b, fv, fc, eps = geo[0], geo[1], geo[2], geo[3], geo[4]
-    n_nodes, n_in = centres.shape
-    B = wn1.size
-    yv = np.empty(n_in)
-    xi = np.empty(n_nodes)
     k1v = np.empty(6)
     k2v = np.empty(6)
     k3v = np.empty(6)
@@ -104,132 +85,8 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps,
         ETA[k, 1] = vd[k, 1] - v2
         ETA[k, 2] = vdd[k, 0] - n1
         ETA[k, 3] = vdd[k, 1] - n2
-        # ---- sliding surface ------------------------------------------------
-        if fractional:
-            if k == 0 and definition == 1:  # caputo: Taylor polynomial from the measured start
-                poly[0, 0] = e1
-                poly[0, 1] = e2
-                poly[1, 0] = ed1
-                poly[1, 1] = ed2
-            h1 = e1
-            h2 = e2
-            if definition == 2:  # ramped
-                h1 *= ramp[k]
-                h2 *= ramp[k]
-            elif definition == 1:
-                tk = k * dt
-                h1 = h1 - poly[0, 0] - poly[1, 0] * tk
-                h2 = h2 - poly[0, 1] - poly[1, 1] * tk
-            hist[k, 0] = h1
-            hist[k, 1] = h2
-            m_near = min(k + 1, B)
-            a11 = 0.0
-            a12 = 0.0
-            a21 = 0.0
-            a22 = 0.0
-            for j in range(m_near):
-                f1 = hist[k - j, 0]
-                f2 = hist[k - j, 1]
-                a11 += wn1[j] * f1
-                a12 += wn1[j] * f2
-                a21 += wn2[j] * f1
-                a22 += wn2[j] * f2
-            d11 = scale1 * (a11 + acc1[k, 0])
-            d12 = scale1 * (a12 + acc1[k, 1])
-            d21 = scale2 * (a21 + acc2[k, 0])
-            d22 = scale2 * (a22 + acc2[k, 1])
-            s1 = d11 + ed1 + lam[0] * e1
-            s2 = d12 + ed2 + lam[1] * e2
-            yv[0] = e1
-            yv[1] = e2
-            yv[2] = ed1
-            yv[3] = ed2
-            yv[4] = d11
-            yv[5] = d12
-            yv[6] = d21
-            yv[7] = d22
-        else:
-            d11 = 0.0
-            d12 = 0.0
-            d21 = 0.0
-            d22 = 0.0
-            s1 = ed1 + lam[0] * e1
-            s2 = ed2 + lam[1] * e2
-            yv[0] = e1
-            yv[1] = e2
-            yv[2] = ed1
-            yv[3] = ed2
-        # ---- RBF network (11)-(12) -----------------------------------------------
-        for d in range(n_in):
-            yv[d] = yv[d] / in_scale[d]
-        o1 = 0.0
-        o2 = 0.0
-        for i in range(n_nodes):
-            acc = 0.0
-            for d in range(n_in):
-                q = yv[d] - centres[i, d]
-                acc += q * q
-            xi[i] = math.exp(-acc * inv_sigma2[i])
-            o1 += xi[i] * w_hat[i, 0]
-            o2 += xi[i] * w_hat[i, 1]
-        # ---- switching term ----------------------------------------------------
-        if switching == 0:
-            sw1 = (s1 > 0) - (s1 < 0) * 1.0
-            sw2 = (s2 > 0) - (s2 < 0) * 1.0
-        elif switching == 1:
-            sw1 = min(1.0, max(-1.0, s1 / bl))
-            sw2 = min(1.0, max(-1.0, s2 / bl))
-        else:
-            sw1 = math.tanh(s1 / bl)
-            sw2 = math.tanh(s2 / bl)
-        tb1 = o1 + k1g[0] * s1 + k2g[0] * sw1
-        tb2 = o2 + k1g[1] * s2 + k2g[1] * sw2
-        tk = k * dt
-        delta = delta0 * math.exp(-beta * tk)
-        ns = math.hypot(s1, s2)
-        if compensator:
-            nnu = math.hypot(nu1, nu2)
-            mu = phi[0] + nnu * phi[1] + phi[2] + phi[3]
-            g = mu * mu / (mu * ns + delta)
-            c1 = g * s1
-            c2 = g * s2
-            tb1 = tb1 + c1
-            tb2 = tb2 + c2
-            phi[0] += dt * gamma_phi[0] * ns
-            phi[1] += dt * gamma_phi[1] * nnu * ns
-            phi[2] += dt * gamma_phi[2] * ns
-            phi[3] += dt * gamma_phi[3] * ns
-        else:
-            mu = 0.0
-            c1 = 0.0
-            c2 = 0.0
-        S[k, 0] = s1
-        S[k, 1] = s2
-        F1[k, 0] = d11
-        F1[k, 1] = d12
-        F2[k, 0] = d21
-        F2[k, 1] = d22
-        CHI[k, 0] = c1
-        CHI[k, 1] = c2
-        wn = 0.0
-        for i in range(n_nodes):
-            wn += w_hat[i, 0] * w_hat[i, 0] + w_hat[i, 1] * w_hat[i, 1]
-        WN[k] = math.sqrt(wn)
-        MU[k] = mu
-        DEL[k] = delta
-        gw = dt * gain
-        for i in range(n_nodes):                       # (19)
-            w_hat[i, 0] += gw * xi[i] * s1
-            w_hat[i, 1] += gw * xi[i] * s2
-        # ---- wheel torques tau = (P^T B)^-1 tau_bar -----------------------------------
-        if ytheta:
-            gg = math.sin(mv2)
-        else:
-            gg = 1.0
-        aa = 0.5 * r * gg * tb1
-        dd = 0.5 * r * tb2 / b
-        tr = aa + dd
-        tl = aa - dd
+        tb1, tb2 = law_step(k, e1, e2, ed1, ed2, nu1, nu2, mv2, vddd[k, 0], vddd[k, 1], law)
+        tr, tl = _wheel(tb1, tb2, mv2, r, b, ytheta)   # tau = (P^T B)^-1 tau_bar
         TAUB[k, 0] = tb1
         TAUB[k, 1] = tb2
         TAU[k, 0] = tr
@@ -272,38 +129,19 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps,
     return k1, OK
 
 
-def supports(controller) -> bool:
-    """True if the compiled loop implements this controller exactly.
+def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, sig, on_block, block_steps,
+        should_stop):
+    """Run the compiled loop on a controller already ``reset`` for this grid.
 
-    Only the verified built-in classes qualify (a subclass may override any
-    method the kernel replaces); everything else runs on the reference loop.
+    ``sig`` is the dict of result arrays (full length, allocated by the caller); the kernel
+    writes the plant and torque columns in place and the law writes the controller's logs.
+    Returns ``(status, reason, k_done, k_block)``: the status and reason of the reference loop,
+    the number of valid samples and the end of the last block already handed to ``on_block``.
     """
-    from nhmr_exp.model.controllers import FOSMCRBF, SMCRBF, FOSMCRBFNoChi
-    from nhmr_exp.model.neural import RBFNetwork
-
-    return (HAVE_NUMBA and type(controller) in (FOSMCRBF, FOSMCRBFNoChi, SMCRBF)
-            and type(controller.rbf) is RBFNetwork)
-
-
-def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, block_steps, should_stop,
-        block: int = 256):
-    """Run the compiled loop; returns ``(sig, status, reason, k_done, k_block)``: the signals, the
-    status and reason of the reference loop, the number of valid samples and the end of the
-    last block already handed to ``on_block``.
-
-    ``sig`` is the dict of signal arrays of :data:`nhmr_exp.model.simulate.SIGNALS`
-    (full length; the caller truncates to ``k_done``).
-    """
-    from nhmr_exp.model.controllers.base import FractionalSurfaceMixin
-    from nhmr_exp.model.fractional import FarField, gl_weights, smooth_ramp
-    from nhmr_exp.model.simulate import allocate_signals
-
     n_rec = t.size
     n = n_rec - 1
     dt = sim.dt
-    ctl = controller
-    ctl.reset(dt=dt, n_steps=n_rec)
-    fractional = isinstance(ctl, FractionalSurfaceMixin)
+    law = controller.compiled_law()
     sets, idx = robot.schedule(t)
     p0 = sets[0]
     pm = np.array([p.m for p in sets])[idx]
@@ -311,44 +149,15 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, bl
     ph = np.array([p.h for p in sets])[idx]
     geo = np.array([p0.r, p0.b, p0.friction_viscous, p0.friction_coulomb, p0.friction_eps])
     ytheta = robot.reduction == "y_theta"
-    # fractional operators: weights, near/far split
-    if fractional:
-        if ctl.memory_s is not None and ctl.memory_s < dt:
-            raise ValueError(f"controller.memory_s={ctl.memory_s!r}: shorter than one control period dt={dt}")
-        window = n_rec if ctl.memory_s is None else min(int(round(ctl.memory_s / dt)) + 1, n_rec)
-        w1 = gl_weights(ctl.alpha + 1.0, window)
-        w2 = gl_weights(ctl.alpha + 2.0, window)
-        far = FarField(np.stack([w1, w2]), n_max=n_rec, width=2, block=block)
-        B = min(block, window)
-        wn1, wn2 = w1[:B].copy(), w2[:B].copy()
-        acc1, acc2 = far.acc[0], far.acc[1]
-        scale1, scale2 = dt ** (-(ctl.alpha + 1.0)), dt ** (-(ctl.alpha + 2.0))
-        definition = {"gl": 0, "caputo": 1, "ramped": 2}[ctl.definition]
-        ramp = smooth_ramp(t, ctl.ramp_s) if definition == 2 else np.ones(1)
-    else:
-        far = None
-        wn1 = wn2 = np.zeros(1)
-        acc1 = acc2 = np.zeros((1, 2))
-        scale1 = scale2 = 0.0
-        definition = 0
-        ramp = np.ones(1)
-    hist = np.zeros((n_rec if fractional else 1, 2))
-    poly = np.zeros((2, 2))
-    rbf = ctl.rbf
-    w_hat = rbf.w_hat  # updated in place
-    phi = ctl.phi_hat  # updated in place
-    log = ctl.log
     bad = np.zeros(1)
     z = np.array(z0, dtype=float)
-    switching = {"sign": 0, "sat": 1, "tanh": 2}[ctl.switching]
-    sig = allocate_signals(ctl, t, vd, vdd, vddd, td)
 
     def rows(*names):
         """The kernel's (n, k) output array whose columns *are* the result signals (no copy)."""
-        block = np.zeros((len(names), n_rec))
+        arr = np.zeros((len(names), n_rec))
         for i, name in enumerate(names):
-            sig[name] = block[i]
-        return block.T
+            sig[name] = arr[i]
+        return arr.T
 
     ST = rows("x", "y", "theta", "arc", "nu1", "nu2")
     ETA = rows("eta1", "eta2", "eta_dot1", "eta_dot2")
@@ -356,26 +165,17 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, bl
     TAUB = rows("tau_bar1", "tau_bar2")
     TAU = rows("tau_right", "tau_left")
 
-    B = wn1.size if fractional else block
-    chunk = B if fractional else max(block_steps, 1)
+    chunk = controller.chunk_steps or max(block_steps, 1)
     status, reason = "completed", ""
     k = 0
     k_block = 0
     k_done = n_rec
     while k < n_rec:
-        if far is not None and k and k % far.block == 0:
-            far.block_done(hist, k)
+        controller.far_update(k)
         k_stop = min(n_rec, (k // chunk + 1) * chunk, (k // block_steps + 1) * block_steps)
         k_next, code = _kernel(
-            k, k_stop, n, z, dt, dt / sim.substeps, sim.substeps,
-            vd, vdd, td, noise, pm, pI, ph, geo, ytheta,
-            fractional, ctl.compensator, switching, ctl.boundary_layer, ctl.lam, ctl.k1, ctl.k2,
-            rbf.centres, rbf.inv_sigma2, rbf.input_scale, rbf.gain, w_hat,
-            ctl.gamma_phi, phi, ctl.delta0, ctl.beta,
-            definition, ramp, poly, hist, wn1, wn2, acc1, acc2, scale1, scale2,
-            sim.tau_max, sim.sin_min, sim.state_max,
-            log["s"], log["frac1"], log["frac2"], log["chi"], log["w_hat_norm"], log["mu_hat"], log["delta"],
-            ST, ETA, V, TAUB, TAU, bad)
+            k, k_stop, n, z, dt, dt / sim.substeps, sim.substeps, vd, vdd, vddd, td, noise, pm, pI, ph,
+            geo, ytheta, law, sim.tau_max, sim.sin_min, sim.state_max, ST, ETA, V, TAUB, TAU, bad)
         if code == DONE:
             break
         if code != OK:
@@ -405,4 +205,4 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, on_block, bl
             if should_stop is not None and should_stop() and k < n_rec:
                 status, reason, k_done = "interrupted", f"stopped by request at t={t[k]:.6g} s", k
                 break
-    return sig, status, reason, k_done, k_block
+    return status, reason, k_done, k_block

@@ -77,12 +77,14 @@ class RBFNetwork:
         ``gamma_w`` of ``Lambda_w = gamma_w I`` in eq. (19), >= 0.
     input_scale : float or ndarray (n_in,)
         Inputs are divided by it before the Gaussian.
+    allow_empty : bool
+        Accept N = 0 nodes (a switched-off network, output 0: the ``smc`` baseline).
     """
 
     def __init__(self, *, centres: np.ndarray, widths, n_out: int = 2, gain: float = 1.0,
-                 input_scale=1.0) -> None:
+                 input_scale=1.0, allow_empty: bool = False) -> None:
         self.centres = np.asarray(centres, dtype=float)
-        if self.centres.ndim != 2 or self.centres.shape[0] < 1:
+        if self.centres.ndim != 2 or self.centres.shape[0] < (0 if allow_empty else 1):
             raise ValueError(f"controller.rbf: need at least one centre, got shape {self.centres.shape}")
         n, n_in = self.centres.shape
         w = np.broadcast_to(np.asarray(widths, dtype=float), (n,)).copy()

@@ -124,13 +124,20 @@ class Robot:
         Choice of reduced coordinates (see module docstring).
     changes : sequence of ParameterChange
         Step changes of m, I, h during the run, sorted by time.
+    nominal : RobotParams, optional
+        The parameters a model-based controller may know: the configured
+        robot *without* the plant/nominal mismatch factors and without the
+        payload changes (see :func:`make_robot`).  ``None`` means ``params``.
     """
 
     params: RobotParams = field(default_factory=RobotParams)
     reduction: str = "y_theta"
     changes: tuple[ParameterChange, ...] = ()
+    nominal: RobotParams | None = None
 
     def __post_init__(self) -> None:
+        if self.nominal is None:
+            object.__setattr__(self, "nominal", self.params)
         if self.reduction not in REDUCTIONS:
             raise ValueError(
                 f"robot.reduction={self.reduction!r}: must be one of {', '.join(REDUCTIONS)}"
@@ -210,6 +217,10 @@ def make_robot(
         friction_viscous=friction_viscous, friction_coulomb=friction_coulomb,
         friction_eps=friction_eps,
     )
+    nominal = RobotParams(
+        m=m, inertia=inertia, r=r, b=b, h=h, friction_viscous=friction_viscous,
+        friction_coulomb=friction_coulomb, friction_eps=friction_eps,
+    )
     scales = {"m": ms, "inertia": js, "h": hs}
     chs = []
     for i, c in enumerate(changes):
@@ -223,7 +234,7 @@ def make_robot(
             if c.get(key) is not None:
                 c[key] = float(c[key]) * factor
         chs.append(ParameterChange(**c))
-    return Robot(params=params, reduction=reduction, changes=tuple(chs))
+    return Robot(params=params, reduction=reduction, changes=tuple(chs), nominal=nominal)
 
 
 # ---------------------------------------------------------------------------
@@ -374,10 +385,49 @@ def input_gain(theta: float, p: RobotParams, reduction: str) -> np.ndarray:
 
 def wheel_torques(tau_bar: np.ndarray, theta: float, p: RobotParams, reduction: str) -> np.ndarray:
     """tau = (P^T B)^{-1} tau_bar (eq. 17), closed form; returns [right, left] [N m]."""
-    g = math.sin(theta) if reduction == "y_theta" else 1.0
-    a = 0.5 * p.r * g * tau_bar[0]
-    d = 0.5 * p.r * tau_bar[1] / p.b
-    return np.array([a + d, a - d])
+    return np.array(wheel_torques_scalar(tau_bar[0], tau_bar[1], theta, p.r, p.b, reduction == "y_theta"))
+
+
+def wheel_torques_scalar(tb1, tb2, theta, r, b, ytheta):
+    """:func:`wheel_torques` on plain floats: ``(tau_right, tau_left)`` [N m].
+
+    ``tau = (P^T B)^{-1} tau_bar`` with ``P^T B = (1/r) [[g, g], [b, -b]]``,
+    ``g = 1/sin(theta)`` (y_theta) or 1 (v_omega).  Compiled by
+    :mod:`nhmr_exp.model.fast` for the kernel; the reference loop calls it too.
+    """
+    if ytheta:
+        g = math.sin(theta)
+    else:
+        g = 1.0
+    a = 0.5 * r * g * tb1
+    d = 0.5 * r * tb2 / b
+    return a + d, a - d
+
+
+def nominal_terms(th, n1, n2, m, I, h, r, b, fv, fc, eps, ytheta):
+    """Closed-form terms of the reduced model (6) at one state, on plain floats.
+
+    Returns ``(M11, M22, Vn1, Vn2, F1, F2)``: ``M_bar = diag(M11, M22)``, the
+    Coriolis term ``V_bar nu`` and the friction ``F_bar = P^T B tau_f``
+    (the same arithmetic as :func:`rhs_scalar`; tests check them against
+    :func:`reduced_terms`).  Used by the computed-torque baseline with the
+    nominal parameters.  Units: [kg or kg/rad^2..., SI]; ``th`` [rad],
+    ``n1, n2`` the reduced velocity.
+    """
+    s = math.sin(th)
+    c = math.cos(th)
+    if ytheta:
+        u = n1 / s
+    else:
+        u = n1
+    wr = (u + b * n2) / r
+    wl = (u - b * n2) / r
+    fr = fv * wr + fc * math.tanh(wr / eps)
+    fl = fv * wl + fc * math.tanh(wl / eps)
+    if ytheta:
+        return (m / (s * s), I, -m * c * n2 / s**3 * n1 + m * h * n2 / s * n2, -m * h * n2 / s * n1,
+                (fr + fl) / (r * s), b * (fr - fl) / r)
+    return m, I, m * h * n2 * n2, -m * h * n2 * n1, (fr + fl) / r, b * (fr - fl) / r
 
 
 def rhs(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str,

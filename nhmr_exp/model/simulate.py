@@ -20,15 +20,19 @@ NaNs when the state or the torque leaves its limits.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
+from nhmr_exp.model import fast
 from nhmr_exp.model import robot as rb
 from nhmr_exp.model.disturbances import Disturbance, MeasurementNoise, NoDisturbance
 from nhmr_exp.model.trajectories import Trajectory
+
+log = logging.getLogger(__name__)
 
 INTEGRATORS = ("rk4", "rk45")
 ENGINES = ("auto", "fast", "reference")
@@ -305,18 +309,21 @@ def simulate(
     noise = measurement.sample(n_rec, rng_meas)
     z = initial_state(trajectory, reduction, initial, rng_init)
 
-    engine = resolve_engine(sim, controller)
+    engine, why = _engine_and_reason(sim, controller)
+    if why is not None and sim.engine == "auto":
+        log.warning("sim.engine=auto: %s cannot run in the compiled loop (%s); using the reference "
+                    "loop (tens of times slower)", type(controller).__name__, why)
+    if getattr(controller, "uses_model", False):
+        controller.reset(dt=dt, n_steps=n_rec, robot=robot)
+    else:
+        controller.reset(dt=dt, n_steps=n_rec)
+    sig = allocate_signals(controller, t, vd, vdd, vddd, td)
     if engine == "fast":
-        from nhmr_exp.model import fast
-
-        sig, status, reason, k_done, k_block = fast.run(
+        status, reason, k_done, k_block = fast.run(
             robot=robot, controller=controller, t=t, vd=vd, vdd=vdd, vddd=vddd, td=td, noise=noise, z0=z,
-            sim=sim, on_block=on_block, block_steps=block_steps, should_stop=should_stop)
+            sim=sim, sig=sig, on_block=on_block, block_steps=block_steps, should_stop=should_stop)
         return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction,
                        controller, engine)
-
-    controller.reset(dt=dt, n_steps=n_rec)
-    sig = allocate_signals(controller, t, vd, vdd, vddd, td)
 
     state_cols = [sig["x"], sig["y"], sig["theta"], sig["arc"], sig["nu1"], sig["nu2"]]
     eta_c = (sig["eta1"], sig["eta2"], sig["eta_dot1"], sig["eta_dot2"])
@@ -326,6 +333,7 @@ def simulate(
     p_sets, p_idx = robot.schedule(t)
     p_cur = p_sets[0]
     geom = p_cur
+    model_kw = getattr(controller, "uses_model", False)
     k_done = n_rec  # number of valid recorded samples
     k_block = 0
     y_theta = reduction == "y_theta"
@@ -345,7 +353,10 @@ def simulate(
         # the recorded (true) tracking error; the controller sees the measured one
         eta_c[0][k], eta_c[1][k] = vd[k, 0] - v1, vd[k, 1] - v2
         eta_c[2][k], eta_c[3][k] = vdd[k, 0] - z[4], vdd[k, 1] - z[5]
-        tau_bar = controller.step(eta, eta_dot, nu_m)
+        if model_kw:
+            tau_bar = controller.step(eta, eta_dot, nu_m, theta=mv2, acc=vddd[k])
+        else:
+            tau_bar = controller.step(eta, eta_dot, nu_m)
         tau = rb.wheel_torques(tau_bar, mv2, geom, reduction)
         tbc[0][k], tbc[1][k] = tau_bar
         tbc[2][k], tbc[3][k] = tau
@@ -419,20 +430,29 @@ def allocate_signals(controller, t, vd, vdd, vddd, td) -> dict[str, np.ndarray]:
     return sig
 
 
-def resolve_engine(sim: SimSettings, controller) -> str:
-    """The loop that will run: ``fast`` or ``reference``."""
-    if sim.engine == "reference" or sim.integrator != "rk4":
+def _engine_and_reason(sim: SimSettings, controller) -> tuple[str, str | None]:
+    """The loop that will run and, when the compiled loop cannot run this controller, why."""
+    if sim.engine == "reference":
+        return "reference", None
+    if sim.integrator != "rk4":
         if sim.engine == "fast":
             raise ValueError(f"sim.engine='fast' needs sim.integrator='rk4', got {sim.integrator!r}")
-        return "reference"
-    from nhmr_exp.model import fast
+        return "reference", None
+    probe = getattr(controller, "why_not_compiled", None)
+    if probe is None or not callable(getattr(controller, "compiled_law", None)):
+        why = f"{type(controller).__name__} declares no compiled_law()"
+    else:
+        why = probe()
+    if why is not None and sim.engine == "fast":
+        raise ValueError(f"sim.engine='fast': the compiled loop cannot run {type(controller).__name__} "
+                         f"({why}); use sim.engine=auto or reference")
+    return ("reference", why) if why is not None else ("fast", None)
 
-    ok = fast.supports(controller)
-    if sim.engine == "fast" and not ok:
-        raise ValueError(
-            f"sim.engine='fast': the compiled loop does not implement {type(controller).__name__}; "
-            "use sim.engine=auto or reference")
-    return "fast" if ok else "reference"
+
+def resolve_engine(sim: SimSettings, controller) -> str:
+    """The loop that will run: ``fast`` or ``reference`` (raises ``ValueError`` for
+    ``sim.engine=fast`` with a controller or integrator the compiled loop cannot run)."""
+    return _engine_and_reason(sim, controller)[0]
 
 
 def _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, engine):

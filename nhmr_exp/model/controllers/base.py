@@ -1,6 +1,17 @@
-"""Common machinery of the RBF-network sliding mode controllers.
+"""Common machinery of the controllers.
 
-All variants compute, at each control instant ``t_k`` (eq. 17)::
+Every built-in controller is a thin, validated front of one compiled law
+(:func:`nhmr_exp.model.controllers.law.law_step`): its constructor checks the
+gains, :meth:`CompiledController.reset` builds the law's record (parameters
+and adaptive state in small arrays) and :meth:`CompiledController.step` calls
+the compiled law.  The compiled closed loop (:mod:`nhmr_exp.model.fast`) calls
+the same function from its kernel, with the record of
+:meth:`CompiledController.compiled_law`: that method is how a controller
+declares its compiled form (there is no registry).  A controller without it,
+or a subclass that overrides ``step()``, runs on the reference loop (with a
+WARNING, see :func:`nhmr_exp.model.simulate.resolve_engine`).
+
+The RBF sliding mode variants compute, at each control instant ``t_k`` (eq. 17)::
 
     tau_bar = P^T B tau = W_hat^T xi(y) + K1 S + K2 sw(S) + chi
 
@@ -8,13 +19,14 @@ from the measured tracking errors ``eta = v_d - v`` and ``eta_dot`` and the
 measured reduced velocity ``nu``; the simulation loop converts ``tau_bar``
 to wheel torques with the known geometry (``tau = (P^T B)^{-1} tau_bar``).
 They use no model of the mass properties.  A variant is one subclass that
-fixes the sliding surface (:meth:`surface`) and whether the adaptive
-compensator (16) is on (:attr:`compensator`).
+fixes the sliding surface and whether the adaptive compensator (16) is on
+(:attr:`compensator`).
 
 Adaptive states (forward Euler at the control rate ``dt``):
 
-* ``W_hat_dot = gamma_w xi S^T`` (19), in :class:`~nhmr_exp.model.neural.RBFNetwork`;
-* ``phi_hat_dot = Lambda_phi H ||S||`` (20), ``H = [1, ||nu||, 1, 1]`` (15);
+* ``W_hat_dot = gamma_w xi S^T`` (19);
+* ``phi_hat_dot = Lambda_phi H ||S||`` (20), ``H = [1, ||nu||, 1, 1]`` (15),
+  or a bounded variant chosen by ``adaptation`` (docs/controllers.md);
 * ``delta(t) = delta0 exp(-beta t)`` (exact solution of ``delta_dot = -beta delta``).
 """
 
@@ -25,21 +37,160 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from nhmr_exp.model.controllers.law import (ADAPTATION_CODES, DEFINITION_CODES, HAVE_NUMBA, NEURAL,
+                                            SWITCHING_CODES, Law, law_step)
 from nhmr_exp.model.neural import RBFNetwork, make_centres
 
-SWITCHING = ("sign", "sat", "tanh")
+SWITCHING = tuple(SWITCHING_CODES)
+ADAPTATIONS = tuple(ADAPTATION_CODES)
+#: lags of the GL sums summed directly at every step; the far history goes by blocked FFT
+GL_BLOCK = 256
 
 
-def _vec2(name: str, value, *, allow_zero: bool = False) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
+def _vec(name: str, value, n: int, *, allow_zero: bool = False) -> np.ndarray:
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    except (ValueError, TypeError):
+        arr = np.full(n, np.nan)
     ok = np.all(np.isfinite(arr)) and (np.all(arr >= 0) if allow_zero else np.all(arr > 0))
     if not ok:
         allowed = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name}={value!r}: every entry must be {allowed} (a number or 2 numbers)")
+        raise ValueError(f"{name}={value!r}: every entry must be {allowed} (1 or {n} numbers)")
     return arr
 
 
-class NeuralSlidingModeController:
+def _vec2(name: str, value, *, allow_zero: bool = False) -> np.ndarray:
+    return _vec(name, value, 2, allow_zero=allow_zero)
+
+
+def _positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name}={value!r}: must be > 0")
+    return v
+
+
+def allocate_log(n: int) -> dict[str, np.ndarray]:
+    """The controller's per-step logs for ``n`` control instants (the law writes row k)."""
+    return {"s": np.zeros((n, 2)), "frac1": np.zeros((n, 2)), "frac2": np.zeros((n, 2)),
+            "chi": np.zeros((n, 2)), "w_hat_norm": np.zeros(n), "mu_hat": np.zeros(n),
+            "delta": np.zeros(n)}
+
+
+def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
+    """A :class:`Law` record with every field this law does not use set to a neutral value
+    (the types stay the same for every controller, so the kernel compiles once)."""
+    z1, z2 = np.zeros(1), np.zeros((1, 2))
+    base = dict(
+        kind=NEURAL, fractional=0, definition=0, compensator=0, switching=0, adaptation=0,
+        dt=float(dt), bl=1.0, delta0=1.0, beta=1.0, dz_width=1.0, sigma=0.0,
+        lam=np.ones(2), k1=np.zeros(2), k2=np.zeros(2), kp=np.zeros(2), kd=np.zeros(2),
+        centres=np.zeros((0, 4)), inv_sigma2=np.zeros(0), in_scale=np.ones(4), gain=0.0,
+        w_hat=np.zeros((0, 2)), yv=None, xi=None, gamma_phi=np.zeros(4), phi=np.zeros(4),
+        phi_max=np.full(4, np.inf), ramp=z1, poly=np.zeros((2, 2)), hist=z2, wn1=z1, wn2=z1,
+        acc1=z2, acc2=z2, scale1=0.0, scale2=0.0, model=np.zeros(9),
+        S=log["s"], F1=log["frac1"], F2=log["frac2"], CHI=log["chi"], WN=log["w_hat_norm"],
+        MU=log["mu_hat"], DEL=log["delta"])
+    base.update(fields)
+    for key in ("kind", "fractional", "definition", "compensator", "switching", "adaptation"):
+        base[key] = int(base[key])
+    for key in ("bl", "delta0", "beta", "dz_width", "sigma", "gain", "scale1", "scale2"):
+        base[key] = float(base[key])
+    base["yv"] = np.zeros(base["in_scale"].size)
+    base["xi"] = np.zeros(base["centres"].shape[0])
+    return Law(**{k: (np.ascontiguousarray(v, dtype=float) if isinstance(v, np.ndarray) else v)
+                  for k, v in base.items()})
+
+
+class CompiledController:
+    """Base of the controllers whose law is :func:`~nhmr_exp.model.controllers.law.law_step`.
+
+    Subclasses implement :meth:`_make_law`; the rest is common.
+    """
+
+    #: True if :meth:`reset` needs the plant (``robot=``) for a nominal model
+    uses_model: bool = False
+
+    # -- to be provided by the subclasses -----------------------------------
+    def _make_law(self, dt: float, n_steps: int, robot) -> Law:
+        raise NotImplementedError
+
+    # -- common ---------------------------------------------------------------
+    def check_settings(self, *, dt: float, duration: float) -> None:
+        """Raise ``ValueError`` (one line naming the key) if the controller cannot run with
+        control period ``dt`` [s] over ``duration`` [s].  The one place of these checks:
+        :meth:`reset` calls it, and so should a composition root before it builds a run."""
+
+    def reset(self, *, dt: float, n_steps: int, robot=None) -> None:
+        """Clear every adaptive state, allocate logs for ``n_steps`` control instants and build
+        the compiled law's record (``robot``: the plant, for model-based controllers only)."""
+        self.check_settings(dt=dt, duration=(n_steps - 1) * dt if n_steps > 1 else dt)
+        self._dt = float(dt)
+        self._n = int(n_steps)
+        self._k = 0
+        self.log = allocate_log(self._n)
+        self._far = None
+        self._far_k = 0
+        self._law = self._make_law(self._dt, self._n, robot)
+
+    def why_not_compiled(self) -> str | None:
+        """``None`` if the compiled loop runs this controller exactly, else the reason."""
+        if not HAVE_NUMBA:
+            return "numba is not installed"
+        cls = type(self)
+        if cls.step is not CompiledController.step:
+            return f"{cls.__name__} overrides step(), which the compiled loop does not call"
+        return None
+
+    def compiled_law(self) -> Law:
+        """The record the compiled law reads and updates (valid after :meth:`reset`)."""
+        return self._law
+
+    def far_update(self, k: int) -> None:
+        """Before instant ``k``: add the far history of the GL sums (a FarField block) when
+        ``k`` is a block boundary.  Idempotent per ``k``; no-op for integer surfaces."""
+        far = self._far
+        if far is not None and k and k % far.block == 0 and k > self._far_k:
+            far.block_done(self._law.hist, k)
+            self._far_k = k
+
+    @property
+    def chunk_steps(self) -> int | None:
+        """The compiled loop must call :meth:`far_update` at multiples of this (or ``None``)."""
+        return None if self._far is None else self._far.block
+
+    def step(self, eta: np.ndarray, eta_dot: np.ndarray, nu: np.ndarray, *, theta: float = 0.0,
+             acc=(0.0, 0.0)) -> np.ndarray:
+        """Control law at the current instant; advances the adaptive states.
+
+        Parameters
+        ----------
+        eta, eta_dot : ndarray (2,)
+            Measured position and velocity tracking errors.
+        nu : ndarray (2,)
+            Measured reduced velocity v_dot (H of eq. 15; the nominal model of CTC).
+        theta : float
+            Measured heading [rad] (model-based controllers only).
+        acc : 2 floats
+            Reference acceleration v_d_ddot (model-based controllers only).
+
+        Returns
+        -------
+        ndarray (2,)
+            tau_bar = P^T B tau.
+        """
+        k = self._k
+        self.far_update(k)
+        tb = law_step(k, float(eta[0]), float(eta[1]), float(eta_dot[0]), float(eta_dot[1]),
+                      float(nu[0]), float(nu[1]), float(theta), float(acc[0]), float(acc[1]), self._law)
+        self._k = k + 1
+        return np.array(tb)
+
+
+class NeuralSlidingModeController(CompiledController):
     """Base class (not a variant itself): see the subclasses.
 
     Parameters
@@ -68,12 +219,25 @@ class NeuralSlidingModeController:
         delta(0) > 0 of eq. (16).
     beta : float
         beta > 0 of eq. (16) [1/s].
+    adaptation : {"paper", "deadzone", "projection", "sigma"}
+        Update of phi_hat (20) and chi (16) (compensator variants only):
+        ``paper`` as printed; the others keep phi_hat bounded (docs/controllers.md).
+    deadzone : float
+        eps > 0 [units of S] of ``deadzone``: boundary layer of chi and dead zone of phi_hat.
+    phi_max : float or 4 floats
+        Upper bounds > 0 of phi_hat for ``projection``.
+    sigma : float
+        sigma > 0 of ``sigma`` (leakage, units of ||S||).
     """
 
     #: whether the adaptive compensator chi (16) and phi_hat (20) are on
     compensator: bool = False
+    #: whether the RBF network (11)-(12), (19) is on
+    network: bool = True
     #: number of network inputs
     n_in: int = 4
+    #: the signal families of the network input, in order (2 values each)
+    input_families: tuple[str, ...] = ("eta", "eta_dot")
 
     def __init__(
         self,
@@ -88,6 +252,10 @@ class NeuralSlidingModeController:
         phi0=(0.0, 0.0, 0.0, 0.0),
         delta0: float = 1.0,
         beta: float = 1.0,
+        adaptation: str = "paper",
+        deadzone: float = 0.05,
+        phi_max=1.0,
+        sigma: float = 0.05,
     ) -> None:
         self.lam = _vec2("controller.lam", lam)
         self.k1 = _vec2("controller.k1", k1)
@@ -95,23 +263,19 @@ class NeuralSlidingModeController:
         if switching not in SWITCHING:
             raise ValueError(f"controller.switching={switching!r}: must be one of {', '.join(SWITCHING)}")
         self.switching = switching
-        self.boundary_layer = float(boundary_layer)
-        if not (math.isfinite(self.boundary_layer) and self.boundary_layer > 0):
-            raise ValueError(f"controller.boundary_layer={boundary_layer!r}: must be > 0")
-        gp = np.broadcast_to(np.asarray(gamma_phi, dtype=float), (4,)).copy()
-        if not np.all(np.isfinite(gp)) or np.any(gp < 0):
-            raise ValueError(f"controller.gamma_phi={gamma_phi!r}: every entry must be >= 0 (1 or 4 numbers)")
-        self.gamma_phi = gp
-        p0 = np.broadcast_to(np.asarray(phi0, dtype=float), (4,)).copy()
-        if not np.all(np.isfinite(p0)) or np.any(p0 < 0):
-            raise ValueError(f"controller.phi0={phi0!r}: every entry must be >= 0 (1 or 4 numbers)")
-        self.phi0 = p0
-        self.delta0 = float(delta0)
-        if not (math.isfinite(self.delta0) and self.delta0 > 0):
-            raise ValueError(f"controller.delta0={delta0!r}: must be > 0")
-        self.beta = float(beta)
-        if not (math.isfinite(self.beta) and self.beta > 0):
-            raise ValueError(f"controller.beta={beta!r}: must be > 0")
+        self.boundary_layer = _positive("controller.boundary_layer", boundary_layer)
+        self.gamma_phi = _vec("controller.gamma_phi", gamma_phi, 4, allow_zero=True)
+        self.phi0 = _vec("controller.phi0", phi0, 4, allow_zero=True)
+        self.delta0 = _positive("controller.delta0", delta0)
+        self.beta = _positive("controller.beta", beta)
+        if adaptation not in ADAPTATIONS:
+            raise ValueError(f"controller.adaptation={adaptation!r}: must be one of {', '.join(ADAPTATIONS)}")
+        self.adaptation = adaptation
+        self.deadzone = _positive("controller.deadzone", deadzone)
+        self.phi_max = _vec("controller.phi_max", phi_max, 4)
+        self.sigma = _positive("controller.sigma", sigma)
+        if adaptation == "projection" and np.any(self.phi0 > self.phi_max):
+            raise ValueError(f"controller.phi0={phi0!r}: must lie in [0, controller.phi_max={phi_max!r}]")
         rbf = dict(rbf or {})
         known = {"kind", "n_nodes", "low", "high", "levels", "explicit", "width", "gain", "input_scale"}
         unknown = set(rbf) - known
@@ -122,13 +286,14 @@ class NeuralSlidingModeController:
         width = rbf.pop("width", 2.0)
         gain = rbf.pop("gain", 1.0)
         input_scale = self._input_scale(rbf.pop("input_scale", None))
-        centres = make_centres(n_in=self.n_in, **rbf)
-        self.rbf = RBFNetwork(centres=centres, widths=width, n_out=2, gain=gain, input_scale=input_scale)
-        self._dt = None
+        if self.network:
+            centres = make_centres(n_in=self.n_in, **rbf)
+        else:
+            centres = np.zeros((0, self.n_in))
+        self.rbf = RBFNetwork(centres=centres, widths=width, n_out=2, gain=gain, input_scale=input_scale,
+                              allow_empty=not self.network)
+        self.phi_hat = self.phi0.copy()
         self.log: dict[str, np.ndarray] = {}
-
-    #: the signal families of the network input, in order (2 values each)
-    input_families: tuple[str, ...] = ("eta", "eta_dot")
 
     def _input_scale(self, spec) -> np.ndarray:
         """Per-input divisor from ``{family: scale}`` (families absent from this
@@ -148,100 +313,38 @@ class NeuralSlidingModeController:
             out += [val, val]
         return np.array(out)
 
-    # -- to be provided by the variants -------------------------------------
-    def _start_surface(self, eta0: np.ndarray, eta_dot0: np.ndarray) -> None:
-        """Called at the first step with the measured initial errors."""
-
-    def surface(self, eta: np.ndarray, eta_dot: np.ndarray):
-        """Return ``(S, frac1, frac2, y)``: sliding variable, the fractional terms
-        D^{alpha+1} eta and D^{alpha+2} eta (zeros for an integer surface) and
-        the network input y."""
-        raise NotImplementedError
-
-    # -- common ---------------------------------------------------------------
-    def reset(self, *, dt: float, n_steps: int) -> None:
-        """Clear every adaptive state and allocate logs for ``n_steps`` steps."""
-        self._dt = float(dt)
-        self._n = int(n_steps)
+    def reset(self, *, dt: float, n_steps: int, robot=None) -> None:
         self.rbf.reset()
         self.phi_hat = self.phi0.copy()
-        self._k = 0
-        n = self._n
-        self.log = {
-            "s": np.zeros((n, 2)),
-            "frac1": np.zeros((n, 2)),
-            "frac2": np.zeros((n, 2)),
-            "chi": np.zeros((n, 2)),
-            "w_hat_norm": np.zeros(n),
-            "mu_hat": np.zeros(n),
-            "delta": np.zeros(n),
-        }
+        super().reset(dt=dt, n_steps=n_steps, robot=robot)
 
-    def _switch(self, s: np.ndarray) -> np.ndarray:
-        if self.switching == "sign":
-            return np.sign(s)
-        if self.switching == "sat":
-            return np.clip(s / self.boundary_layer, -1.0, 1.0)
-        return np.tanh(s / self.boundary_layer)
+    def _surface_law(self, dt: float, n_steps: int) -> dict:
+        """Fields of the Law record for the sliding surface (integer surface here)."""
+        return {}
 
-    def step(self, eta: np.ndarray, eta_dot: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        """Control law (17) at the current instant; advances the adaptive states.
-
-        Parameters
-        ----------
-        eta, eta_dot : ndarray (2,)
-            Measured position and velocity tracking errors.
-        nu : ndarray (2,)
-            Measured reduced velocity v_dot (for H of eq. 15).
-
-        Returns
-        -------
-        ndarray (2,)
-            tau_bar = P^T B tau.
-        """
-        k = self._k
-        dt = self._dt
-        if k == 0:
-            self._start_surface(eta, eta_dot)
-        s, frac1, frac2, y = self.surface(eta, eta_dot)
-        xi = self.rbf.features(y)
-        tau_bar = self.rbf.output(xi) + self.k1 * s + self.k2 * self._switch(s)
-        t = k * dt
-        delta = self.delta0 * math.exp(-self.beta * t)
-        ns = math.hypot(s[0], s[1])
-        if self.compensator:
-            nnu = math.hypot(nu[0], nu[1])
-            H = np.array([1.0, nnu, 1.0, 1.0])
-            mu = float(H @ self.phi_hat)                      # (15)
-            chi = (mu * mu / (mu * ns + delta)) * s           # (16)
-            tau_bar = tau_bar + chi
-            self.phi_hat += dt * self.gamma_phi * H * ns      # (20)
-        else:
-            mu = 0.0
-            chi = np.zeros(2)
-        log = self.log
-        log["s"][k] = s
-        log["frac1"][k] = frac1
-        log["frac2"][k] = frac2
-        log["chi"][k] = chi
-        log["w_hat_norm"][k] = np.linalg.norm(self.rbf.w_hat)
-        log["mu_hat"][k] = mu
-        log["delta"][k] = delta
-        self.rbf.update(xi, s, dt)                            # (19)
-        self._k = k + 1
-        return tau_bar
+    def _make_law(self, dt: float, n_steps: int, robot) -> Law:
+        rbf = self.rbf
+        return make_law(
+            self.log, dt=dt, switching=SWITCHING_CODES[self.switching], bl=self.boundary_layer,
+            compensator=int(self.compensator), adaptation=ADAPTATION_CODES[self.adaptation],
+            dz_width=self.deadzone, sigma=self.sigma, phi_max=self.phi_max,
+            delta0=self.delta0, beta=self.beta, lam=self.lam, k1=self.k1, k2=self.k2,
+            centres=rbf.centres, inv_sigma2=rbf.inv_sigma2, in_scale=rbf.input_scale,
+            gain=rbf.gain, w_hat=rbf.w_hat, gamma_phi=self.gamma_phi, phi=self.phi_hat,
+            **self._surface_law(dt, n_steps))
 
 
 class FractionalSurfaceMixin:
     """Fractional-order sliding surface (7): ``S = D^{alpha+1} eta + eta_dot + lam eta``.
 
-    The fractional derivatives come from online GL operators
-    (:class:`~nhmr_exp.model.fractional.GLDerivative`): ``definition="ramped"``
-    (default) differentiates ``rho(t) eta(t)`` with a quintic fade-in over
-    ``ramp_s``; ``"caputo"`` removes the Taylor polynomial
+    The fractional derivatives are GL sums (:mod:`nhmr_exp.model.fractional`):
+    ``definition="ramped"`` (default) differentiates ``rho(t) eta(t)`` with a
+    quintic fade-in over ``ramp_s``; ``"caputo"`` removes the Taylor polynomial
     ``eta(0) + eta_dot(0) t`` built from the measured initial errors (the
     ``eta_ddot(0)`` term of order alpha + 2 cannot be measured, so its mild
     ``t^{-alpha}`` start-up term remains); ``"gl"`` is the paper's plain GL.
+    The last :data:`GL_BLOCK` lags are summed by the compiled law, the far
+    history exactly by blocked FFT (:class:`~nhmr_exp.model.fractional.FarField`).
     """
 
     n_in = 8
@@ -265,22 +368,26 @@ class FractionalSurfaceMixin:
         self.definition = definition
         self.memory_s = memory_s
 
-    def _start_surface(self, eta0, eta_dot0):
-        from nhmr_exp.model.fractional import GLDerivative
+    def check_settings(self, *, dt: float, duration: float) -> None:
+        mem = self.memory_s
+        if mem is not None:
+            if mem > duration * (1.0 + 1e-9):
+                raise ValueError(f"controller.memory_s={mem!r}: longer than the run (sim.duration={duration:g} s)")
+            if mem < dt:
+                raise ValueError(f"controller.memory_s={mem!r}: shorter than one step (sim.dt={dt:g} s)")
 
-        if self.memory_s is not None and self.memory_s < self._dt:
-            raise ValueError(
-                f"controller.memory_s={self.memory_s!r}: shorter than one control period dt={self._dt}"
-            )
-        initial = [np.array(eta0, dtype=float), np.array(eta_dot0, dtype=float)]
-        kw = dict(dt=self._dt, n_max=self._n, width=2, definition=self.definition, ramp_s=self.ramp_s,
-                  initial=initial if self.definition == "caputo" else None, memory_s=self.memory_s)
-        self._d1 = GLDerivative(order=self.alpha + 1.0, **kw)
-        self._d2 = GLDerivative(order=self.alpha + 2.0, **kw)
+    def _surface_law(self, dt: float, n_steps: int) -> dict:
+        from nhmr_exp.model.fractional import FarField, gl_weights, smooth_ramp
 
-    def surface(self, eta, eta_dot):
-        frac1 = self._d1.push(eta)
-        frac2 = self._d2.push(eta)
-        s = frac1 + eta_dot + self.lam * eta
-        y = np.concatenate([eta, eta_dot, frac1, frac2])
-        return s, frac1, frac2, y
+        n_rec = n_steps
+        window = n_rec if self.memory_s is None else min(int(round(self.memory_s / dt)) + 1, n_rec)
+        w1 = gl_weights(self.alpha + 1.0, window)
+        w2 = gl_weights(self.alpha + 2.0, window)
+        far = FarField(np.stack([w1, w2]), n_max=n_rec, width=2, block=GL_BLOCK)
+        self._far = far
+        B = min(GL_BLOCK, window)
+        definition = DEFINITION_CODES[self.definition]
+        ramp = (smooth_ramp(np.arange(n_rec) * dt, self.ramp_s) if definition == 2 else np.ones(1))
+        return dict(fractional=1, definition=definition, ramp=ramp, hist=np.zeros((n_rec, 2)),
+                    wn1=w1[:B].copy(), wn2=w2[:B].copy(), acc1=far.acc[0], acc2=far.acc[1],
+                    scale1=dt ** (-(self.alpha + 1.0)), scale2=dt ** (-(self.alpha + 2.0)))

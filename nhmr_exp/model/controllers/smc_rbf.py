@@ -10,18 +10,12 @@ ones.  This is our choice, not the paper's.
 
 from __future__ import annotations
 
-import numpy as np
-
 from nhmr_exp.model.controllers.base import NeuralSlidingModeController
 
 
 class SMCRBF(NeuralSlidingModeController):
-    """Integer-order RBF sliding mode controller (stand-in for [32])."""
+    """Integer-order RBF sliding mode controller (stand-in for [32]); the law is
+    :func:`~nhmr_exp.model.controllers.law.law_step` with the integer surface."""
 
     compensator = False
     n_in = 4
-
-    def surface(self, eta, eta_dot):
-        s = eta_dot + self.lam * eta
-        z = np.zeros(2)
-        return s, z, z, np.concatenate([eta, eta_dot])

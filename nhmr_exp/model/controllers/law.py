@@ -1,0 +1,266 @@
+"""The control laws, written once as compiled scalar functions.
+
+:func:`law_step` computes one control instant of every built-in controller
+from plain floats and a :class:`Law` record (the controller's parameters and
+its adaptive state in small arrays, updated in place).  The compiled closed
+loop (:mod:`nhmr_exp.model.fast`) calls it from inside its kernel; the
+controller classes' ``step()`` (the reference loop) call the very same
+compiled function, so the reference is a caller, not a copy -- as
+:func:`nhmr_exp.model.robot.rhs_scalar` is for the plant.
+
+Laws (``Law.kind``):
+
+``NEURAL`` -- RBF-network sliding mode control (the paper's eq. 7, 11-12, 15-17, 19, 20)::
+
+    S       = D^{alpha+1} eta + eta_dot + lam eta          (7)   (fractional surface)
+            = eta_dot + lam eta                                  (integer surface)
+    tau_bar = W_hat^T xi(y) + K1 S + K2 sw(S) + chi        (17)
+    mu_hat  = H^T phi_hat,  H = [1, ||nu||, 1, 1]          (15)
+    chi     = mu_hat^2 S / (mu_hat ||S|| + delta)          (16)
+    W_hat  += dt gamma_w xi S^T                            (19)
+    phi_hat+= dt Lambda_phi H ||S||                        (20)
+
+  with a network of zero nodes it is the plain sliding mode law
+  ``K1 S + K2 sw(S)`` (the ``smc`` baseline).  ``Law.adaptation`` replaces
+  (16) and (20) by a bounded variant (see docs/controllers.md):
+
+  * ``PAPER``: as printed;
+  * ``DEADZONE``: boundary layer ``chi = mu_hat S / max(||S||, eps)``
+    (Slotine & Li 1991, Sec. 7.2) and dead zone: phi_hat frozen while
+    ``||S|| <= eps`` (Ioannou & Sun 1996, Sec. 8.5.4);
+  * ``PROJECTION``: (20) followed by projection onto the box
+    ``0 <= phi_hat <= phi_max`` (Ioannou & Sun 1996, Sec. 4.4 / 8.5.5);
+  * ``SIGMA``: sigma-modification ``phi_hat_dot = Lambda_phi (H ||S|| - sigma phi_hat)``
+    (Ioannou & Sun 1996, Sec. 8.5.2).
+
+``CTC_PD`` -- computed torque with the nominal model plus PD on eta (a baseline, ours)::
+
+    tau_bar = M_bar(q) (v_d_ddot + Kd eta_dot + Kp eta) + V_bar(q, nu) nu + F_bar(nu)   (model of eq. 6)
+
+The fractional derivatives are the GL sums of :mod:`nhmr_exp.model.fractional`:
+the last ``B`` lags summed here at every step, the far history added by
+:class:`~nhmr_exp.model.fractional.FarField` (``acc1, acc2``) between chunks of
+``B`` steps (the caller's job: :meth:`NeuralSlidingModeController.far_update`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+from nhmr_exp.model.robot import nominal_terms
+
+try:  # numba is a dependency, but keep the reference path usable without it
+    from numba import njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover
+    HAVE_NUMBA = False
+
+    def njit(*args, **kwargs):
+        def deco(f):
+            return f
+        return deco if not (args and callable(args[0])) else args[0]
+
+#: Law.kind
+NEURAL, CTC_PD = 0, 1
+#: Law.definition (start-up treatment of the GL sums)
+DEFINITION_CODES = {"gl": 0, "caputo": 1, "ramped": 2}
+#: Law.switching
+SWITCHING_CODES = {"sign": 0, "sat": 1, "tanh": 2}
+#: Law.adaptation
+PAPER, DEADZONE, PROJECTION, SIGMA = range(4)
+ADAPTATION_CODES = {"paper": PAPER, "deadzone": DEADZONE, "projection": PROJECTION, "sigma": SIGMA}
+
+#: Every parameter and state array of one controller, as the compiled law reads them.
+#: Scalars are floats or ints; arrays are float64 and updated in place (``w_hat``,
+#: ``phi``, ``poly``, ``hist`` and the logs ``S .. DEL``, one row per control instant).
+Law = namedtuple("Law", [
+    "kind", "fractional", "definition", "compensator", "switching", "adaptation",
+    "dt", "bl", "delta0", "beta", "dz_width", "sigma",
+    "lam", "k1", "k2", "kp", "kd",
+    "centres", "inv_sigma2", "in_scale", "gain", "w_hat", "yv", "xi",
+    "gamma_phi", "phi", "phi_max",
+    "ramp", "poly", "hist", "wn1", "wn2", "acc1", "acc2", "scale1", "scale2",
+    "model",
+    "S", "F1", "F2", "CHI", "WN", "MU", "DEL",
+])
+
+_nominal = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(nominal_terms)
+
+
+@njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
+def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c):
+    """One control instant: ``(tau_bar1, tau_bar2) = P^T B tau``; advances the adaptive state.
+
+    Parameters
+    ----------
+    k : int
+        Index of the control instant, ``t_k = k c.dt``.
+    e1, e2 : float
+        Measured position tracking error eta = v_d - v [m or rad].
+    ed1, ed2 : float
+        Measured velocity tracking error eta_dot [m/s or rad/s].
+    nu1, nu2 : float
+        Measured reduced velocity nu = v_dot (H of eq. 15, the model of CTC).
+    th : float
+        Measured heading [rad] (CTC's model only).
+    a1, a2 : float
+        Reference acceleration v_d_ddot (CTC only).
+    c : Law
+        Parameters and state; row ``k`` of the logs is written.
+    """
+    dt = c.dt
+    S, F1, F2, CHI = c.S, c.F1, c.F2, c.CHI
+    if c.kind == CTC_PD:
+        md = c.model
+        m11, m22, vn1, vn2, f1, f2 = _nominal(th, nu1, nu2, md[0], md[1], md[2], md[3], md[4],
+                                              md[5], md[6], md[7], md[8] != 0.0)
+        tb1 = m11 * (a1 + c.kd[0] * ed1 + c.kp[0] * e1) + vn1 + f1
+        tb2 = m22 * (a2 + c.kd[1] * ed2 + c.kp[1] * e2) + vn2 + f2
+        S[k, 0] = ed1 + c.lam[0] * e1
+        S[k, 1] = ed2 + c.lam[1] * e2
+        F1[k, 0] = F1[k, 1] = F2[k, 0] = F2[k, 1] = CHI[k, 0] = CHI[k, 1] = 0.0
+        c.WN[k] = 0.0
+        c.MU[k] = 0.0
+        c.DEL[k] = 0.0
+        return tb1, tb2
+    lam = c.lam
+    yv = c.yv
+    # ---- sliding surface (7) ---------------------------------------------------
+    if c.fractional:
+        hist, poly, definition = c.hist, c.poly, c.definition
+        if k == 0 and definition == 1:  # caputo: Taylor polynomial from the measured start
+            poly[0, 0] = e1
+            poly[0, 1] = e2
+            poly[1, 0] = ed1
+            poly[1, 1] = ed2
+        h1 = e1
+        h2 = e2
+        if definition == 2:  # ramped
+            h1 *= c.ramp[k]
+            h2 *= c.ramp[k]
+        elif definition == 1:
+            tk = k * dt
+            h1 = h1 - poly[0, 0] - poly[1, 0] * tk
+            h2 = h2 - poly[0, 1] - poly[1, 1] * tk
+        hist[k, 0] = h1
+        hist[k, 1] = h2
+        wn1, wn2 = c.wn1, c.wn2
+        m_near = min(k + 1, wn1.size)
+        a11 = 0.0
+        a12 = 0.0
+        a21 = 0.0
+        a22 = 0.0
+        for j in range(m_near):   # near lags of the GL sums; the far ones are in acc1, acc2
+            f1 = hist[k - j, 0]
+            f2 = hist[k - j, 1]
+            a11 += wn1[j] * f1
+            a12 += wn1[j] * f2
+            a21 += wn2[j] * f1
+            a22 += wn2[j] * f2
+        d11 = c.scale1 * (a11 + c.acc1[k, 0])
+        d12 = c.scale1 * (a12 + c.acc1[k, 1])
+        d21 = c.scale2 * (a21 + c.acc2[k, 0])
+        d22 = c.scale2 * (a22 + c.acc2[k, 1])
+        s1 = d11 + ed1 + lam[0] * e1
+        s2 = d12 + ed2 + lam[1] * e2
+        yv[0] = e1
+        yv[1] = e2
+        yv[2] = ed1
+        yv[3] = ed2
+        yv[4] = d11
+        yv[5] = d12
+        yv[6] = d21
+        yv[7] = d22
+    else:
+        d11 = 0.0
+        d12 = 0.0
+        d21 = 0.0
+        d22 = 0.0
+        s1 = ed1 + lam[0] * e1
+        s2 = ed2 + lam[1] * e2
+        yv[0] = e1
+        yv[1] = e2
+        yv[2] = ed1
+        yv[3] = ed2
+    # ---- RBF network (11)-(12) -----------------------------------------------------
+    centres, inv_sigma2, w_hat, xi, in_scale = c.centres, c.inv_sigma2, c.w_hat, c.xi, c.in_scale
+    n_nodes, n_in = centres.shape
+    for d in range(n_in):
+        yv[d] = yv[d] / in_scale[d]
+    o1 = 0.0
+    o2 = 0.0
+    for i in range(n_nodes):
+        acc = 0.0
+        for d in range(n_in):
+            q = yv[d] - centres[i, d]
+            acc += q * q
+        xi[i] = math.exp(-acc * inv_sigma2[i])
+        o1 += xi[i] * w_hat[i, 0]
+        o2 += xi[i] * w_hat[i, 1]
+    # ---- switching term and (17) ---------------------------------------------------
+    if c.switching == 0:
+        sw1 = (s1 > 0) - (s1 < 0) * 1.0
+        sw2 = (s2 > 0) - (s2 < 0) * 1.0
+    elif c.switching == 1:
+        sw1 = min(1.0, max(-1.0, s1 / c.bl))
+        sw2 = min(1.0, max(-1.0, s2 / c.bl))
+    else:
+        sw1 = math.tanh(s1 / c.bl)
+        sw2 = math.tanh(s2 / c.bl)
+    tb1 = o1 + c.k1[0] * s1 + c.k2[0] * sw1
+    tb2 = o2 + c.k1[1] * s2 + c.k2[1] * sw2
+    tk = k * dt
+    delta = c.delta0 * math.exp(-c.beta * tk)
+    ns = math.hypot(s1, s2)
+    # ---- adaptive compensator (15), (16), (20) or a bounded variant -------------------
+    if c.compensator:
+        phi, gp, mode = c.phi, c.gamma_phi, c.adaptation
+        nnu = math.hypot(nu1, nu2)
+        mu = phi[0] + nnu * phi[1] + phi[2] + phi[3]                     # (15)
+        if mode == DEADZONE:
+            g = mu / max(ns, c.dz_width)                                 # boundary layer on chi
+        else:
+            g = mu * mu / (mu * ns + delta)                              # (16)
+        c1 = g * s1
+        c2 = g * s2
+        tb1 = tb1 + c1
+        tb2 = tb2 + c2
+        if mode == SIGMA:                                                # sigma-modification
+            sg = c.sigma
+            phi[0] += dt * gp[0] * (ns - sg * phi[0])
+            phi[1] += dt * gp[1] * (nnu * ns - sg * phi[1])
+            phi[2] += dt * gp[2] * (ns - sg * phi[2])
+            phi[3] += dt * gp[3] * (ns - sg * phi[3])
+        elif mode != DEADZONE or ns > c.dz_width:                        # (20); dead zone
+            phi[0] += dt * gp[0] * ns
+            phi[1] += dt * gp[1] * nnu * ns
+            phi[2] += dt * gp[2] * ns
+            phi[3] += dt * gp[3] * ns
+            if mode == PROJECTION:                                       # onto 0 <= phi <= phi_max
+                for i in range(4):
+                    phi[i] = min(phi[i], c.phi_max[i])
+    else:
+        mu = 0.0
+        c1 = 0.0
+        c2 = 0.0
+    S[k, 0] = s1
+    S[k, 1] = s2
+    F1[k, 0] = d11
+    F1[k, 1] = d12
+    F2[k, 0] = d21
+    F2[k, 1] = d22
+    CHI[k, 0] = c1
+    CHI[k, 1] = c2
+    wn = 0.0
+    for i in range(n_nodes):
+        wn += w_hat[i, 0] * w_hat[i, 0] + w_hat[i, 1] * w_hat[i, 1]
+    c.WN[k] = math.sqrt(wn)
+    c.MU[k] = mu
+    c.DEL[k] = delta
+    gw = dt * c.gain
+    for i in range(n_nodes):                                             # (19)
+        w_hat[i, 0] += gw * xi[i] * s1
+        w_hat[i, 1] += gw * xi[i] * s2
+    return tb1, tb2
