@@ -37,11 +37,27 @@ class Trajectory:
         """Return ``v_d, v_d_dot, v_d_ddot`` at times ``t`` [s], each (len(t), 2)."""
         raise NotImplementedError
 
+    #: samples per chunk of :meth:`min_abs_sin_theta` (bounds its memory, ~1 MB per array)
+    check_chunk: int = 1 << 16
+
     def min_abs_sin_theta(self, duration: float, dt: float = 1e-3) -> float:
-        """Smallest |sin theta_d| over [0, duration] (singularity check for y_theta)."""
-        t = np.linspace(0.0, duration, max(int(duration / dt) + 1, 2))
-        vd, _, _ = self.evaluate(t)
-        return float(np.min(np.abs(np.sin(vd[:, 1]))))
+        """Smallest |sin theta_d| over [0, duration] on the grid of step ``dt``
+        (singularity check for y_theta).
+
+        Evaluated chunk by chunk (:attr:`check_chunk` samples at a time), so the
+        memory does not grow with the horizon; the points are those of
+        ``np.linspace(0, duration, n)``, ``n = max(int(duration / dt) + 1, 2)``.
+        """
+        n = max(int(duration / dt) + 1, 2)
+        step = duration / (n - 1)
+        smin = math.inf
+        for k0 in range(0, n, self.check_chunk):
+            t = np.arange(k0, min(k0 + self.check_chunk, n), dtype=float) * step
+            if k0 + self.check_chunk >= n:
+                t[-1] = duration
+            vd, _, _ = self.evaluate(t)
+            smin = min(smin, float(np.min(np.abs(np.sin(vd[:, 1])))))
+        return smin
 
 
 class SinusoidYTheta(Trajectory):
