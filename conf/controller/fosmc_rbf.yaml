@@ -14,3 +14,7 @@ gamma_phi: ${gains.compensator.gamma_phi}
 phi0: ${gains.compensator.phi0}
 delta0: ${gains.compensator.delta0}
 beta: ${gains.compensator.beta}
+adaptation: ${gains.adaptation}
+deadzone: ${gains.compensator.deadzone}
+phi_max: ${gains.compensator.phi_max}
+sigma: ${gains.compensator.sigma}

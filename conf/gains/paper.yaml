@@ -25,3 +25,8 @@ compensator:               # proposed controller only (eq. 15, 16, 20)
   phi0: [0.0, 0.0, 0.0, 0.0]       # phi_hat(0) >= 0
   delta0: 1.0                      # delta(0) > 0 of eq. (16)
   beta: 0.2                        # [1/s] delta_dot = -beta delta
+  # parameters of the bounded adaptation laws (gains.adaptation; ours, see docs/controllers.md)
+  deadzone: 0.05                   # eps > 0 [units of S]: boundary layer of chi and dead zone of phi_hat (deadzone)
+  phi_max: [0.05, 0.05, 0.05, 0.05]  # upper bounds > 0 of phi_hat (projection)
+  sigma: 0.05                      # sigma > 0 [units of ||S||]: leakage of phi_hat (sigma)
+adaptation: paper          # update of phi_hat (20) and chi (16): paper (as printed, unbounded) | deadzone | projection | sigma
