@@ -30,3 +30,6 @@ compensator:               # proposed controller only (eq. 15, 16, 20)
   phi_max: [0.05, 0.05, 0.05, 0.05]  # upper bounds > 0 of phi_hat (projection)
   sigma: 0.05                      # sigma > 0 [units of ||S||]: leakage of phi_hat (sigma)
 adaptation: paper          # update of phi_hat (20) and chi (16): paper (as printed, unbounded) | deadzone | projection | sigma
+ctc:                       # computed-torque baseline (controller=ctc_pd; ours): eta_ddot + kd eta_dot + kp eta = 0 on the nominal model
+  kp: [25.0, 25.0]         # [1/s^2] Kp = diag > 0
+  kd: [10.0, 10.0]         # [1/s] Kd = diag > 0 (kd = 2 sqrt(kp): critically damped)
