@@ -121,7 +121,7 @@ def test_engine_follows_the_declared_compiled_form_and_rk45():
         resolve_engine(SimSettings(engine="fast"), OwnStep())
 
 
-def test_reference_fallback_warns_once_per_run(caplog):
+def test_reference_fallback_warns_once_per_run(caplog, monkeypatch):
     import logging
 
     from nhmr_exp.model import robot as rb
@@ -133,11 +133,18 @@ def test_reference_fallback_warns_once_per_run(caplog):
         def step(self, eta, eta_dot, nu, **kw):
             return super().step(eta, eta_dot, nu, **kw)
 
-    with caplog.at_level(logging.INFO, logger="nhmr_exp.model.simulate"):
-        res = simulate(robot=rb.make_robot(), controller=OwnStep(), trajectory=SinusoidYTheta(),
-                       sim=SimSettings(duration=0.5))
+    logger = logging.getLogger("nhmr_exp.model.simulate")
+    monkeypatch.setattr(logger, "disabled", False)   # a Hydra run earlier in the session may disable it
+    logger.addHandler(caplog.handler)
+    try:
+        with caplog.at_level(logging.INFO, logger="nhmr_exp.model.simulate"):
+            res = simulate(robot=rb.make_robot(), controller=OwnStep(), trajectory=SinusoidYTheta(),
+                           sim=SimSettings(duration=0.5))
+    finally:
+        logger.removeHandler(caplog.handler)
     assert res.info["engine"] == "reference"
-    warnings = [r for r in caplog.records if r.levelno == logging.WARNING]
+    # distinct records (the handler may see a record twice: attached and by propagation)
+    warnings = list({id(r): r for r in caplog.records if r.levelno == logging.WARNING}.values())
     assert len(warnings) == 1
     assert "OwnStep" in warnings[0].getMessage() and "overrides step()" in warnings[0].getMessage()
     assert "reference loop" in warnings[0].getMessage()
