@@ -57,6 +57,8 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, vd, vdd, vddd, td, noise, pm
     k3v = np.empty(6)
     k4v = np.empty(6)
     zt = np.empty(6)
+    yv = np.empty(law.in_scale.size)
+    xi = np.empty(law.centres.shape[0])
     for k in range(k0, k1):
         x, y, th, arc, n1, n2 = z[0], z[1], z[2], z[3], z[4], z[5]
         ST[k, 0] = x
@@ -85,7 +87,7 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, vd, vdd, vddd, td, noise, pm
         ETA[k, 1] = vd[k, 1] - v2
         ETA[k, 2] = vdd[k, 0] - n1
         ETA[k, 3] = vdd[k, 1] - n2
-        tb1, tb2 = law_step(k, e1, e2, ed1, ed2, nu1, nu2, mv2, vddd[k, 0], vddd[k, 1], law)
+        tb1, tb2 = law_step(k, e1, e2, ed1, ed2, nu1, nu2, mv2, vddd[k, 0], vddd[k, 1], law, yv, xi)
         tr, tl = _wheel(tb1, tb2, mv2, r, b, ytheta)   # tau = (P^T B)^-1 tau_bar
         TAUB[k, 0] = tb1
         TAUB[k, 1] = tb2

@@ -185,7 +185,8 @@ class CompiledController:
         k = self._k
         self.far_update(k)
         tb = law_step(k, float(eta[0]), float(eta[1]), float(eta_dot[0]), float(eta_dot[1]),
-                      float(nu[0]), float(nu[1]), float(theta), float(acc[0]), float(acc[1]), self._law)
+                      float(nu[0]), float(nu[1]), float(theta), float(acc[0]), float(acc[1]), self._law,
+                      self._law.yv, self._law.xi)
         self._k = k + 1
         return np.array(tb)
 

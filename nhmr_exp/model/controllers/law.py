@@ -89,8 +89,9 @@ Law = namedtuple("Law", [
 _nominal = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(nominal_terms)
 
 
-@njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c):
+# inline="always": inlined into the kernel's loop (no per-step call with the whole record)
+@njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
     """One control instant: ``(tau_bar1, tau_bar2) = P^T B tau``; advances the adaptive state.
 
     Parameters
@@ -109,6 +110,10 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c):
         Reference acceleration v_d_ddot (CTC only).
     c : Law
         Parameters and state; row ``k`` of the logs is written.
+    yv, xi : ndarray
+        Scratch arrays of the network input (``c.in_scale.size``) and features
+        (``c.centres.shape[0]``): ``c.yv, c.xi``, or the kernel's own (local arrays
+        let the compiler keep them out of memory).
     """
     dt = c.dt
     S, F1, F2, CHI = c.S, c.F1, c.F2, c.CHI
@@ -126,7 +131,6 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c):
         c.DEL[k] = 0.0
         return tb1, tb2
     lam = c.lam
-    yv = c.yv
     # ---- sliding surface (7) ---------------------------------------------------
     if c.fractional:
         hist, poly, definition = c.hist, c.poly, c.definition
@@ -185,7 +189,7 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c):
         yv[2] = ed1
         yv[3] = ed2
     # ---- RBF network (11)-(12) -----------------------------------------------------
-    centres, inv_sigma2, w_hat, xi, in_scale = c.centres, c.inv_sigma2, c.w_hat, c.xi, c.in_scale
+    centres, inv_sigma2, w_hat, in_scale = c.centres, c.inv_sigma2, c.w_hat, c.in_scale
     n_nodes, n_in = centres.shape
     for d in range(n_in):
         yv[d] = yv[d] / in_scale[d]
