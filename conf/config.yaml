@@ -20,6 +20,17 @@ initial:
   x0: 0.0                  # [m] initial x (not a reduced coordinate)
   y0: 0.0                  # [m] initial y (v_omega only)
 
+batch:                     # simulations run in-process by one job (their metrics land in its metrics.json as `runs`)
+  axes: {}                 # dotted key -> list of values, the job runs their Cartesian product,
+                           # e.g. batch.axes.seed=[0,1,2]; not config groups (controller, robot, ...)
+  threads: 0               # simulations at once in the job; 0 = the CPUs of this process / hydra.launcher.n_jobs
+
+limits:                    # refused (exit 2) before anything is allocated; raise them knowingly
+  max_steps: 2.0e7         # control steps x sim.substeps of one simulation (sim.duration / sim.dt)
+  max_rbf_nodes: 1.0e4     # N of the RBF layer (gains.rbf.n_nodes, or the grid / explicit centres)
+  max_memory_bytes: 8.0e9  # [B] estimated arrays of the simulations that run at once (~0.8 kB per step each)
+  max_log_bytes: 8.0e9     # [B] estimated MCAP bytes a job writes (log.decimation, log=off reduce it)
+
 measurement:
   std_v: [0.0, 0.0]        # std of noise on the measured v [m, rad]; off by default
   std_nu: [0.0, 0.0]       # std of noise on the measured nu [m/s, rad/s]

@@ -1,16 +1,18 @@
 """Typed schema of the root config (Hydra ConfigStore).
 
 The groups whose options name a class by ``_target_`` (robot, trajectory,
-disturbance, controller) are validated by the classes' keyword-only
-constructors; ``sim``, ``log``, ``initial`` and ``measurement`` are typed
-here, so a misspelt key or a wrong type fails when the config is composed.
+disturbance, controller) are checked by :func:`nhmr_exp.experiment.build`
+(targets, value types, sizes) and validated by the classes' keyword-only
+constructors; ``sim``, ``log``, ``initial``, ``measurement``, ``batch`` and
+``limits`` are typed here, so a misspelt key or a wrong type fails when the
+config is composed.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, List
+from typing import Any, Dict, List, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -24,7 +26,8 @@ def _sim_conf():
 
     hints = typing.get_type_hints(SimSettings)
     spec = [(f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(SimSettings)]
-    spec.append(("steady_state_from", float, field(default=10.0)))
+    # null (default): the last half of the horizon, [duration / 2, duration]
+    spec.append(("steady_state_from", Optional[float], field(default=None)))
     cls = dataclasses.make_dataclass("SimConf", spec)
     cls.__module__, cls.__qualname__ = __name__, "SimConf"  # picklable (configs cross processes)
     return cls
@@ -59,6 +62,34 @@ class MeasurementConf:
 
 
 @dataclass
+class BatchConf:
+    """``batch.*``: simulations run in-process by one job (see :func:`nhmr_exp.experiment.run_job`).
+
+    ``axes`` maps a dotted config key to a list of values; the job runs the Cartesian product.
+    ``threads``: simulations at once (0 = the CPUs this process may use, divided by the parallel
+    launcher's ``n_jobs``).
+    """
+
+    axes: Dict[str, Any] = field(default_factory=dict)
+    threads: int = 0
+
+
+@dataclass
+class LimitsConf:
+    """``limits.*``: problem sizes refused before anything is allocated (raise them knowingly).
+
+    ``max_steps``: control steps x RK4 substeps of one simulation; ``max_rbf_nodes``: N of the
+    RBF layer; ``max_memory_bytes``: estimated arrays of the simulations that run at once [B];
+    ``max_log_bytes``: estimated MCAP bytes a job writes [B].
+    """
+
+    max_steps: float = 2.0e7
+    max_rbf_nodes: float = 1.0e4
+    max_memory_bytes: float = 8.0e9
+    max_log_bytes: float = 8.0e9
+
+
+@dataclass
 class Config:
     robot: Any = None
     trajectory: Any = None
@@ -69,6 +100,8 @@ class Config:
     log: LogConf = field(default_factory=LogConf)
     initial: InitialConf = field(default_factory=InitialConf)
     measurement: MeasurementConf = field(default_factory=MeasurementConf)
+    batch: BatchConf = field(default_factory=BatchConf)
+    limits: LimitsConf = field(default_factory=LimitsConf)
     seed: int = 0
 
 

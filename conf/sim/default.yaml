@@ -8,5 +8,5 @@ atol: 1.0e-12              # RK45 absolute tolerance
 tau_max: 1.0e6             # [N m] divergence limit on |wheel torque|
 sin_min: 0.05              # divergence limit on |sin theta| (y_theta singularity)
 state_max: 1.0e6           # divergence limit on |state|
-steady_state_from: 10.0    # [s] start of the window of the rms_ss.* metrics
+steady_state_from: null    # [s] start of the window of the rms_ss.* metrics; null = the last half, [duration/2, duration]
 engine: auto               # auto (compiled loop where supported) | fast (compiled, numba) | reference (Python loop)

@@ -3,4 +3,3 @@ defaults:
   - default
   - _self_
 duration: 2.0              # [s]
-steady_state_from: 1.0     # [s]
