@@ -945,8 +945,16 @@ def batch_plan(cfg: DictConfig) -> BatchPlan | None:
     axes_raw = OmegaConf.to_container(axes_node, resolve=True) if isinstance(axes_node, DictConfig) else axes_node
     if not isinstance(axes_raw, dict):
         raise ConfigError(f"batch.axes={_show(axes_raw)}: must map config keys to lists of values")
+
+    def flatten(node, prefix=""):  # `batch.axes.robot.h_scale=[..]` from the command line nests
+        for k, v in node.items():
+            if isinstance(v, dict) and v:
+                yield from flatten(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}", v
+
     axes: dict[str, list] = {}
-    for key, values in axes_raw.items():
+    for key, values in flatten(axes_raw):
         key = str(key)
         if key in _NOT_AXES or key.split(".")[0] in ("batch", "hydra"):
             raise _axis_error(key, "cannot be a batch axis (a config group or the batch itself; sweep it with Hydra)")

@@ -106,5 +106,13 @@ class Config:
 
 
 def register() -> None:
-    """Store the schema as the config ``schema`` (idempotent)."""
-    ConfigStore.instance().store(name="schema", node=Config)
+    """Store the schema as the config ``schema`` (idempotent).
+
+    ``batch.axes`` is the one open mapping of the root: its struct flag is off, so that
+    ``batch.axes.seed=[0,1,2]`` adds an axis from the command line without a ``+``.
+    """
+    from omegaconf import OmegaConf
+
+    node = OmegaConf.structured(Config)
+    OmegaConf.set_struct(node.batch.axes, False)
+    ConfigStore.instance().store(name="schema", node=node)
