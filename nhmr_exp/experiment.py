@@ -815,7 +815,7 @@ def run_job(
     metrics_path = out_dir / "metrics.json"
     t_wall = time.perf_counter()
     try:
-        plan = batch_plan(cfg)
+        plan = batch_plan(cfg, overrides=overrides)
         if plan is not None and len(plan.runs) > 1:
             return run_batch(cfg, plan, out_dir, record=record, progress=progress)
         job_cfg = cfg if plan is None else plan.config_of(plan.runs[0])
@@ -926,8 +926,11 @@ def _axis_error(key: str, msg: str) -> ConfigError:
     return ConfigError(f"batch.axes.{key}: {msg}")
 
 
-def batch_plan(cfg: DictConfig) -> BatchPlan | None:
+def batch_plan(cfg: DictConfig, *, overrides: Sequence[str] = ()) -> BatchPlan | None:
     """Check ``batch.*`` and list the simulations; None when ``batch.axes`` is empty.
+
+    An axis whose key the job's ``overrides`` set (``robot.h_scale=0.8`` on the command line,
+    or swept by Hydra) is dropped: the value the user typed wins over the bundle's list.
 
     Every axis key must name an existing leaf or node of the config outside the config groups'
     choices, with a non-empty list of values; each value is applied alone to a copy of the
@@ -953,9 +956,12 @@ def batch_plan(cfg: DictConfig) -> BatchPlan | None:
             else:
                 yield f"{prefix}{k}", v
 
+    typed = {o.split("=", 1)[0].lstrip("+~") for o in overrides if "=" in o}
     axes: dict[str, list] = {}
     for key, values in flatten(axes_raw):
         key = str(key)
+        if key in typed:
+            continue
         if key in _NOT_AXES or key.split(".")[0] in ("batch", "hydra"):
             raise _axis_error(key, "cannot be a batch axis (a config group or the batch itself; sweep it with Hydra)")
         if OmegaConf.select(cfg, key, default=_ABSENT) is _ABSENT:
@@ -963,6 +969,8 @@ def batch_plan(cfg: DictConfig) -> BatchPlan | None:
         if not isinstance(values, list) or not values:
             raise _axis_error(key, f"{_show(values)} must be a non-empty list of values, e.g. [0,1,2]")
         axes[key] = values
+    if not axes:
+        return None
     runs = [dict(zip(axes, combo)) for combo in itertools.product(*axes.values())]
     base = resolve(cfg)
     affects: dict[str, list[str]] = {}

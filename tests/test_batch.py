@@ -71,14 +71,14 @@ def test_empty_or_single_batch_writes_a_plain_job_record(tmp_path):
     ("batch.axes.controller=[smc_rbf]", "batch.axes.controller: cannot be a batch axis"),
     ("batch.axes.robot.mass_scale=[1.0,-2.0]", "batch.axes.robot.mass_scale: value -2.0"),
     ("batch.axes.gains.k1=[[1.0,2.0],[a,b]]", "batch.axes.gains.k1: value ['a', 'b']"),
-    ("batch.axes.sim.duration=[0.5,nan]", "batch.axes.sim.duration: value nan"),
+    ("batch.axes.initial.x0=[0.0,nan]", "batch.axes.initial.x0: value nan"),
     ("batch.axes.seed=[]", "batch.axes.seed: [] must be a non-empty list"),
     ("batch.axes.seed=3", "batch.axes.seed: 3 must be a non-empty list"),
     ("batch.threads=-1", "batch.threads=-1"),
 ])
 def test_bad_axis_is_one_line_naming_it(tmp_path, override, needle):
     with pytest.raises(ConfigError) as exc:
-        run_job(_compose(TINY + [override]), tmp_path / "bad")
+        run_job(_compose(TINY + [override]), tmp_path / "bad", overrides=TINY)
     msg = str(exc.value)
     assert needle in msg and "\n" not in msg
     rec = _read(tmp_path / "bad")
@@ -135,3 +135,12 @@ def test_robustness_experiment_is_27_jobs_of_90_simulations():
     for line in params.split("params:")[1].strip().splitlines():
         jobs *= len(line.split("#")[0].split(":", 1)[1].split(","))
     assert jobs * len(plan.runs) == 2430 and jobs == 27
+
+
+def test_a_key_the_user_sets_wins_over_the_bundles_axis(tmp_path):
+    """`experiment=robustness seed=3 robot.h_scale=0.8`: those two axes are dropped, the others stay."""
+    over = ["experiment=robustness", "seed=3", "robot.h_scale=0.8"]
+    plan = batch_plan(_compose(over), overrides=over)
+    assert list(plan.axes) == ["robot.inertia_scale"] and len(plan.runs) == 3
+    over += ["robot.inertia_scale=1.0"]
+    assert batch_plan(_compose(over), overrides=over) is None
