@@ -483,7 +483,7 @@ def _instantiate(group: str, node: Mapping) -> Any:
             except Exception:  # pragma: no cover - best effort
                 allowed = "see the class docstring"
             raise ConfigError(f"{group}.{bad}: unknown key for {node['_target_']}; allowed: {allowed}") from None
-        if isinstance(cause, ValueError) and "=" in text.split(":")[0]:
+        if isinstance(cause, ValueError) and (text.startswith(group) or "=" in text.split(":")[0]):
             # the classes name the key themselves (e.g. "controller.alpha=1.5: ...")
             raise ConfigError(text) from None
         raise ConfigError(f"{group}: {text}") from None
@@ -581,10 +581,10 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
     _check(_is_number(lg["block_s"]) and float(lg["block_s"]) > 0, f"log.block_s={lg['block_s']!r}: must be > 0 [s]")
     from nhmr_exp.recording import COMPRESSIONS, ENCODINGS
 
-    _check(str(lg["encoding"]) in ENCODINGS, f"log.encoding={lg['encoding']}: must be one of {', '.join(ENCODINGS)}")
-    _check(str(lg["layout"]) in LAYOUTS, f"log.layout={lg['layout']}: must be one of {', '.join(LAYOUTS)}")
+    _check(str(lg["encoding"]) in ENCODINGS, f"log.encoding={str(lg['encoding'])!r}: must be one of {', '.join(ENCODINGS)}")
+    _check(str(lg["layout"]) in LAYOUTS, f"log.layout={str(lg['layout'])!r}: must be one of {', '.join(LAYOUTS)}")
     _check(str(lg["compression"]) in COMPRESSIONS,
-           f"log.compression={lg['compression']}: must be one of {', '.join(COMPRESSIONS)}")
+           f"log.compression={str(lg['compression'])!r}: must be one of {', '.join(COMPRESSIONS)}")
     seed = resolved.get("seed", 0)
     _check(_is_number(seed) and int(seed) == seed and seed >= 0, f"seed={_show(seed)}: must be an integer >= 0")
     return Experiment(robot=robot, trajectory=trajectory, disturbance=disturbance, controller=controller,
