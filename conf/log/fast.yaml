@@ -1,7 +1,7 @@
-# Log every run at full rate at the lowest cost: one ROS 2 (CDR) message per control step, uncompressed chunks.
+# The cheapest full-rate log: the default layout (CDR, one /step message a step) with uncompressed chunks.
 mcap: true                 # write run.mcap
 decimation: 1              # keep every n-th control sample (>= 1)
-block_s: 1.0               # [s of simulated time] flushed to disk per block
+block_s: 1.0               # [s of simulated time] one chunk per block, on disk at once
 encoding: cdr              # ROS 2 messages (ros2msg schema, CDR payloads: float64 values bit for bit)
 layout: step               # one channel /step (type nhmr_exp/msg/Step) carrying all 36 signals; plot /step.x, /step.tau_right, ...
-compression: none          # float64 payloads shrink 12 % with zstd, which would take ~40-50 % of the writing time
+compression: none          # chunks as they are: ~25 % bigger than zstd, ~20 % less writing time (docs/performance.md)

@@ -2,6 +2,6 @@
 mcap: false
 decimation: 1
 block_s: 1.0
-encoding: json
-layout: families
+encoding: cdr
+layout: step
 compression: zstd
