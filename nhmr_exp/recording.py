@@ -797,11 +797,14 @@ def _scan(path: Path, *, keep_data: bool) -> _Scan:
                     _handle(scan, record, keep_data)
                 start = end
         except Exception as exc:  # EndOfFile, a damaged record header, ... : stop here
-            where = "no footer: the writer did not finish (e.g. the run was killed)" if start < size \
-                and not scan.footer else "unreadable record"
-            scan.damaged.append(f"record at byte {start} of {size}: {where}; {_error_name(exc)}")
-    if not scan.footer and not any(d.startswith("record at byte") for d in scan.damaged):
-        scan.damaged.append(f"record at byte {size} of {size}: no footer (file ends early)")
+            scan.damaged.append(
+                f"no footer: the file ends at byte {size} after complete records (the writer did not "
+                f"finish, e.g. the run was killed)" if start >= size else
+                f"record at byte {start} of {size} is cut or unreadable ({_error_name(exc)}); "
+                + ("no footer: the writer did not finish or the file is damaged" if not scan.footer
+                   else "after the footer"))
+    if not scan.footer and not any("footer" in d for d in scan.damaged):
+        scan.damaged.append(f"no footer: the file ends at byte {size}")
     scan.complete = not scan.damaged
     if not scan.complete:
         n = sum(scan.counts.values())

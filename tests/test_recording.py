@@ -65,7 +65,10 @@ def as_read_back(values):
 
 
 def write_run(path, blocks, **kwargs):
+    """Write ``blocks``; JSON and no Foxglove 3D channels unless asked (tests of those below)."""
     kwargs.setdefault("channels", CHANNELS)
+    kwargs.setdefault("encoding", "json")
+    kwargs.setdefault("viz_rate_hz", 0)
     with RunWriter(path, **kwargs) as writer:
         for t, data in blocks:
             writer.write_block(t, data)
@@ -248,8 +251,10 @@ def test_summarize_complete_file(tmp_path):
     assert s["complete"] is True and s["note"] == ""
     assert s["profile"] == "p1"
     assert "mcap-python" in s["library"]
-    assert s["channels"]["/state"] == {"schema": "state", "messages": 20,
-                                       "fields": ["x", "y", "theta"]}
+    assert s["channels"]["/state"] == {"schema": "state", "messages": 20, "fields": ["x", "y", "theta"],
+                                       "message_encoding": "json", "start_s": 0.0, "end_s": 19 * DT}
+    assert s["damaged"] == [] and s["crc_checked"] is True and s["chunks_ok"] == 2
+    assert s["size_bytes"] == path.stat().st_size
     assert s["channels"]["/error"]["messages"] == 20
     assert s["start_s"] == 0.0
     assert s["end_s"] == pytest.approx(19 * DT)
@@ -282,7 +287,7 @@ def test_each_block_is_on_disk_before_close(tmp_path):
 def _write_with_sizes(path, blocks):
     """Write blocks + a progress record after each, returning file sizes after each block."""
     sizes = []
-    with RunWriter(path, channels=CHANNELS, metadata={"run": {"seed": "7"}}) as w:
+    with RunWriter(path, channels=CHANNELS, metadata={"run": {"seed": "7"}}, encoding="json") as w:
         for i, (t, data) in enumerate(blocks):
             w.write_block(t, data)
             w.add_metadata("progress", {"block": str(i)})
@@ -409,7 +414,7 @@ def test_exception_inside_with_still_finishes_file(tmp_path):
     path = tmp_path / "exc.mcap"
     blocks = make_blocks([12, 12])
     with pytest.raises(RuntimeError, match="diverged"):
-        with RunWriter(path, channels=CHANNELS) as w:
+        with RunWriter(path, channels=CHANNELS, viz_rate_hz=0) as w:
             w.write_block(*blocks[0])
             w.add_metadata("status", {"state": "failed", "reason": "diverged"})
             raise RuntimeError("simulation diverged")
@@ -486,142 +491,14 @@ def test_missing_file_is_file_not_found(tmp_path):
         read_run(tmp_path / "nope.mcap")
 
 
-# --------------------------------------------------------------------------- fast encoder
-
-
-def test_encoder_round_trips_random_bit_patterns_exactly():
-    """Every finite double (random bit patterns: all exponents, subnormals, both zeros) is
-    written as text that reads back as the same bits; the payload is strict JSON."""
-    from nhmr_exp.mcap_encode import Layout, encode_block
-
-    rng = np.random.default_rng(7)
-    bits = rng.integers(0, 2**63, size=60_000, dtype=np.int64).astype(np.uint64)
-    bits[::2] |= np.uint64(1) << np.uint64(63)  # negative half
-    values = bits.view(np.float64)
-    values = values[np.isfinite(values)][:50_000]
-    values[:4] = [0.0, -0.0, 5e-324, np.finfo(float).max]
-    n = values.size // 2
-    cols = values[: 2 * n].reshape(n, 2)
-    t = np.arange(n) * 1e-3
-    records, offsets = encode_block(Layout([(1, ["a"])]), [np.column_stack([t, cols[:, 0]])],
-                                    np.arange(n), np.arange(n) * 10**6, 0)
-    buf = records.tobytes()
-    got = []
-    for o in offsets[0].tolist():
-        length = int.from_bytes(buf[o + 1:o + 9], "little")
-        msg = json.loads(buf[o + 31:o + 9 + length], parse_constant=_reject_constant)
-        got.append(msg["a"])
-    assert np.array_equal(np.array(got).view(np.uint64), cols[:, 0].view(np.uint64))
-
-
-def test_encoder_rejects_text_of_the_wrong_shape():
-    from nhmr_exp import mcap_encode
-
-    lay = mcap_encode.Layout([(1, ["a", "b"])])
-    kernel = mcap_encode._assemble()
-    for text in (b"[[1.0,2.0]]", b"[[1.0,2.0,3.0,4.0]]", b"[1.0,2.0,3.0]", b"[[1.0,2.0,3.0]",
-                 b"[[1.0,2.0,3.0],[4.0,5.0,6.0]]", b"[[1.0,2.0,3.0]]]", b"[[1.0,2.0,3.0],",
-                 b"[[1.0,2.0,3.0]x", b"[[1.0,2.0,3.0,]]", b"[[1.0,2.0]3.0]", b"[", b"", b"[]"):
-        src = np.frombuffer(text, dtype=np.uint8)
-        _out, _off, err = kernel(src, np.array([0, len(text)]), lay.n_vals, lay.frags,
-                                 lay.frag_pos, lay.frag_first, lay.channel_ids,
-                                 np.zeros(1, np.int64), np.zeros(1, np.int64), np.int64(0))
-        assert err == 1, text
-
-
-def _messages(path):
-    return [(channel.topic, message.sequence, message.log_time, message.publish_time,
-             message.data) for _schema, channel, message in raw_messages(path)]
-
-
-def test_block_append_equals_mcap_add_message(tmp_path, monkeypatch):
-    """The block append (records straight into the chunk) writes the same messages, in the
-    same order, with the same statistics as mcap's own ``Writer.add_message``."""
-    blocks = make_blocks([40, 25, 33], seed=3)
-    fast = tmp_path / "fast.mcap"
-    write_run(fast, blocks, decimation=2)
-    monkeypatch.setattr(RunWriter, "_internals", lambda self: None)
-    slow = tmp_path / "slow.mcap"
-    write_run(slow, blocks, decimation=2)
-    assert _messages(fast) == _messages(slow)
-    assert summarize(fast)["channels"] == summarize(slow)["channels"]
-    a, b = read_run(fast), read_run(slow)
-    assert a.complete and b.complete
-    for topic in CHANNELS:
-        for name, values in a.channels[topic].items():
-            np.testing.assert_array_equal(values, b.channels[topic][name])
-
-
-def test_chunks_without_the_own_compressor_read_the_same(tmp_path, monkeypatch):
-    """If mcap's private chunk state is not there, mcap's own chunk code runs (zstd at its
-    default level): same messages."""
-    from nhmr_exp import recording
-
-    blocks = make_blocks([30, 30], seed=4)
-    ours = tmp_path / "ours.mcap"
-    write_run(ours, blocks)
-    monkeypatch.setattr(recording._ChunkWriter, "_ATTRS", ("_Writer__no_such_attribute",))
-    base = tmp_path / "base.mcap"
-    write_run(base, blocks)
-    assert _messages(ours) == _messages(base)
-    with open(ours, "rb") as f:
-        chunk_count = make_reader(f).get_summary().statistics.chunk_count
-    assert chunk_count == 2
-
-
-# --------------------------------------------------------------------------- fast reader
-
-
 def _same_runlog(a, b):
-    assert a.metadata == b.metadata and a.complete == b.complete and a.note == b.note
+    """Two RunLogs hold the same signals (bit for bit), metadata and completeness."""
+    assert a.complete == b.complete and a.metadata == b.metadata
     assert list(a.channels) == list(b.channels)
-    for topic in a.channels:
-        assert list(a.channels[topic]) == list(b.channels[topic])
-        for name, x in a.channels[topic].items():
-            y = b.channels[topic][name]
-            assert x.dtype == y.dtype and x.shape == y.shape
-            assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), (topic, name)
-
-
-@pytest.mark.parametrize("sizes, decimation", [([50, 37, 64], 1), ([1], 1), ([30, 30, 30], 7),
-                                               ([6, 0, 9], 2)])
-def test_fast_reader_equals_the_general_reader(tmp_path, monkeypatch, sizes, decimation):
-    from nhmr_exp import recording
-
-    path = tmp_path / "run.mcap"
-    write_run(path, make_blocks(sizes, seed=5), decimation=decimation,
-              metadata={"run": {"seed": "5"}})
-    calls = []
-    real = recording._read_fast
-    monkeypatch.setattr(recording, "_read_fast", lambda p: calls.append(p) or real(p))
-    fast = read_run(path)
-    assert calls and real(path) is not None  # the fast path read it
-    monkeypatch.setattr(recording, "_read_fast", lambda p: None)
-    _same_runlog(fast, read_run(path))
-
-
-def test_fast_reader_declines_other_json_layouts(tmp_path):
-    """A JSON channel written by someone else (keys in another order, extra key): the fast
-    path declines and the general path reads it."""
-    from mcap.writer import Writer
-
-    from nhmr_exp import recording
-
-    path = tmp_path / "other.mcap"
-    with open(path, "wb") as f:
-        w = Writer(f)
-        w.start()
-        sid = w.register_schema("s", SCHEMA_ENCODING, json.dumps(
-            {"type": "object", "properties": {"t": {}, "a": {}, "b": {}}}).encode())
-        cid = w.register_channel("/x", MESSAGE_ENCODING, sid)
-        for i in range(5):
-            msg = {"b": float(i), "t": i * 0.1, "a": -float(i), "note": "x"}
-            w.add_message(cid, i * 10**8, json.dumps(msg).encode(), i * 10**8)
-        w.finish()
-    assert recording._read_fast(path) is None
-    log = read_run(path)
-    np.testing.assert_array_equal(log.channels["/x"]["a"], -np.arange(5.0))
-    np.testing.assert_array_equal(log.channels["/x"]["b"], np.arange(5.0))
+    for topic, ch in a.channels.items():
+        assert list(ch) == list(b.channels[topic])
+        for name, v in ch.items():
+            assert np.array_equal(v.view(np.uint64), b.channels[topic][name].view(np.uint64)), (topic, name)
 
 
 # ------------------------------------------------------------------------- log.encoding=cdr
@@ -631,12 +508,10 @@ def _chunk_compressions(path):
 
 
 @pytest.mark.parametrize("compression", ["zstd", "none"])
-def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch, compression):
+def test_cdr_round_trips_every_bit_pattern(tmp_path, compression):
     """CDR payloads are the float64 values themselves: NaN payloads, infinities, -0.0 and
     subnormals come back bit for bit (the JSON log maps non-finite values to null/NaN), from
     compressed and uncompressed chunks."""
-    from nhmr_exp import recording
-
     rng = np.random.default_rng(11)
     blocks = make_blocks([40, 25, 33], seed=9)
     for _t, data in blocks:  # random bit patterns: every kind of double, NaN payloads included
@@ -644,7 +519,6 @@ def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch
     path = tmp_path / "run.mcap"
     write_run(path, blocks, encoding="cdr", decimation=2, metadata={"run": {"seed": "9"}}, compression=compression)
     assert _chunk_compressions(path) == {"zstd" if compression == "zstd" else ""}
-    assert recording._read_fast(path) is not None  # the compiled path reads it
     fast = read_run(path)
     keep = slice(0, None, 2)
     for topic, fields in CHANNELS.items():
@@ -652,8 +526,6 @@ def test_cdr_round_trips_every_bit_pattern_on_both_readers(tmp_path, monkeypatch
         for name in fields:
             written = concat(blocks, topic, name)[keep]
             assert np.array_equal(fast.channels[topic][name].view(np.uint64), written.view(np.uint64)), name
-    monkeypatch.setattr(recording, "_read_fast", lambda p: None)
-    _same_runlog(fast, read_run(path))
 
 
 @pytest.mark.parametrize("compression", ["zstd", "none"])
@@ -713,26 +585,25 @@ def test_cdr_is_smaller_and_reads_like_json_for_finite_values(tmp_path):
     assert (tmp_path / "c.mcap").stat().st_size < (tmp_path / "j.mcap").stat().st_size
 
 
-def test_uncompressed_json_reads_like_compressed(tmp_path, monkeypatch):
-    """compression="none" stores the same records in chunks MCAP marks as uncompressed; both
-    readers (and mcap's own, in _same_runlog's general path) give the same run."""
-    from nhmr_exp import recording
-
+@pytest.mark.parametrize("compression", ["none", "lz4"])
+def test_uncompressed_json_reads_like_compressed(tmp_path, compression):
+    """compression="none" (and "lz4") stores the same records in chunks MCAP marks as such;
+    the reader gives the same run."""
     blocks = make_blocks([300, 200], seed=5)
     write_run(tmp_path / "z.mcap", blocks)
-    write_run(tmp_path / "n.mcap", blocks, compression="none")
-    assert _chunk_compressions(tmp_path / "n.mcap") == {""}
+    write_run(tmp_path / "n.mcap", blocks, compression=compression)
+    assert _chunk_compressions(tmp_path / "n.mcap") == {"" if compression == "none" else compression}
     assert _chunk_compressions(tmp_path / "z.mcap") == {"zstd"}
     assert [m.data for *_, m in raw_messages(tmp_path / "n.mcap")] == [m.data for *_, m in raw_messages(tmp_path / "z.mcap")]
     fast = read_run(tmp_path / "n.mcap")
     _same_runlog(read_run(tmp_path / "z.mcap"), fast)
-    monkeypatch.setattr(recording, "_read_fast", lambda p: None)
-    _same_runlog(fast, read_run(tmp_path / "n.mcap"))
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"encoding": "protobuf"}, "encoding='protobuf': must be one of json, cdr"),
-    ({"compression": "lz4"}, "compression='lz4': must be one of zstd, none"),
+    ({"encoding": "protobuf"}, "encoding='protobuf': must be one of cdr, json"),
+    ({"compression": "gzip"}, "compression='gzip': must be one of zstd, lz4, none"),
+    ({"viz_rate_hz": -1.0}, "viz_rate_hz=-1.0: must be a finite number >= 0 [Hz]"),
+    ({"channels": {"/tf": ["x"]}}, "reserved for the Foxglove"),
     ({"encoding": "cdr", "channels": {"/s": ["Theta"]}}, "ROS 2 field names"),
     ({"encoding": "cdr", "channels": {"/s": ["a__b"]}}, "ROS 2 field names"),
     ({"encoding": "cdr", "channels": {"/s": ["_a"]}}, "ROS 2 field names"),
@@ -745,16 +616,18 @@ def test_cdr_writer_rejects_what_ros2_cannot_name(tmp_path, kwargs, match):
 
 
 def test_cdr_schema_names_and_definitions():
-    from nhmr_exp.recording import _ros2_type_name, _ros2msg_fields, _ros2msg_schema
+    from nhmr_exp.recording import ros2_type_name, ros2msg_fields, ros2msg_schema
 
-    assert _ros2_type_name("/state") == "nhmr_exp/msg/State"
-    assert _ros2_type_name("/robot/wheel_torque") == "nhmr_exp/msg/RobotWheelTorque"
-    assert _ros2_type_name("/2d") == "nhmr_exp/msg/Signal2d"
-    text = _ros2msg_schema("/state", ["x", "nu_1"])
-    assert text.decode().splitlines()[1:] == ["float64 t  # simulation time [s]", "float64 x", "float64 nu_1"]
-    assert _ros2msg_fields(text) == ["x", "nu_1"]
-    assert _ros2msg_fields(b"float64 x\nfloat64 t\n") is None      # t must come first
-    assert _ros2msg_fields(b"float64 t\nint32 n\n") is None        # only float64 fields are ours
+    assert ros2_type_name("/state") == "nhmr_exp/msg/State"
+    assert ros2_type_name("/robot/wheel_torque") == "nhmr_exp/msg/RobotWheelTorque"
+    assert ros2_type_name("/2d") == "nhmr_exp/msg/Signal2d"
+    text = ros2msg_schema("/state", ["x", "nu_1"])
+    # units and meanings of known signals (nhmr_exp.model.simulate.SIGNALS) in the comments
+    assert text.decode().splitlines()[1:] == ["float64 t  # [s] simulation time",
+                                              "float64 x  # [m] axle midpoint x", "float64 nu_1"]
+    assert ros2msg_fields(text) == ["x", "nu_1"]
+    assert ros2msg_fields(b"float64 x\nfloat64 t\n") is None      # t must come first
+    assert ros2msg_fields(b"float64 t\nint32 n\n") is None        # only float64 fields are ours
 
 
 def test_cdr_topics_with_odd_names_keep_their_data_and_unique_type_names(tmp_path):
