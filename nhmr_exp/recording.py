@@ -82,9 +82,9 @@ MESSAGE_ENCODING = "json"
 CDR_SCHEMA_ENCODING = "ros2msg"
 CDR_MESSAGE_ENCODING = "cdr"
 #: RunWriter's ``encoding`` values
-ENCODINGS = ("cdr", "json")
+ENCODINGS = ("json", "cdr")
 #: chunk compressions (``RunWriter(compression=)``, ``log.compression``) -> mcap's CompressionType
-COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE}
 
 #: The 8-byte magic that starts (and ends) every MCAP file (MCAP specification).
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -279,7 +279,7 @@ class RunWriter:
         ``"cdr"``: ROS 2 channels (``ros2msg`` definition of ``float64`` fields, CDR payloads,
         values bit for bit); field names must then be ROS 2 names (lower case, digits, single
         underscores). ``"json"``: JSON-schema channels, ``null`` for non-finite values.
-    compression : {"zstd", "lz4", "none"}, default "zstd"
+    compression : {"zstd", "none"}, default "zstd"
         Chunk compression (mcap's, at its default level).
     viz_rate_hz : float, default 50.0
         Rate [Hz] of the Foxglove 3D channels (``/tf``, ``/pose``, ``/reference_pose``);
@@ -1039,7 +1039,7 @@ def export_runs(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[
     prefixes : sequence of str, optional
         One topic prefix per input (e.g. ``"/fosmc"``); default ``/run0``, ``/run1``, ...
         A prefix must start with ``/`` and not end with one; prefixes must be unique.
-    compression : {"zstd", "lz4", "none"}, default "zstd"
+    compression : {"zstd", "none"}, default "zstd"
 
     Returns
     -------

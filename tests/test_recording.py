@@ -585,10 +585,10 @@ def test_cdr_is_smaller_and_reads_like_json_for_finite_values(tmp_path):
     assert (tmp_path / "c.mcap").stat().st_size < (tmp_path / "j.mcap").stat().st_size
 
 
-@pytest.mark.parametrize("compression", ["none", "lz4"])
+@pytest.mark.parametrize("compression", ["none"])
 def test_uncompressed_json_reads_like_compressed(tmp_path, compression):
-    """compression="none" (and "lz4") stores the same records in chunks MCAP marks as such;
-    the reader gives the same run."""
+    """compression="none" stores the same records in chunks MCAP marks as uncompressed; the
+    reader gives the same run."""
     blocks = make_blocks([300, 200], seed=5)
     write_run(tmp_path / "z.mcap", blocks)
     write_run(tmp_path / "n.mcap", blocks, compression=compression)
@@ -600,8 +600,8 @@ def test_uncompressed_json_reads_like_compressed(tmp_path, compression):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"encoding": "protobuf"}, "encoding='protobuf': must be one of cdr, json"),
-    ({"compression": "gzip"}, "compression='gzip': must be one of zstd, lz4, none"),
+    ({"encoding": "protobuf"}, "encoding='protobuf': must be one of json, cdr"),
+    ({"compression": "gzip"}, "compression='gzip': must be one of zstd, none"),
     ({"viz_rate_hz": -1.0}, "viz_rate_hz=-1.0: must be a finite number >= 0 [Hz]"),
     ({"channels": {"/tf": ["x"]}}, "reserved for the Foxglove"),
     ({"encoding": "cdr", "channels": {"/s": ["Theta"]}}, "ROS 2 field names"),

@@ -4,4 +4,4 @@ decimation: 10             # keep every n-th control sample (>= 1)
 block_s: 1.0               # [s of simulated time] one chunk per block, on disk at once
 encoding: cdr              # cdr | json
 layout: step               # step | families
-compression: zstd          # zstd | lz4 | none
+compression: zstd          # zstd | none

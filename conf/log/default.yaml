@@ -9,4 +9,4 @@ decimation: 1              # keep every n-th control sample (>= 1)
 block_s: 1.0               # [s of simulated time] one chunk per block, on disk at once: a killed run loses at most this much
 encoding: cdr              # cdr: ROS 2 (ros2msg + CDR, values bit for bit) | json: JSON-schema channels, human-readable (log=json)
 layout: step               # step: one channel /step, every signal in one message | families: /state, /control, ... (7 messages a step)
-compression: zstd          # zstd (mcap's default level) | lz4 | none (~25 % bigger files, ~20 % less writing time)
+compression: zstd          # zstd (mcap's default level) | none (~25 % bigger files, ~20 % less writing time)

@@ -7,4 +7,4 @@ decimation: 1              # keep every n-th control sample (>= 1)
 block_s: 1.0               # [s of simulated time] one chunk per block, on disk at once
 encoding: json             # JSON schema + JSON messages
 layout: families           # one channel per signal family
-compression: zstd          # zstd | lz4 | none: JSON text shrinks ~3x with zstd
+compression: zstd          # zstd | none: JSON text shrinks ~3x with zstd
