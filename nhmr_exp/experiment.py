@@ -122,9 +122,10 @@ class Experiment:
     log_mcap: bool
     log_decimation: int
     log_block_s: float
-    log_encoding: str = "json"
-    log_layout: str = "families"
+    log_encoding: str = "cdr"
+    log_layout: str = "step"
     log_compression: str = "zstd"
+    log_viz_rate_hz: float = 50.0
 
 
 def _first_line(exc: BaseException) -> str:
@@ -551,10 +552,12 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
             resolve_engine(sim, controller)
         except ValueError as exc:
             raise ConfigError(_first_line(exc)) from None
-    mem = getattr(controller, "memory_s", None)
-    if mem is not None:
-        _check(mem <= sim.duration, f"controller.memory_s={mem!r}: longer than the run (sim.duration={sim.duration:g} s)")
-        _check(mem >= sim.dt, f"controller.memory_s={mem!r}: shorter than one step (sim.dt={sim.dt:g} s)")
+    check_settings = getattr(controller, "check_settings", None)  # the controller's own checks (memory_s, ...)
+    if callable(check_settings):
+        try:
+            check_settings(dt=sim.dt, duration=sim.duration)
+        except ValueError as exc:
+            raise ConfigError(_first_line(exc)) from None
     try:
         disturbance.check(sim.dt)
     except ValueError as exc:
@@ -583,6 +586,8 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
 
     _check(str(lg["encoding"]) in ENCODINGS, f"log.encoding={str(lg['encoding'])!r}: must be one of {', '.join(ENCODINGS)}")
     _check(str(lg["layout"]) in LAYOUTS, f"log.layout={str(lg['layout'])!r}: must be one of {', '.join(LAYOUTS)}")
+    _check(_is_number(lg["viz_rate_hz"]) and math.isfinite(float(lg["viz_rate_hz"])) and float(lg["viz_rate_hz"]) >= 0,
+           f"log.viz_rate_hz={lg['viz_rate_hz']!r}: must be a finite number >= 0 [Hz] (0 = no 3D channels)")
     _check(str(lg["compression"]) in COMPRESSIONS,
            f"log.compression={str(lg['compression'])!r}: must be one of {', '.join(COMPRESSIONS)}")
     seed = resolved.get("seed", 0)
@@ -591,7 +596,8 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
                       sim=sim, initial=initial, measurement=measurement, seed=int(seed),
                       steady_state_from=ssf, log_mcap=bool(lg["mcap"]), log_decimation=int(lg["decimation"]),
                       log_block_s=float(lg["block_s"]), log_encoding=str(lg["encoding"]),
-                      log_layout=str(lg["layout"]), log_compression=str(lg["compression"]))
+                      log_layout=str(lg["layout"]), log_compression=str(lg["compression"]),
+                      log_viz_rate_hz=float(lg["viz_rate_hz"]))
 
 
 # ---------------------------------------------------------------------------
@@ -739,7 +745,8 @@ def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: 
             from nhmr_exp.recording import RunWriter
 
             writer = RunWriter(writer_path, channels=channels, decimation=exp.log_decimation, profile="nhmr-exp",
-                               encoding=exp.log_encoding, compression=exp.log_compression, metadata=dict(metadata or {}))
+                               encoding=exp.log_encoding, compression=exp.log_compression, viz_rate_hz=exp.log_viz_rate_hz,
+                               metadata=dict(metadata or {}))
         result = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
                           disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
                           measurement=exp.measurement, rng=rng, on_block=on_block,
@@ -852,9 +859,6 @@ def run_job(
                       stop=stop, on_progress=on_progress, into=out)
         out.pop("wall_metrics_s", None)
         record.update(out)
-        if exp.sim.engine == "auto" and record["engine"] == "reference":
-            log.info("sim.engine=auto: %s has no compiled loop, ran the reference loop",
-                     type(exp.controller).__name__)
     except KeyboardInterrupt:
         # a second SIGINT/SIGTERM, or one outside the simulation loop
         record.update(status="interrupted", reason="interrupted by a signal before the run could finish",

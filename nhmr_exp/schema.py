@@ -41,9 +41,10 @@ class LogConf:
     mcap: bool = True
     decimation: int = 1
     block_s: float = 1.0
-    encoding: str = "json"
-    layout: str = "families"
+    encoding: str = "cdr"
+    layout: str = "step"
     compression: str = "zstd"
+    viz_rate_hz: float = 50.0
 
 
 @dataclass

@@ -5,3 +5,4 @@ block_s: 1.0               # [s of simulated time] one chunk per block, on disk 
 encoding: cdr              # cdr | json
 layout: step               # step | families
 compression: zstd          # zstd | none
+viz_rate_hz: 50.0           # [Hz] Foxglove 3D channels (/tf, /pose, /reference_pose); 0 = none

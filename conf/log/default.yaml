@@ -10,3 +10,4 @@ block_s: 1.0               # [s of simulated time] one chunk per block, on disk 
 encoding: cdr              # cdr: ROS 2 (ros2msg + CDR, values bit for bit) | json: JSON-schema channels, human-readable (log=json)
 layout: step               # step: one channel /step, every signal in one message | families: /state, /control, ... (7 messages a step)
 compression: zstd          # zstd (mcap's default level) | none (~25 % bigger files, ~20 % less writing time)
+viz_rate_hz: 50.0           # [Hz] Foxglove 3D channels (/tf, /pose, /reference_pose); 0 = none

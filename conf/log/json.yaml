@@ -8,3 +8,4 @@ block_s: 1.0               # [s of simulated time] one chunk per block, on disk 
 encoding: json             # JSON schema + JSON messages
 layout: families           # one channel per signal family
 compression: zstd          # zstd | none: JSON text shrinks ~3x with zstd
+viz_rate_hz: 50.0           # [Hz] Foxglove 3D channels (/tf, /pose, /reference_pose); 0 = none

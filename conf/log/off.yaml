@@ -5,3 +5,4 @@ block_s: 1.0
 encoding: cdr
 layout: step
 compression: zstd
+viz_rate_hz: 50.0           # [Hz] Foxglove 3D channels (/tf, /pose, /reference_pose); 0 = none
