@@ -36,3 +36,22 @@ bench: $(STAMP) ## Print benchmark figures for this machine (medians)
 
 clean: ## Remove the virtualenv, caches and run outputs
 	rm -rf $(VENV) .pytest_cache runs build dist *.egg-info
+
+# Scale-out for real on this machine (docs/clusters.md): a one-node SLURM and a Ray virtualenv
+.PHONY: slurm-up slurm-down slurm-status ray-venv test-cluster
+
+slurm-up: ## Install (apt, root) and start a one-node SLURM in /tmp/nhmr-slurm (scripts/slurm-local.sh)
+	scripts/slurm-local.sh install
+	scripts/slurm-local.sh up
+
+slurm-down: ## Stop the daemons slurm-up started (by their pids)
+	scripts/slurm-local.sh down
+
+slurm-status: ## Show the one-node SLURM's daemons and sinfo
+	scripts/slurm-local.sh status
+
+ray-venv: ## Build .venv-ray: the project with its `ray` extra (hydra-ray-launcher pins cloudpickle < 3)
+	scripts/ray-venv.sh .venv-ray
+
+test-cluster: $(STAMP) ## Run the real SLURM and Ray sweep tests (tests/test_cluster.py; slurm-up and ray-venv first)
+	$(BIN)/python -m pytest -m slow tests/test_cluster.py $(PYTEST_FLAGS)

@@ -75,6 +75,11 @@ PartitionName=$PARTITION Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
 }
 
+daemon_error() {  # the fatal line of a daemon's log, else its last error line, else its first line
+  local f=$DIR/log/$1.out
+  grep -m1 'fatal' "$f" 2>/dev/null || grep 'error' "$f" 2>/dev/null | tail -1 || first_line "$f"
+}
+
 start_bg() {  # name command...: start in the background, stdio to files (never to the caller's pipes)
   local name=$1; shift
   "$@" </dev/null >"$DIR/log/$name.out" 2>&1 &
@@ -96,6 +101,11 @@ up() {
     for i in $(seq 50); do munge -n </dev/null 2>/dev/null | unmunge >/dev/null 2>&1 && break; sleep 0.1; done
     munge -n </dev/null 2>/dev/null | unmunge >/dev/null 2>&1 || die "munged: $(first_line "$DIR/log/munged.out")"
   fi
+  local port
+  for port in "${NHMR_SLURMCTLD_PORT:-6817}" "${NHMR_SLURMD_PORT:-6818}"; do
+    ! (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null \
+      || die "up: port $port already in use (another SLURM? set NHMR_SLURMCTLD_PORT / NHMR_SLURMD_PORT)"
+  done
   alive slurmctld || start_bg slurmctld slurmctld -D -f "$CONF"
   alive slurmd || start_bg slurmd slurmd -D -f "$CONF"
   wait_idle
@@ -107,7 +117,7 @@ wait_idle() {
   local deadline=$((SECONDS + UP_TIMEOUT)) state=""
   while ((SECONDS < deadline)); do
     for d in slurmctld slurmd; do
-      alive "$d" || die "$d -D: $(grep -m1 -iE 'error|fatal' "$DIR/log/$d.out" "$DIR/log/$d.log" 2>/dev/null | sed 's/^[^:]*://' || first_line "$DIR/log/$d.out")"
+      alive "$d" || die "$d -D exited: $(daemon_error "$d")"
     done
     state=$(timeout 5 sinfo -h -o %T 2>/dev/null | head -1 || true)
     case $state in idle|mixed|allocated|completing) return 0 ;; esac
@@ -116,23 +126,26 @@ wait_idle() {
   die "up: node not idle after ${UP_TIMEOUT} s (sinfo: ${state:-no answer}; logs in $DIR/log)"
 }
 
-stop_pid() {  # name: TERM the recorded pid, KILL after 10 s
-  local name=$1 pid
-  [[ -f $DIR/$name.pid ]] || return 0
-  pid=$(cat "$DIR/$name.pid")
-  if kill -0 "$pid" 2>/dev/null; then
+down() {  # TERM the recorded pids together (munged only if `up` started it), KILL what is left after 10 s
+  local name pid pids=() names=()
+  for name in slurmd slurmctld munged; do
+    [[ -f $DIR/$name.pid ]] || continue
+    pid=$(cat "$DIR/$name.pid")
+    rm -f "$DIR/$name.pid"
+    kill -0 "$pid" 2>/dev/null || continue
     kill -TERM "$pid" 2>/dev/null || true
-    for _ in $(seq 100); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-    kill -0 "$pid" 2>/dev/null && kill -KILL "$pid" 2>/dev/null || true
-    echo "slurm-local: stopped $name (pid $pid)"
-  fi
-  rm -f "$DIR/$name.pid"
-}
-
-down() {
-  stop_pid slurmd
-  stop_pid slurmctld
-  stop_pid munged   # only if `up` started it
+    pids+=("$pid"); names+=("$name")
+  done
+  local deadline=$((SECONDS + 10)) left
+  while ((SECONDS < deadline)); do
+    left=0
+    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && left=1; done
+    ((left)) || break
+    sleep 0.1
+  done
+  for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && kill -KILL "$pid" 2>/dev/null; done
+  for i in "${!pids[@]}"; do echo "slurm-local: stopped ${names[$i]} (pid ${pids[$i]})"; done
+  return 0
 }
 
 status() {
@@ -141,7 +154,7 @@ status() {
     if alive "$d"; then echo "$d: running (pid $(cat "$DIR/$d.pid"))"; else echo "$d: not started by this script"; fi
   done
   [[ -f $CONF ]] || { echo "no $CONF"; return 1; }
-  SLURM_CONF=$CONF timeout 5 sinfo
+  SLURM_CONF=$CONF timeout 5 sinfo || { echo "sinfo: no answer from slurmctld"; return 1; }
 }
 
 case ${1:-} in

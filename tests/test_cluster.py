@@ -91,8 +91,8 @@ def _slurm_answers() -> bool:
     if not SLURM_CONF.is_file() or shutil.which("sinfo") is None:
         return False
     try:
-        res = subprocess.run(["sinfo", "-h", "-o", "%T"], env=_slurm_env(), capture_output=True, text=True, timeout=15)
-    except subprocess.TimeoutExpired:
+        res = subprocess.run(["sinfo", "-h", "-o", "%T"], env=_slurm_env(), capture_output=True, text=True, timeout=3)
+    except subprocess.TimeoutExpired:  # a stale slurm.conf: sinfo retries a dead slurmctld for ~10 s
         return False
     return res.returncode == 0 and res.stdout.strip() in ("idle", "mixed", "allocated", "completing")
 

@@ -1,11 +1,11 @@
-"""Scale-out on Hydra's own plugins: submitit (local for real, SLURM by its composed config) and Optuna."""
+"""Scale-out on Hydra's own plugins: submitit (local for real, the SLURM preset by its composed config) and Optuna.
+
+The SLURM and Ray launchers run for real in tests/test_cluster.py (slow)."""
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import stat
 from pathlib import Path
 
 import pandas as pd
@@ -87,7 +87,7 @@ def test_submitit_local_composes_in_the_cli_prevalidation(cli):
 
 
 # --------------------------------------------------------------------------
-# SLURM: the composed launcher config, down to the sbatch script submitit would submit
+# SLURM: the composed launcher config (the real 2-job sweep on a one-node SLURM: tests/test_cluster.py)
 # --------------------------------------------------------------------------
 
 
@@ -117,55 +117,6 @@ def test_plugin_presets_compose_too():
         assert cfg.hydra.launcher._target_.endswith(cls)
 
 
-def _fake_slurm_bin(tmp_path: Path) -> Path:
-    """An `srun` on PATH, so that submitit's SlurmExecutor can be built (nothing is submitted)."""
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    for name in ("srun", "sbatch", "sacct", "scancel"):
-        exe = bin_dir / name
-        exe.write_text("#!/bin/sh\necho 'fake slurm: not used by this test' >&2\nexit 1\n")
-        exe.chmod(exe.stat().st_mode | stat.S_IEXEC)
-    return bin_dir
-
-
-def test_slurm_launcher_builds_the_sbatch_script_from_the_preset(tmp_path, monkeypatch):
-    """The launcher as Hydra instantiates it, up to submitit's map_array: the job array it would
-    submit (overrides, job numbers, the sweep dir) and the #SBATCH lines of its script."""
-    import submitit
-    from hydra.utils import instantiate
-
-    monkeypatch.setenv("PATH", f"{_fake_slurm_bin(tmp_path)}{os.pathsep}{os.environ['PATH']}")
-    sweep = tmp_path / "sweep"
-    cfg = _compose(["hydra/launcher=slurm", "hydra.launcher.partition=cpu", "hydra.launcher.account=lab",
-                    "hydra.launcher.setup=[module load python/3.11]", f"hydra.sweep.dir={sweep}"])
-    launcher = instantiate(cfg.hydra.launcher)
-    launcher.config = cfg  # what Launcher.setup() stores; launch() reads only the sweep dir from it
-    captured = {}
-
-    class FakeJob:
-        def results(self):
-            return [None]
-
-    def fake_map_array(self, fn, *iterables):
-        captured["executor"], captured["fn"], captured["args"] = self, fn, [list(it) for it in iterables]
-        return [FakeJob() for _ in iterables[0]]
-
-    monkeypatch.setattr(submitit.AutoExecutor, "map_array", fake_map_array)
-    launcher.launch([["controller=smc_rbf", "seed=0"], ["controller=fosmc_rbf", "seed=0"]], initial_job_idx=0)
-    overrides, dir_keys, nums = captured["args"][:3]
-    assert overrides == [["controller=smc_rbf", "seed=0"], ["controller=fosmc_rbf", "seed=0"]]
-    assert dir_keys == ["hydra.sweep.dir"] * 2 and nums == [0, 1]
-    assert captured["fn"] is launcher
-    ex = captured["executor"]._executor
-    assert Path(ex.folder) == (sweep / ".submitit" / "%j").resolve()
-    script = ex._make_submission_file_text("python -u -m submitit.core._submit FOLDER", "uid")
-    for line in ("#SBATCH --partition=cpu", "#SBATCH --account=lab", "#SBATCH --time=20",
-                 "#SBATCH --cpus-per-task=1", "#SBATCH --mem=2GB", "#SBATCH --nodes=1",
-                 "#SBATCH --ntasks-per-node=1", "module load python/3.11"):
-        assert line in script, f"{line!r} not in the sbatch script:\n{script}"
-    assert ex.parameters["array_parallelism"] == 128
-
-
 # --------------------------------------------------------------------------
 # Optuna: the task's objective drives Hydra's optuna sweeper (opt-in example experiment=tune_gains)
 # --------------------------------------------------------------------------
@@ -193,17 +144,4 @@ def test_tune_gains_runs_optuna_on_the_task_objective(cli, tmp_path):
     assert (sweep / "report" / "table1.md").is_file()
 
 
-# --------------------------------------------------------------------------
-# Ray (optional `ray` extra, not installed by `test`): the same sweep layout through hydra/launcher=ray
-# --------------------------------------------------------------------------
-
-
-def test_ray_launcher_sweep_if_installed(cli, tmp_path):
-    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="needs the `ray` extra")
-    res = cli("sweep", "controller=smc_rbf,fosmc_rbf", *TINY, "hydra/launcher=ray",
-              "+hydra.launcher.ray.init.num_cpus=2", "+hydra.launcher.ray.init.include_dashboard=false",
-              "hydra.sweep.dir=sw")
-    assert res.exit_code == 0, res.output
-    jobs = _jobs(tmp_path / "sw")
-    assert sorted(jobs) == [0, 1] and {j["status"] for j in jobs.values()} == {"completed"}
-    assert (tmp_path / "sw" / "report" / "table1.md").is_file()
+# The real SLURM and Ray sweeps (a one-node SLURM, a local Ray in .venv-ray) are in tests/test_cluster.py.
