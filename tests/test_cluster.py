@@ -120,11 +120,20 @@ def slurm():
         _run(["bash", str(SLURM_SCRIPT), "down"], timeout=60)
 
 
-def _scontrol_tasks(array_id: str) -> list[dict[str, str]]:
-    res = subprocess.run(["scontrol", "-o", "show", "job", array_id], env=_slurm_env(), capture_output=True,
-                         text=True, timeout=30)
-    assert res.returncode == 0, res.stderr
-    return [dict(kv.split("=", 1) for kv in line.split() if "=" in kv) for line in res.stdout.splitlines() if line.strip()]
+def _scontrol_tasks(array_id: str, settle: float) -> list[dict[str, str]]:
+    """The array's tasks as `scontrol -o show job` lists them (key=value), once none is still
+    RUNNING/COMPLETING or after `settle` seconds: submitit returns as soon as a task has written its
+    result, a moment before SLURM records the task as ended."""
+    deadline = time.monotonic() + settle
+    while True:
+        res = subprocess.run(["scontrol", "-o", "show", "job", array_id], env=_slurm_env(), capture_output=True,
+                             text=True, timeout=30)
+        assert res.returncode == 0, res.stderr
+        tasks = [dict(kv.split("=", 1) for kv in line.split() if "=" in kv)
+                 for line in res.stdout.splitlines() if line.strip()]
+        if time.monotonic() > deadline or not {t.get("JobState") for t in tasks} & {"PENDING", "RUNNING", "COMPLETING"}:
+            return tasks
+        time.sleep(0.5)
 
 
 def _cancel_array(sweep: Path) -> None:
@@ -170,7 +179,7 @@ def test_slurm_sweep_runs_two_jobs_as_a_slurm_array(slurm, tmp_path, entry):
     for d in task_dirs:
         log_out = next((sweep / ".submitit" / d).glob("*_log.out")).read_text()
         assert f"JobEnvironment(job_id={d}," in log_out
-    tasks = _scontrol_tasks(array_id)
+    tasks = _scontrol_tasks(array_id, settle=60)
     assert sorted(t["ArrayTaskId"] for t in tasks) == ["0", "1"]
     assert {t["ArrayJobId"] for t in tasks} == {array_id}
     assert {t["JobState"] for t in tasks} == {"COMPLETED"}
