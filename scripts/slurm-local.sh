@@ -7,6 +7,7 @@
 #   scripts/slurm-local.sh down      stop what `up` started, by the pids it recorded (TERM, then KILL after 10 s)
 #   scripts/slurm-local.sh status    the recorded daemons and `sinfo`; exit 0 only if the node answers
 #   scripts/slurm-local.sh env       print `export SLURM_CONF=...` (eval it before sbatch/squeue/submitit)
+#   scripts/slurm-local.sh conf      print the slurm.conf `up` writes (nothing is started or written)
 #
 # No systemd needed. Config, state, spool, logs and pid files live in $NHMR_SLURM_DIR (default
 # /tmp/nhmr-slurm). No accounting (no slurmdbd): `sacct` fails, so a job killed before it writes its
@@ -23,7 +24,8 @@ PKGS=(slurmctld slurmd slurm-client munge)
 die() { echo "slurm-local: $*" >&2; exit 1; }
 first_line() { grep -m1 -v '^\s*$' "$1" 2>/dev/null || echo "(no output)"; }
 have_all() { command -v slurmctld >/dev/null && command -v slurmd >/dev/null && command -v sinfo >/dev/null && command -v munged >/dev/null; }
-alive() { [[ -f $DIR/$1.pid ]] && kill -0 "$(cat "$DIR/$1.pid")" 2>/dev/null; }
+running() { kill -0 "$1" 2>/dev/null && [[ $(awk '{print $3}' "/proc/$1/stat" 2>/dev/null) != Z ]]; }  # a zombie has ended
+alive() { [[ -f $DIR/$1.pid ]] && running "$(cat "$DIR/$1.pid")"; }
 
 do_install() {
   if have_all; then echo "slurm-local: packages already installed"; return 0; fi
@@ -43,8 +45,7 @@ write_conf() {
   getent hosts "$host" >/dev/null || die "up: hostname -s ($host) does not resolve (add it to /etc/hosts)"
   cpus=$(nproc)
   mem_mb=$(awk '/MemTotal/ {print int($2 / 1024 * 0.9)}' /proc/meminfo)   # a little under the machine's
-  mkdir -p "$DIR/state" "$DIR/spool" "$DIR/log"
-  cat >"$CONF" <<EOF
+  cat <<EOF
 # written by scripts/slurm-local.sh: one node, no cgroups, no accounting
 ClusterName=nhmr-local
 SlurmctldHost=$host
@@ -90,7 +91,8 @@ up() {
   have_all || die "up: slurmctld/slurmd/sinfo/munged not installed (run: $0 install)"
   [[ $(id -u) -eq 0 ]] || die "up: needs root (slurmd runs jobs as their users)"
   if alive slurmctld && alive slurmd; then echo "slurm-local: already up ($CONF)"; wait_idle; return 0; fi
-  write_conf
+  mkdir -p "$DIR/state" "$DIR/spool" "$DIR/log"
+  write_conf >"$CONF"
   export SLURM_CONF=$CONF
   # munge: reuse a running munged (e.g. the machine's own), else start ours as the munge user
   if ! munge -n </dev/null 2>/dev/null | unmunge >/dev/null 2>&1; then
@@ -132,18 +134,18 @@ down() {  # TERM the recorded pids together (munged only if `up` started it), KI
     [[ -f $DIR/$name.pid ]] || continue
     pid=$(cat "$DIR/$name.pid")
     rm -f "$DIR/$name.pid"
-    kill -0 "$pid" 2>/dev/null || continue
+    running "$pid" || continue
     kill -TERM "$pid" 2>/dev/null || true
     pids+=("$pid"); names+=("$name")
   done
   local deadline=$((SECONDS + 10)) left
   while ((SECONDS < deadline)); do
     left=0
-    for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && left=1; done
+    for pid in "${pids[@]}"; do running "$pid" && left=1; done
     ((left)) || break
     sleep 0.1
   done
-  for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && kill -KILL "$pid" 2>/dev/null; done
+  for pid in "${pids[@]}"; do running "$pid" && kill -KILL "$pid" 2>/dev/null; done
   for i in "${!pids[@]}"; do echo "slurm-local: stopped ${names[$i]} (pid ${pids[$i]})"; done
   return 0
 }
@@ -163,5 +165,6 @@ case ${1:-} in
   down) down ;;
   status) status ;;
   env) echo "export SLURM_CONF=$CONF" ;;
-  *) echo "usage: $0 install|up|down|status|env   (scratch folder: $DIR)" >&2; exit 2 ;;
+  conf) write_conf ;;
+  *) echo "usage: $0 install|up|down|status|env|conf   (scratch folder: $DIR)" >&2; exit 2 ;;
 esac

@@ -1,7 +1,7 @@
 """Scale-out for real: a 2-job sweep on a one-node SLURM (scripts/slurm-local.sh) and on a local Ray
 (in its own virtualenv, scripts/ray-venv.sh).
 
-Both tests are slow and never hang: every subprocess has a timeout, runs in its own session and
+The sweep tests are slow and never hang: every subprocess has a timeout, runs in its own session and
 writes to files (a grandchild holding a pipe cannot block the test), and what a test started it
 stops by pid. Where a machine cannot provide SLURM or Ray, the test skips and names the command
 and its first error line. The set-up is done by `.ci/run` (`make slurm-up ray-venv`); the tests
@@ -35,8 +35,6 @@ RAY_VENV = Path(os.environ.get("NHMR_RAY_VENV", ROOT / ".venv-ray"))
 TINY = ["sim.duration=1", "sim.steady_state_from=0.5", "log=off"]
 QUIET = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
 SWEEP_TIMEOUT = 300  # [s] a 2-job sweep takes ~15 s (SLURM) / ~10 s (Ray) here; without accounting a lost job would wait forever
-
-pytestmark = pytest.mark.slow
 
 
 def _may_install() -> bool:
@@ -81,6 +79,50 @@ def _first_error(text: str) -> str:
 # --------------------------------------------------------------------------
 # SLURM
 # --------------------------------------------------------------------------
+
+
+def test_slurm_conf_fits_this_machine_without_cgroups(tmp_path):
+    """The slurm.conf `up` writes (`conf` prints it; bash only, no SLURM needed): no cgroup plugins, a
+    per-CPU memory default so that two tasks share the node, the node as this machine, state in the scratch folder."""
+    res = subprocess.run(["bash", str(SLURM_SCRIPT), "conf"], env=dict(os.environ, NHMR_SLURM_DIR=str(tmp_path)),
+                         capture_output=True, text=True, timeout=30)
+    assert res.returncode == 0, res.stderr
+    lines = [ln for ln in res.stdout.splitlines() if ln and not ln.startswith("#")]
+    conf = dict(ln.split("=", 1) for ln in lines if " " not in ln)
+    assert conf["ProctrackType"] == "proctrack/linuxproc" and conf["TaskPlugin"] == "task/none"
+    assert conf["JobAcctGatherType"] == "jobacct_gather/none"
+    assert conf["SelectType"] == "select/cons_tres" and conf["SelectTypeParameters"] == "CR_CPU_Memory"
+    assert int(conf["DefMemPerCPU"]) > 0
+    for key in ("StateSaveLocation", "SlurmdSpoolDir", "SlurmctldPidFile", "SlurmdPidFile"):
+        assert Path(conf[key]).is_relative_to(tmp_path), key
+    host = subprocess.run(["hostname", "-s"], capture_output=True, text=True, timeout=10).stdout.strip()
+    assert conf["SlurmctldHost"] == host
+    (node,) = [dict(kv.split("=", 1) for kv in ln.split()) for ln in lines if ln.startswith("NodeName=")]
+    mem_total_mb = int(Path("/proc/meminfo").read_text().split("MemTotal:")[1].split()[0]) // 1024
+    assert node["NodeName"] == host and int(node["CPUs"]) == os.cpu_count()
+    assert 0.5 * mem_total_mb < int(node["RealMemory"]) < mem_total_mb
+    (part,) = [ln for ln in lines if ln.startswith("PartitionName=")]
+    assert "PartitionName=debug " in part and "Default=YES" in part and f"Nodes={host}" in part
+    assert not list(tmp_path.iterdir())  # `conf` writes nothing
+
+
+def test_slurm_down_stops_only_the_pids_up_recorded(tmp_path):
+    """`down` stops the daemons by the pids `up` recorded, and nothing else (here: stand-in processes)."""
+    recorded = subprocess.Popen(["sleep", "300"], start_new_session=True)
+    other = subprocess.Popen(["sleep", "300"], start_new_session=True)
+    try:
+        (tmp_path / "slurmd.pid").write_text(f"{recorded.pid}\n")
+        res = subprocess.run(["bash", str(SLURM_SCRIPT), "down"], env=dict(os.environ, NHMR_SLURM_DIR=str(tmp_path)),
+                             capture_output=True, text=True, timeout=30)
+        assert res.returncode == 0, res.stderr
+        assert recorded.wait(timeout=10) == -signal.SIGTERM
+        assert other.poll() is None
+        assert not (tmp_path / "slurmd.pid").exists()
+        assert f"stopped slurmd (pid {recorded.pid})" in res.stdout
+    finally:
+        for proc in (recorded, other):
+            proc.kill()
+            proc.wait(timeout=10)
 
 
 def _slurm_env() -> dict:
@@ -143,6 +185,7 @@ def _cancel_array(sweep: Path) -> None:
         subprocess.run(["scancel", job_id], env=_slurm_env(), capture_output=True, timeout=30)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(SWEEP_TIMEOUT + 400)
 @pytest.mark.parametrize("entry", ["app", "cli"])
 def test_slurm_sweep_runs_two_jobs_as_a_slurm_array(slurm, tmp_path, entry):
@@ -238,6 +281,7 @@ def _stop_pids(pids: list[int], grace: float = 10.0) -> None:
             pass
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(SWEEP_TIMEOUT + 120)
 def test_ray_sweep_runs_two_jobs_on_a_local_ray(ray_python, tmp_path):
     """`hydra/launcher=ray_local` in .venv-ray: the launcher starts Ray in-process (2 CPUs, no dashboard,
