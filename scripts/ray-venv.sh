@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 VENV=${1:-.venv-ray}
 PYTHON=${PYTHON:-python3}
 STAMP=$VENV/.installed-stamp
-LOG=$VENV.log
+LOG=$(mktemp "${TMPDIR:-/tmp}/ray-venv.XXXXXX.log")   # kept as $VENV/install.log once built
 
 if [[ -f $STAMP && $STAMP -nt pyproject.toml ]]; then
   echo "ray-venv: $VENV up to date"; exit 0
@@ -22,10 +22,11 @@ fi
 first_err() { grep -m1 -E '^(ERROR|error|E:)' "$LOG" || grep -m1 -v '^\s*$' "$LOG" || echo "(no output)"; }
 
 [[ -x $VENV/bin/python ]] || timeout 120 "$PYTHON" -m venv "$VENV" >"$LOG" 2>&1 \
-  || { echo "ray-venv: $PYTHON -m venv $VENV: $(first_err)" >&2; exit 1; }
+  || { echo "ray-venv: $PYTHON -m venv $VENV: $(first_err) (log: $LOG)" >&2; exit 1; }
 timeout 1200 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e '.[ray]' >"$LOG" 2>&1 \
-  || { echo "ray-venv: pip install -e '.[ray]': $(first_err)" >&2; exit 1; }
+  || { echo "ray-venv: pip install -e '.[ray]': $(first_err) (log: $LOG)" >&2; exit 1; }
 timeout 120 "$VENV/bin/python" -c 'import ray, hydra_plugins.hydra_ray_launcher, nhmr_exp; print("ray", ray.__version__)' >>"$LOG" 2>&1 \
-  || { echo "ray-venv: import ray in $VENV: $(first_err)" >&2; exit 1; }
+  || { echo "ray-venv: import ray in $VENV: $(first_err) (log: $LOG)" >&2; exit 1; }
+mv "$LOG" "$VENV/install.log"
 touch "$STAMP"
-echo "ray-venv: $VENV ready ($(tail -1 "$LOG"))"
+echo "ray-venv: $VENV ready ($(tail -1 "$VENV/install.log"))"
