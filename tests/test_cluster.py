@@ -34,6 +34,7 @@ SLURM_CONF = SLURM_DIR / "slurm.conf"
 RAY_VENV = Path(os.environ.get("NHMR_RAY_VENV", ROOT / ".venv-ray"))
 TINY = ["sim.duration=1", "sim.steady_state_from=0.5", "log=off"]
 QUIET = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
+INSTALL_TIMEOUT = 1500  # [s] apt-get install / building .venv-ray, only where the tests may install
 SWEEP_TIMEOUT = 300  # [s] a 2-job sweep takes ~15 s (SLURM) / ~10 s (Ray) here; without accounting a lost job would wait forever
 
 
@@ -60,6 +61,10 @@ def _run(cmd: list[str], *, timeout: float, cwd: Path | None = None, env: dict |
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=30)
             rc = None
+        except BaseException:  # pytest-timeout, Ctrl-C: leave nothing running behind
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+            raise
     finally:
         out.close()
     text = Path(name).read_text(errors="replace")
@@ -149,7 +154,7 @@ def slurm():
         if not _may_install():
             pytest.skip("SLURM not installed: run `make slurm-up` (scripts/slurm-local.sh install && up; needs root), "
                         "or set NHMR_CLUSTER_INSTALL=1")
-        rc, text = _run(["bash", str(SLURM_SCRIPT), "install"], timeout=900)
+        rc, text = _run(["bash", str(SLURM_SCRIPT), "install"], timeout=INSTALL_TIMEOUT)
         if rc != 0:
             pytest.skip(f"`scripts/slurm-local.sh install` failed: {_first_error(text)}")
     rc, text = _run(["bash", str(SLURM_SCRIPT), "up"], timeout=90)
@@ -186,7 +191,7 @@ def _cancel_array(sweep: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(SWEEP_TIMEOUT + 400)
+@pytest.mark.timeout(INSTALL_TIMEOUT + SWEEP_TIMEOUT + 200)  # the module's fixture may install SLURM first
 @pytest.mark.parametrize("entry", ["app", "cli"])
 def test_slurm_sweep_runs_two_jobs_as_a_slurm_array(slurm, tmp_path, entry):
     """`hydra/launcher=slurm` through submitit's sbatch, for real: two completed jobs with their metrics,
@@ -244,7 +249,7 @@ def ray_python() -> Path:
         if not _may_install():
             pytest.skip(f"no Ray virtualenv at {RAY_VENV}: run `make ray-venv` (scripts/ray-venv.sh), "
                         "or set NHMR_CLUSTER_INSTALL=1")
-        rc, text = _run(["bash", str(RAY_SCRIPT), str(RAY_VENV)], timeout=1500, cwd=ROOT)
+        rc, text = _run(["bash", str(RAY_SCRIPT), str(RAY_VENV)], timeout=INSTALL_TIMEOUT, cwd=ROOT)
         if rc != 0:
             pytest.skip(f"`scripts/ray-venv.sh` failed ({'timeout' if rc is None else f'exit {rc}'}): {_first_error(text)}")
     return py
@@ -282,7 +287,7 @@ def _stop_pids(pids: list[int], grace: float = 10.0) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(SWEEP_TIMEOUT + 120)
+@pytest.mark.timeout(INSTALL_TIMEOUT + SWEEP_TIMEOUT + 120)  # the fixture may build .venv-ray first
 def test_ray_sweep_runs_two_jobs_on_a_local_ray(ray_python, tmp_path):
     """`hydra/launcher=ray_local` in .venv-ray: the launcher starts Ray in-process (2 CPUs, no dashboard,
     no usage stats), the two jobs run in Ray workers and write the usual sweep layout; afterwards no

@@ -1,6 +1,8 @@
 # SLURM through hydra-submitit-launcher (the `cluster` extra): one array job per sweep, one task per run, same sweep layout.
 # Select with hydra/launcher=slurm; every key below is a knob: hydra.launcher.partition=cpu hydra.launcher.timeout_min=30 ...
 # (hydra/launcher=submitit_slurm is the plugin's own preset with its defaults; this file extends it, see docs/experiments.md).
+# Run for real on a one-node SLURM (scripts/slurm-local.sh, tests/test_cluster.py): docs/clusters.md. Without accounting
+# (no sacct) a task killed before it writes its result makes the sweep wait: put a `timeout` around the sweep.
 defaults:
   - submitit_slurm
   - _self_
