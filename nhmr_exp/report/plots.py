@@ -23,7 +23,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from nhmr_exp.report.tables import atomic_write, controller_label, controller_sort_key
+from nhmr_exp.report.common import ReportIOError, atomic_write, controller_label, controller_sort_key
 
 __all__ = ["FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "make_figures", "param_figure"]
 
@@ -359,8 +359,6 @@ def make_figures(
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        from nhmr_exp.report.tables import ReportIOError
-
         raise ReportIOError(f"cannot create folder {out}: {err.strerror or err}") from err
     ctx = _Ctx(runs, diverged)
     specs = _specs(reduction)

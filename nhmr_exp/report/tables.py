@@ -26,12 +26,9 @@ no command line of its own; the CLI calls :func:`build_report`.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import re
-import tempfile
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,22 +57,24 @@ __all__ = [
     "write_tables",
 ]
 
-# --------------------------------------------------------------------------
-# Controllers: display labels, order, the paper's published values
-# --------------------------------------------------------------------------
-
-CONTROLLER_LABELS: dict[str, str] = {
-    "smc_rbf": "Stand-in for [32] (integer-order RBF SMC)",
-    "fosmc_rbf_nochi": "Proposed, Δ = 0 (χ = 0)",
-    "fosmc_rbf": "Proposed (RBF FO-SMC)",
-}
-#: LaTeX versions of the labels (pdflatex has no Δ/χ glyphs in text mode).
-_CONTROLLER_LABELS_TEX: dict[str, str] = {
-    "smc_rbf": r"Stand-in for [32] (integer-order RBF SMC)",
-    "fosmc_rbf_nochi": r"Proposed, $\Delta = 0$ ($\chi = 0$)",
-    "fosmc_rbf": r"Proposed (RBF FO-SMC)",
-}
-_DISPLAY_ORDER: tuple[str, ...] = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
+from nhmr_exp.report.common import (
+    CONTROLLER_LABELS,
+    CONTROLLER_LABELS_TEX as _CONTROLLER_LABELS_TEX,
+    CONTROLLER_SHORT_TEX,
+    STATUSES,
+    NotASweep,
+    ReportIOError,
+    as_float as _as_float,
+    atomic_write,
+    controller_label,
+    controller_sort_key,
+    mkdir as _mkdir,
+    natural_key as _natural_key,
+    one_line as _one_line,
+    safe_name,
+    write_text as _write_text,
+)
+from nhmr_exp.report.jobs import Job, find_jobs, metrics_frame
 
 #: The paper's Table 1: L² norm of the position error (eq. 29), η1 and η2,
 #: kept as the published strings so that they print exactly as published.
@@ -85,204 +84,10 @@ PAPER_TABLE1: dict[str, tuple[str, str]] = {
     "fosmc_rbf": ("0.0100", "0.0150"),  # proposed
 }
 
-STATUSES = ("completed", "diverged", "interrupted", "failed")
-
-#: Table-1 quantities: output column -> how it is computed from the metrics.
-_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy")
-
-
-def controller_label(name: Any) -> str:
-    """Display label of a controller option name (the raw name if unknown)."""
-    return CONTROLLER_LABELS.get(str(name), str(name))
-
-
-def controller_sort_key(name: Any) -> tuple[int, str]:
-    """Sort key: smc_rbf, fosmc_rbf_nochi, fosmc_rbf, then the others A→Z."""
-    name = str(name)
-    try:
-        return (_DISPLAY_ORDER.index(name), "")
-    except ValueError:
-        return (len(_DISPLAY_ORDER), name)
-
-
-def _natural_key(text: Any) -> tuple:
-    """'2' sorts before '10'; mixed text compares piecewise."""
-    parts = re.split(r"(\d+)", str(text))
-    return tuple((0, int(p), "") if p.isdigit() else (1, 0, p) for p in parts)
-
-
-# --------------------------------------------------------------------------
-# Errors and atomic writes
-# --------------------------------------------------------------------------
-
-
-class NotASweep(ValueError):
-    """The given folder is not a sweep (not a folder, or no metrics.json in it)."""
-
-
-class ReportIOError(OSError):
-    """Reading or writing a report file failed; the message is one line naming the path."""
-
-
-def _one_line(text: Any) -> str:
-    return " ".join(str(text).split())
-
-
-def _io_error(action: str, path: Path, err: OSError) -> ReportIOError:
-    reason = err.strerror or _one_line(err) or type(err).__name__
-    return ReportIOError(f"cannot {action} {path}: {reason}")
-
-
-def atomic_write(path: str | os.PathLike, write: Callable[[Any], None], *, binary: bool = False) -> Path:
-    """Write ``path`` atomically: ``write(fileobj)`` fills a temporary file in the
-    same folder, which then replaces ``path`` (``os.replace``).
-
-    Raises :class:`ReportIOError` (one line naming ``path``) on I/O errors.
-    """
-    path = Path(path)
-    tmp_name: str | None = None
-    try:
-        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        mode = "wb" if binary else "w"
-        kwargs = {} if binary else {"encoding": "utf-8", "newline": "\n"}
-        with os.fdopen(fd, mode, **kwargs) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp_name, path)
-        tmp_name = None
-    except OSError as err:
-        raise _io_error("write", path, err) from err
-    finally:
-        if tmp_name is not None:
-            try:
-                os.unlink(tmp_name)
-            except OSError:
-                pass
-    return path
-
-
-def _write_text(path: Path, text: str) -> Path:
-    return atomic_write(path, lambda fh: fh.write(text))
-
-
-def _mkdir(path: Path) -> None:
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise _io_error("create folder", path, err) from err
-
-
-# --------------------------------------------------------------------------
-# Jobs and the metrics frame
-# --------------------------------------------------------------------------
-
-
-@dataclass
-class Job:
-    """One job of a sweep: its folder and its parsed ``metrics.json``."""
-
-    path: Path
-    metrics: dict
-
-    @property
-    def controller(self) -> str:
-        return str(self.metrics.get("controller") or "unknown")
-
-    @property
-    def status(self) -> str:
-        return str(self.metrics.get("status") or "unknown")
-
-
-def _read_metrics(file: Path) -> dict:
-    """Parse one metrics.json; an unreadable one becomes a 'failed' job."""
-    try:
-        data = json.loads(file.read_text(encoding="utf-8"))
-        if not isinstance(data, dict):
-            raise ValueError("top level is not a JSON object")
-        if data.get("status") == "running":
-            # run_job writes "running" first and the final record last: a job still "running"
-            # was killed (SIGKILL, crashed worker) or is running now
-            data = dict(data, status="incomplete",
-                        reason="no final metrics: the job was killed or is still running")
-        return data
-    except (OSError, ValueError) as err:  # JSONDecodeError is a ValueError
-        msg = err.strerror if isinstance(err, OSError) and err.strerror else _one_line(err)
-        return {"status": "failed", "reason": f"unreadable {file.name}: {msg}"}
-
-
-def find_jobs(sweep_dir: str | os.PathLike) -> list[Job]:
-    """All jobs under ``sweep_dir`` (any depth), in natural folder order.
-
-    Anything under a ``report/`` folder is skipped.  Raises :class:`NotASweep`
-    if ``sweep_dir`` is not a folder or holds no ``metrics.json``.
-    """
-    root = Path(sweep_dir)
-    if not root.is_dir():
-        what = "does not exist" if not root.exists() else "is not a folder"
-        raise NotASweep(f"not a sweep folder: {root} {what}")
-    files = []
-    for file in root.glob("**/metrics.json"):
-        rel_parts = file.relative_to(root).parts[:-1]
-        if "report" in rel_parts or not file.is_file():
-            continue
-        files.append(file)
-    if not files:
-        raise NotASweep(f"not a sweep folder: no metrics.json found under {root}")
-    files.sort(key=lambda f: tuple(_natural_key(p) for p in f.relative_to(root).parts))
-    return [Job(path=f.parent, metrics=_read_metrics(f)) for f in files]
-
-
-def _as_float(value: Any) -> float:
-    if isinstance(value, bool):
-        return float(value)
-    if isinstance(value, (int, float)):
-        return float(value)
-    if isinstance(value, str):
-        try:
-            return float(value)  # "NaN", "inf", "1e-3"
-        except ValueError:
-            return math.nan
-    return math.nan  # None / null / nested
-
-
-def metrics_frame(jobs: Iterable[Job]) -> pd.DataFrame:
-    """One row per job.
-
-    Columns: ``job`` (folder), ``controller``, ``status``, ``reason``,
-    ``reduction``, ``t_end``, ``duration``, ``seed``, one ``param.<key>`` per
-    swept parameter (strings) and one column per metric key (floats; null → NaN).
-    """
-    rows = []
-    for job in jobs:
-        m = job.metrics
-        row: dict[str, Any] = {
-            "job": str(job.path),
-            "controller": job.controller,
-            "status": job.status,
-            "reason": _one_line(m.get("reason") or ""),
-            "reduction": str(m.get("reduction") or ""),
-            "t_end": _as_float(m.get("t_end")),
-            "duration": _as_float(m.get("duration")),
-            "seed": m.get("seed"),
-        }
-        params = m.get("sweep_params") or {}
-        if isinstance(params, Mapping):
-            for key, value in params.items():
-                row[f"param.{key}"] = "" if value is None else str(value)
-        values = m.get("metrics") or {}
-        if isinstance(values, Mapping):
-            for key, value in values.items():
-                if key not in row:
-                    row[key] = _as_float(value)
-        rows.append(row)
-    base = ["job", "controller", "status", "reason", "reduction", "t_end", "duration", "seed"]
-    frame = pd.DataFrame(rows, columns=None if rows else base)
-    if rows:
-        params = sorted(c for c in frame.columns if c.startswith("param."))
-        metrics = [c for c in frame.columns if c not in base and c not in params]
-        frame = frame[base + params + metrics]
-    return frame
+#: Table-1 quantities (output columns): L² of η1 [m] and η2 [rad] (eq. 29), peak wheel torque
+#: [N m], control energy ∫‖τ‖² dt [N² m² s], chattering (total variation of τ per second,
+#: mean of both wheels) [N m / s].
+_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
 
 
 # --------------------------------------------------------------------------
@@ -297,19 +102,47 @@ def _column(sub: pd.DataFrame, name: str) -> np.ndarray:
 
 
 def _per_run(sub: pd.DataFrame) -> dict[str, np.ndarray]:
-    """The Table-1 quantities for each run of ``sub`` (non-finite → NaN)."""
+    """The Table-1 quantities of each run of ``sub``, shape (len(sub),) each; non-finite values
+    (NaN, ±inf, missing) are kept as they are: the callers count them (:func:`_stats`)."""
     right, left = _column(sub, "peak_tau.right"), _column(sub, "peak_tau.left")
     with np.errstate(invalid="ignore"):
-        peak = np.fmax(np.abs(right), np.abs(left))
-    if "peak_tau" in sub.columns:  # a single combined metric, if a recorder writes one
-        peak = np.where(np.isnan(peak), _column(sub, "peak_tau"), peak)
-    out = {
+        peak = np.maximum(np.abs(right), np.abs(left))  # NaN if either is NaN
+    if "peak_tau" in sub.columns:  # the combined metric, where the recorder writes one
+        peak = np.where(np.isnan(right) & np.isnan(left), _column(sub, "peak_tau"), peak)
+    chat_r, chat_l = _column(sub, "chattering.right"), _column(sub, "chattering.left")
+    return {
         "L2_eta1": _column(sub, "l2.eta1"),
         "L2_eta2": _column(sub, "l2.eta2"),
         "peak_tau": peak,
         "energy": _column(sub, "energy"),
+        "chattering": 0.5 * (chat_r + chat_l),
     }
-    return {k: np.where(np.isfinite(v), v, np.nan) for k, v in out.items()}
+
+
+def _stats(v: np.ndarray, row: dict[str, Any], q: str, *, median: bool = False,
+           ci_level: float | None = None) -> None:
+    """Fill ``row`` with the statistics of quantity ``q`` over the finite values of ``v``:
+    ``q`` (mean) or ``q_mean``, ``q_std`` (ddof=1), ``q_n`` (how many values entered the mean) and
+    ``q_nonfinite`` (how many were NaN or ±inf and did not)."""
+    v = np.asarray(v, dtype=float)
+    ok = v[np.isfinite(v)]
+    mean_key = f"{q}_mean" if (median or ci_level is not None) else q
+    row[mean_key] = float(ok.mean()) if ok.size else math.nan
+    row[f"{q}_std"] = float(ok.std(ddof=1)) if ok.size > 1 else math.nan
+    if median:
+        row[f"{q}_median"] = float(np.median(ok)) if ok.size else math.nan
+    if ci_level is not None:
+        row[f"{q}_ci_low"], row[f"{q}_ci_high"] = t_interval(ok, ci_level)
+    row[f"{q}_n"] = int(ok.size)
+    row[f"{q}_nonfinite"] = int(v.size - ok.size)
+
+
+def _count_nonfinite(values: Mapping[str, np.ndarray], quantities: Sequence[str] = _QUANTITIES) -> int:
+    """How many runs have at least one non-finite value among ``quantities``."""
+    arrays = [np.asarray(values[q], dtype=float) for q in quantities]
+    if not arrays or not arrays[0].size:
+        return 0
+    return int((~np.all(np.isfinite(np.vstack(arrays)), axis=0)).sum())
 
 
 def _group_label(keys: Mapping[str, Any]) -> str:
@@ -327,13 +160,16 @@ def table1(frame: pd.DataFrame, *, group_by: Sequence[str] | str = ("controller"
 
     Columns: the ``group_by`` columns, ``label``, ``n`` (completed runs),
     ``n_diverged`` (diverged runs), ``n_other`` (interrupted/failed/unknown
-    runs), and the means over *completed* runs of ``L2_eta1``, ``L2_eta2``
-    (L² norm of η1, η2, eq. 29), ``peak_tau`` (max of the right/left peak
-    wheel torque, N·m) and ``energy``.  If any group has more than one
-    completed run, ``<quantity>_std`` columns hold the sample standard
-    deviation (ddof=1; NaN for groups with n ≤ 1).  A group without completed
-    runs has NaN means (shown as "diverged" or "not completed" by the
-    formatters).
+    runs), ``n_nonfinite`` (completed runs with a NaN or ±inf among the
+    quantities), and the means over the *finite values of completed* runs of
+    ``L2_eta1``, ``L2_eta2`` (L² norm of η1 [m], η2 [rad], eq. 29),
+    ``peak_tau`` (max of the right/left peak wheel torque [N m]), ``energy``
+    (∫‖τ‖² dt [N² m² s]) and ``chattering`` (total variation of τ per second,
+    mean of the wheels [N m/s]); ``<quantity>_n`` says how many values entered
+    each mean.  If any group has more than one completed run,
+    ``<quantity>_std`` columns hold the sample standard deviation (ddof=1; NaN
+    for groups with fewer than two values).  A group without completed runs
+    has NaN means (shown as "diverged" or "not completed" by the formatters).
     """
     keys = [group_by] if isinstance(group_by, str) else list(group_by)
     if not keys:
@@ -357,9 +193,8 @@ def table1(frame: pd.DataFrame, *, group_by: Sequence[str] | str = ("controller"
             row["n_other"] = int(len(sub) - row["n"] - row["n_diverged"])
             values = _per_run(sub[done])
             for q in _QUANTITIES:
-                v = values[q][~np.isnan(values[q])]
-                row[q] = float(v.mean()) if v.size else math.nan
-                row[f"{q}_std"] = float(v.std(ddof=1)) if v.size > 1 else math.nan
+                _stats(values[q], row, q)
+            row["n_nonfinite"] = _count_nonfinite(values)
             rows.append(row)
     rows.sort(
         key=lambda r: (
@@ -368,13 +203,14 @@ def table1(frame: pd.DataFrame, *, group_by: Sequence[str] | str = ("controller"
         )
     )
     with_std = any(r["n"] > 1 for r in rows)
-    columns = [*keys, "label", "n", "n_diverged", "n_other"]
+    columns = [*keys, "label", "n", "n_diverged", "n_other", "n_nonfinite"]
     for q in _QUANTITIES:
         columns.append(q)
         if with_std:
             columns.append(f"{q}_std")
+    columns += [f"{q}_n" for q in _QUANTITIES]
     table = pd.DataFrame(rows, columns=columns)
-    for c in ("n", "n_diverged", "n_other"):
+    for c in ("n", "n_diverged", "n_other", "n_nonfinite", *(f"{q}_n" for q in _QUANTITIES)):
         table[c] = table[c].astype("int64")
     return table.reset_index(drop=True)
 
@@ -396,30 +232,30 @@ def _fmt_std(x: float) -> str:
     return f"{x:#.2g}".rstrip(".")
 
 
-def _table1_cells(label: str, runs: str, cells: dict, paper) -> list[str]:
-    """The cells of one Table 1 row, in column order (shared by the Markdown and LaTeX tables)."""
-    return [label, runs, cells["L2_eta1"], paper[0], cells["L2_eta2"], paper[1],
-            cells["peak_tau"], cells["energy"]]
-
-
 def _cells(row: Mapping[str, Any], pm: str) -> dict[str, str]:
-    """Formatted Table-1 quantities of one row ('diverged' when nothing completed)."""
+    """Formatted Table-1 quantities of one row ('diverged' when nothing completed); a mean that
+    left out non-finite values says so: ``0.0101 (n=2; 1 non-finite)``."""
     if int(row["n"]) == 0:
         text = _NO_RESULT_DIVERGED if int(row["n_diverged"]) > 0 else _NO_RESULT_OTHER
         return {q: text for q in _QUANTITIES}
     out = {}
     for q in _QUANTITIES:
-        mean = float(row[q])
+        mean = float(row.get(q, math.nan))
         std = float(row.get(f"{q}_std", math.nan))
+        n_q = int(row.get(f"{q}_n", row["n"]))
         text = _fmt(mean)
-        if math.isfinite(mean) and int(row["n"]) > 1 and math.isfinite(std):
+        if math.isfinite(mean) and n_q > 1 and math.isfinite(std):
             text += f" {pm} {_fmt_std(std)}"
+        if n_q < int(row["n"]):
+            text += f" (n={n_q}; {int(row['n']) - n_q} non-finite)"
         out[q] = text
     return out
 
 
 def _runs_text(row: Mapping[str, Any]) -> str:
     text = f"n={int(row['n'])}"
+    if int(row.get("n_nonfinite", 0)):
+        text += f" ({int(row['n_nonfinite'])} with non-finite metrics)"
     if int(row["n_diverged"]):
         text += f", {int(row['n_diverged'])} diverged"
     if int(row["n_other"]):
@@ -439,9 +275,11 @@ TABLE1_FOOTNOTE = (
     "L² η1 [m], L² η2 [rad]: L² norm of the position tracking error η = v_d − v, eq. 29 of the "
     "paper, sqrt(1/(t_f − t_0) ∫ η_j² dt); \"ours\" is the mean ± sample standard deviation "
     "(ddof = 1) over the completed runs (n = number of completed runs; diverged and other "
-    "non-completed runs are counted but excluded), \"paper\" is the published Table 1 "
+    "non-completed runs are counted but excluded; a metric of a completed run that is not a finite "
+    "number is left out of its mean and the cell says so), \"paper\" is the published Table 1 "
     "(— = no published row). Peak |τ| [N·m]: largest absolute torque of the right and left "
-    "wheels. Energy [N²·m²·s]: control energy ∫ ‖τ‖² dt. 4 significant digits; "
+    "wheels. Energy [N²·m²·s]: control energy ∫ ‖τ‖² dt. Chattering [N·m/s]: total variation "
+    "of the wheel torque per second, mean of both wheels. 4 significant digits; "
     "\"diverged\" = no completed run."
 )
 
@@ -457,6 +295,7 @@ def table1_markdown(table: pd.DataFrame) -> str:
         "L² η2 (paper)",
         "Peak \\|τ\\| [N·m]",
         "Energy [N²·m²·s]",
+        "Chattering [N·m/s]",
     ]
     lines = [
         "| " + " | ".join(header) + " |",
@@ -465,8 +304,9 @@ def table1_markdown(table: pd.DataFrame) -> str:
     for row in table.to_dict("records"):
         cells = _cells(row, "±")
         paper = _paper(row) or ("—", "—")
-        lines.append("| " + " | ".join(_table1_cells(_md_escape(str(row["label"])), _runs_text(row),
-                                                    cells, paper)) + " |")
+        lines.append("| " + " | ".join([_md_escape(str(row["label"])), _runs_text(row), cells["L2_eta1"], paper[0],
+                                        cells["L2_eta2"], paper[1], cells["peak_tau"], cells["energy"],
+                                        cells["chattering"]]) + " |")
     return "\n".join(lines) + "\n\n" + TABLE1_FOOTNOTE + "\n"
 
 
@@ -493,37 +333,106 @@ def _tex_escape(text: str) -> str:
     return "".join(_TEX_SPECIAL.get(ch, ch) for ch in _one_line(text))
 
 
-def _tex_label(row: Mapping[str, Any]) -> str:
+def _tex_label(row: Mapping[str, Any], *, short: bool = False) -> str:
     group = {k: row[k] for k in _group_columns(row)}
     controller = str(group.get("controller", ""))
-    if controller in _CONTROLLER_LABELS_TEX:
-        extra = _group_label({k: v for k, v in group.items() if k != "controller"})
-        return _CONTROLLER_LABELS_TEX[controller] + (", " + _tex_escape(extra) if extra else "")
+    labels = CONTROLLER_SHORT_TEX if short else _CONTROLLER_LABELS_TEX
+    extra = _group_label({k: v for k, v in group.items() if k != "controller"})
+    if controller in labels:
+        return labels[controller] + (", " + _tex_escape(extra) if extra else "")
     return _tex_escape(str(row["label"]))
 
 
 def _group_columns(row: Mapping[str, Any]) -> list[str]:
-    fixed = {"label", "n", "n_diverged", "n_other"} | set(_QUANTITIES) | {f"{q}_std" for q in _QUANTITIES}
+    fixed = ({"label", "n", "n_diverged", "n_other", "n_nonfinite"} | set(_QUANTITIES)
+             | {f"{q}_{s}" for q in _QUANTITIES for s in ("std", "n", "nonfinite")})
     return [k for k in row if k not in fixed]
 
 
+#: (quantity, header symbol, SI unit) of the LaTeX table's numeric columns.
+_TEX_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("L2_eta1", r"$L^2[\eta_1]$", r"\si{m}"),
+    ("L2_eta2", r"$L^2[\eta_2]$", r"\si{rad}"),
+    ("peak_tau", r"$\max|\tau|$", r"\si{N.m}"),
+    ("energy", r"$E$", r"\si{N^2.m^2.s}"),
+    ("chattering", r"$C$", r"\si{N.m/s}"),
+)
+
+
+def _tex_scale(values: Sequence[float]) -> tuple[int, int, int]:
+    """Common power of ten of a column, and the digits before / after the decimal point.
+
+    The exponent ``e`` is that of the smallest positive value, so every entry divided by
+    ``10**e`` is at least 1 and keeps three significant digits with two decimals."""
+    v = [abs(x) for x in values if math.isfinite(x) and x != 0]
+    if not v:
+        return 0, 1, 2
+    e = math.floor(math.log10(min(v)))
+    if -1 <= e <= 1:  # 0.1 ... 99: no factor, three significant digits
+        e = 0 if e >= 0 else -1
+    big = max(v) / 10.0**e
+    decimals = 2 if e != 0 or min(v) < 10 else 1
+    return e, max(1, math.floor(math.log10(big)) + 1), decimals
+
+
 def table1_latex(table: pd.DataFrame) -> str:
-    """Table 1 as a booktabs ``tabular`` (LaTeX text built by hand)."""
+    r"""Table 1 as a booktabs ``tabular`` that fits one column of a two-column page.
+
+    Six narrow columns: the controller (short label), the number of completed runs, and
+    L²[η1], L²[η2], peak |τ|, energy E and chattering C as siunitx ``S`` columns
+    (decimal-aligned), each scaled by a power of ten named with its unit in the header.
+    The paper's published values follow each of our rows as a "paper" row.  Means only:
+    standard deviations are in ``table1.csv`` / ``table1.md``.  Needs
+    ``\usepackage{booktabs,siunitx}``.
+    """
+    rows = table.to_dict("records")
+    paper_vals = {0: [], 1: []}
+    for row in rows:
+        pp = _paper(row)
+        if pp:
+            paper_vals[0].append(float(pp[0]))
+            paper_vals[1].append(float(pp[1]))
+    scales = {}
+    for k, (q, _, _) in enumerate(_TEX_COLUMNS):
+        vals = [float(r.get(q, math.nan)) for r in rows if int(r["n"]) > 0] + paper_vals.get(k, [])
+        scales[q] = _tex_scale(vals)
+    spec = " ".join(f"S[table-format={scales[q][1]}.{scales[q][2]}]" for q, _, _ in _TEX_COLUMNS)
+    units = []
+    for q, _, unit in _TEX_COLUMNS:
+        e = scales[q][0]
+        units.append("{[" + (rf"$10^{{{e}}}$\," if e else "") + unit + "]}")
     lines = [
-        "% Table 1 -- generated by nhmr_exp.report.tables; needs \\usepackage{booktabs}",
-        r"\begin{tabular}{llrrrrrr}",
+        "% Table 1 -- generated by nhmr_exp.report.tables; needs \\usepackage{booktabs,siunitx}",
+        r"{\setlength{\tabcolsep}{4pt}%",
+        rf"\begin{{tabular}}{{l c {spec}}}",
         r"\toprule",
-        r" & & \multicolumn{2}{c}{$L^2(\eta_1)$} & \multicolumn{2}{c}{$L^2(\eta_2)$} & & \\",
-        r"\cmidrule(lr){3-4} \cmidrule(lr){5-6}",
-        r"Controller & Runs & ours & paper & ours & paper & Peak $|\tau|$ [N\,m] & Energy [N$^2$\,m$^2$\,s] \\",
+        "Controller & $n$ & " + " & ".join("{" + sym + "}" for _, sym, _ in _TEX_COLUMNS) + r" \\",
+        " & & " + " & ".join(units) + r" \\",
         r"\midrule",
     ]
-    for row in table.to_dict("records"):
-        cells = _cells(row, "$\\pm$")
-        paper = _paper(row) or ("---", "---")
-        runs = _runs_text(row).replace("n=", "$n$=")
-        lines.append(" & ".join(_table1_cells(_tex_label(row), runs, cells, paper)) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}"]
+
+    def num(q: str, x: float) -> str:
+        e, _, d = scales[q]
+        return f"{x / 10.0**e:.{d}f}" if math.isfinite(x) else "{---}"
+
+    for row in rows:
+        if int(row["n"]) == 0:
+            text = "{div.}" if int(row["n_diverged"]) else "{n/a}"  # narrow: explained in the comment below
+            cells = [text] * len(_TEX_COLUMNS)
+        else:
+            cells = [num(q, float(row.get(q, math.nan))) for q, _, _ in _TEX_COLUMNS]
+        lines.append(f"{_tex_label(row, short=True)} & {int(row['n'])} & " + " & ".join(cells) + r" \\")
+        pp = _paper(row)
+        if pp:
+            lines.append(r"\quad paper & & " + f"{num('L2_eta1', float(pp[0]))} & {num('L2_eta2', float(pp[1]))}"
+                         + " & {---}" * (len(_TEX_COLUMNS) - 2) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}}"]
+    legend = "; ".join(f"{CONTROLLER_SHORT_TEX[c]} = {_CONTROLLER_LABELS_TEX[c]}"
+                       for c in sorted({str(r.get('controller')) for r in rows} & set(CONTROLLER_SHORT_TEX),
+                                       key=controller_sort_key))
+    lines.append("% " + legend.replace("\n", " "))
+    lines.append("% $n$: completed runs averaged; E = control energy, C = chattering (total variation of tau per s);"
+                 " div. = every run diverged, n/a = no run completed")
     return "\n".join(lines) + "\n"
 
 
@@ -554,7 +463,7 @@ SENSITIVITY_PARAMS: dict[str, tuple[str, str, bool]] = {
 #: The paper's ranking, best first: proposed < proposed without chi < existing controller [32].
 PAPER_RANKING: tuple[str, ...] = ("fosmc_rbf", "fosmc_rbf_nochi", "smc_rbf")
 #: Quantities of the robustness table (a subset of Table 1's).
-ROBUST_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau")
+ROBUST_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
 CI_LEVEL = 0.95
 
 
@@ -617,10 +526,12 @@ def robustness_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = 
 
     Columns: the condition columns (default :func:`condition_columns`),
     ``controller``, ``n_runs``, ``n`` (completed), ``n_diverged``, ``n_other``,
-    ``diverged_frac`` (= n_diverged / n_runs) and, for each of ``L2_eta1``,
-    ``L2_eta2``, ``peak_tau``: ``_mean``, ``_std`` (ddof=1), ``_median``,
-    ``_ci_low``, ``_ci_high`` (Student-t interval of the mean at ``level``,
-    :func:`t_interval`).  Rows: conditions in numeric order, controllers in
+    ``diverged_frac`` (= n_diverged / n_runs), ``n_nonfinite`` (completed runs
+    with a NaN or ±inf among the quantities) and, for each of ``L2_eta1``,
+    ``L2_eta2``, ``peak_tau``, ``energy``, ``chattering``: ``_mean``, ``_std``
+    (ddof=1), ``_median``, ``_ci_low``, ``_ci_high`` (Student-t interval of the
+    mean at ``level``, :func:`t_interval`) over the finite values, and ``_n``
+    (how many values entered them).  Rows: conditions in numeric order, controllers in
     display order within a condition.
     """
     keys = list(condition_columns(frame) if conditions is None else conditions)
@@ -641,17 +552,14 @@ def robustness_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = 
                 row["diverged_frac"] = row["n_diverged"] / row["n_runs"] if row["n_runs"] else math.nan
                 values = _per_run(sub[done])
                 for q in ROBUST_QUANTITIES:
-                    v = values[q][~np.isnan(values[q])]
-                    row[f"{q}_mean"] = float(v.mean()) if v.size else math.nan
-                    row[f"{q}_std"] = float(v.std(ddof=1)) if v.size > 1 else math.nan
-                    row[f"{q}_median"] = float(np.median(v)) if v.size else math.nan
-                    row[f"{q}_ci_low"], row[f"{q}_ci_high"] = t_interval(v, level)
+                    _stats(values[q], row, q, median=True, ci_level=level)
+                row["n_nonfinite"] = _count_nonfinite(values, ROBUST_QUANTITIES)
                 rows.append(row)
-    columns = [*keys, "controller", "n_runs", "n", "n_diverged", "n_other", "diverged_frac"]
+    columns = [*keys, "controller", "n_runs", "n", "n_diverged", "n_other", "diverged_frac", "n_nonfinite"]
     for q in ROBUST_QUANTITIES:
-        columns += [f"{q}_{s}" for s in ("mean", "std", "median", "ci_low", "ci_high")]
+        columns += [f"{q}_{s}" for s in ("mean", "std", "median", "ci_low", "ci_high", "n")]
     table = pd.DataFrame(rows, columns=columns)
-    for c in ("n_runs", "n", "n_diverged", "n_other"):
+    for c in ("n_runs", "n", "n_diverged", "n_other", "n_nonfinite", *(f"{q}_n" for q in ROBUST_QUANTITIES)):
         table[c] = table[c].astype("int64")
     return table
 
@@ -775,8 +683,10 @@ ROBUSTNESS_FOOTNOTE = (
     "Statistics over the completed runs of each variant and condition (n = completed / all runs): "
     "mean ± sample standard deviation (ddof = 1), the 95 % confidence interval of the mean as a "
     "Student-t interval mean ± t(0.975, n−1)·s/√n (— for n < 2), and the median. Diverged = fraction "
-    "of all runs that diverged (excluded from the statistics). L² η1 [m], L² η2 [rad] (eq. 29), "
-    "peak |τ| [N·m] (largest absolute wheel torque). Variants: "
+    "of all runs that diverged (excluded from the statistics); non-finite = completed runs with a NaN "
+    "or ±inf metric (left out of that metric's statistics, whose n is then shown). L² η1 [m], "
+    "L² η2 [rad] (eq. 29), peak |τ| [N·m] (largest absolute wheel torque), energy ∫‖τ‖² dt "
+    "[N²·m²·s], chattering [N·m/s] (total variation of τ per second, mean of both wheels). Variants: "
     + "; ".join(f"`{k}` = {v}" for k, v in CONTROLLER_LABELS.items()) + "."
 )
 
@@ -792,25 +702,34 @@ def robustness_markdown(table: pd.DataFrame) -> str:
     """The robustness table as Markdown (condition columns, variant, runs, and per quantity
     mean ± std, 95 % CI, median) plus a footnote."""
     keys = [c for c in table.columns if c.startswith("param.")]
-    names = {"L2_eta1": "L² η1", "L2_eta2": "L² η2", "peak_tau": "Peak \\|τ\\|"}
-    header = [_cond_header(k) for k in keys] + ["Variant", "Runs", "Diverged"]
+    names = {"L2_eta1": "L² η1", "L2_eta2": "L² η2", "peak_tau": "Peak \\|τ\\|", "energy": "Energy",
+             "chattering": "Chattering"}
+    full = ("L2_eta1", "L2_eta2", "peak_tau")  # mean ± std, CI and median; the others mean ± std only
+    header = [_cond_header(k) for k in keys] + ["Variant", "Runs", "Diverged", "Non-finite"]
     for q in ROBUST_QUANTITIES:
-        header += [f"{names[q]} mean ± std", f"{names[q]} 95 % CI", f"{names[q]} median"]
+        header += ([f"{names[q]} mean ± std", f"{names[q]} 95 % CI", f"{names[q]} median"] if q in full
+                   else [f"{names[q]} mean ± std"])
     lines = ["| " + " | ".join(header) + " |",
-             "| " + " | ".join([":-:"] * len(keys) + [":--", "--:", "--:"] + ["--:"] * 3 * len(ROBUST_QUANTITIES)) + " |"]
+             "| " + " | ".join([":-:"] * len(keys) + [":--"] + ["--:"] * (len(header) - len(keys) - 1)) + " |"]
     for row in table.to_dict("records"):
         cells = [_md_escape(str(row[k])) for k in keys]
-        cells += [f"`{row['controller']}`", f"{int(row['n'])}/{int(row['n_runs'])}",
-                  f"{row['diverged_frac']:.2f}" if math.isfinite(row["diverged_frac"]) else "—"]
+        cells += [f"`{_md_escape(str(row['controller']))}`", f"{int(row['n'])}/{int(row['n_runs'])}",
+                  f"{row['diverged_frac']:.2f}" if math.isfinite(row["diverged_frac"]) else "—",
+                  str(int(row.get("n_nonfinite", 0)))]
         for q in ROBUST_QUANTITIES:
             mean, std = row[f"{q}_mean"], row[f"{q}_std"]
             if not math.isfinite(mean):
                 text = _NO_RESULT_DIVERGED if int(row["n_diverged"]) else _NO_RESULT_OTHER
-                cells += [text, "—", "—"]
+                cells += [text, "—", "—"] if q in full else [text]
                 continue
-            cells.append(_fmt(mean) + (f" ± {_fmt_std(std)}" if math.isfinite(std) else ""))
-            cells.append(_ci_text(row[f"{q}_ci_low"], row[f"{q}_ci_high"]))
-            cells.append(_fmt(row[f"{q}_median"]))
+            text = _fmt(mean) + (f" ± {_fmt_std(std)}" if math.isfinite(std) else "")
+            n_q = int(row.get(f"{q}_n", row["n"]))
+            if n_q < int(row["n"]):
+                text += f" (n={n_q})"
+            cells.append(text)
+            if q in full:
+                cells.append(_ci_text(row[f"{q}_ci_low"], row[f"{q}_ci_high"]))
+                cells.append(_fmt(row[f"{q}_median"]))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n\n" + ROBUSTNESS_FOOTNOTE + "\n"
 

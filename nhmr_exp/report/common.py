@@ -1,0 +1,183 @@
+"""Helpers shared by every report module (below :mod:`.jobs`, :mod:`.tables` and :mod:`.plots`).
+
+Nothing here imports pandas or matplotlib: display labels and order of the controllers, the
+job statuses, one-line errors, number parsing, safe file-name parts and the atomic writer.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "CONTROLLER_LABELS",
+    "CONTROLLER_LABELS_TEX",
+    "CONTROLLER_SHORT_TEX",
+    "DISPLAY_ORDER",
+    "STATUSES",
+    "NotASweep",
+    "ReportIOError",
+    "as_float",
+    "atomic_write",
+    "controller_label",
+    "controller_sort_key",
+    "mkdir",
+    "natural_key",
+    "one_line",
+    "safe_name",
+    "write_text",
+]
+
+#: Display labels of the controllers we know; any other name is shown as it is.
+CONTROLLER_LABELS: dict[str, str] = {
+    "smc_rbf": "Stand-in for [32] (integer-order RBF SMC)",
+    "fosmc_rbf_nochi": "Proposed, Δ = 0 (χ = 0)",
+    "fosmc_rbf": "Proposed (RBF FO-SMC)",
+    "smc": "Integer-order SMC, no network",
+    "ctc_pd": "Computed torque + PD (nominal model)",
+}
+#: LaTeX versions of the labels (pdflatex has no Δ/χ glyphs in text mode).
+CONTROLLER_LABELS_TEX: dict[str, str] = {
+    "smc_rbf": r"Stand-in for [32] (integer-order RBF SMC)",
+    "fosmc_rbf_nochi": r"Proposed, $\Delta = 0$ ($\chi = 0$)",
+    "fosmc_rbf": r"Proposed (RBF FO-SMC)",
+    "smc": r"Integer-order SMC, no network",
+    "ctc_pd": r"Computed torque + PD",
+}
+#: Short LaTeX labels for narrow tables (a two-column page).
+CONTROLLER_SHORT_TEX: dict[str, str] = {
+    "smc_rbf": r"[32]$^{\ast}$",
+    "fosmc_rbf_nochi": r"Prop., $\Delta{=}0$",
+    "fosmc_rbf": r"Proposed",
+    "smc": r"SMC",
+    "ctc_pd": r"CT+PD",
+}
+DISPLAY_ORDER: tuple[str, ...] = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "smc", "ctc_pd")
+
+#: Job / simulation statuses, in report order (a job still "running" is read as "incomplete").
+STATUSES = ("completed", "diverged", "interrupted", "failed", "incomplete")
+
+
+def controller_label(name: Any) -> str:
+    """Display label of a controller option name (the raw name if unknown)."""
+    return CONTROLLER_LABELS.get(str(name), str(name))
+
+
+def controller_sort_key(name: Any) -> tuple[int, str]:
+    """Sort key: smc_rbf, fosmc_rbf_nochi, fosmc_rbf, smc, ctc_pd, then the others A→Z."""
+    name = str(name)
+    try:
+        return (DISPLAY_ORDER.index(name), "")
+    except ValueError:
+        return (len(DISPLAY_ORDER), name)
+
+
+def natural_key(text: Any) -> tuple:
+    """'2' sorts before '10'; mixed text compares piecewise."""
+    parts = re.split(r"(\d+)", str(text))
+    return tuple((0, int(p), "") if p.isdigit() else (1, 0, p) for p in parts)
+
+
+def one_line(text: Any) -> str:
+    """``text`` with every run of white space (newlines too) made one blank."""
+    return " ".join(str(text).split())
+
+
+def as_float(value: Any) -> float:
+    """A JSON value as a float: numbers and numeric strings ("NaN", "inf", "1e-3"); else NaN."""
+    if isinstance(value, (bool, int, float)):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return math.nan
+    return math.nan  # None / null / nested
+
+
+_SAFE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+def safe_name(text: Any) -> str | None:
+    """``text`` if it is safe as one file-name part (letters, digits, ``_ . -``, no leading dot,
+    at most 64 characters, no ``..``), else None.  Paths from job data pass through here."""
+    s = str(text)
+    return s if _SAFE.fullmatch(s) and ".." not in s else None
+
+
+class NotASweep(ValueError):
+    """The given folder is not a sweep (not a folder, or no metrics.json in it)."""
+
+
+class ReportIOError(OSError):
+    """Reading or writing a report file failed; the message is one line naming the path."""
+
+
+def io_error(action: str, path: Path, err: OSError) -> ReportIOError:
+    """A :class:`ReportIOError` ``cannot <action> <path>: <reason>``."""
+    reason = err.strerror or one_line(err) or type(err).__name__
+    return ReportIOError(f"cannot {action} {path}: {reason}")
+
+
+_UMASK_LOCK = threading.Lock()
+
+
+def _file_mode() -> int:
+    """0o666 minus the process umask (what ``open(path, "w")`` would give a new file)."""
+    with _UMASK_LOCK:  # os.umask can only be read by setting it
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return 0o666 & ~mask
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Any], None], *, binary: bool = False) -> Path:
+    """Write ``path`` atomically: ``write(fileobj)`` fills a temporary file in the same folder,
+    which then replaces ``path`` (``os.replace``).  The file's mode follows the umask, as a file
+    made by ``open`` would (``tempfile`` alone makes it 0600).
+
+    Raises :class:`ReportIOError` (one line naming ``path``) on I/O errors.
+
+    .. note:: ``nhmr_exp.files.atomic_write_text`` (temp + rename, mode following the umask)
+       is the project's one writer once it lands; text files can then go through it.
+    """
+    path = Path(path)
+    tmp_name: str | None = None
+    try:
+        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.fchmod(fd, _file_mode())
+        mode = "wb" if binary else "w"
+        kwargs = {} if binary else {"encoding": "utf-8", "newline": "\n"}
+        with os.fdopen(fd, mode, **kwargs) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp_name, path)
+        tmp_name = None
+    except OSError as err:
+        raise io_error("write", path, err) from err
+    finally:
+        if tmp_name is not None:
+            try:
+                os.unlink(tmp_name)
+            except OSError:
+                pass
+    return path
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Atomically write UTF-8 ``text`` to ``path`` (see :func:`atomic_write`)."""
+    return atomic_write(path, lambda fh: fh.write(text))
+
+
+def mkdir(path: Path) -> None:
+    """``mkdir -p`` with a one-line :class:`ReportIOError`."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise io_error("create folder", path, err) from err
