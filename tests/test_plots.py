@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import struct
 from pathlib import Path
 
@@ -84,7 +85,7 @@ def test_png_is_paper_sized_at_200_dpi(runs, tmp_path):
     assert w == round(3.5 * 200)  # one column wide
     assert h >= 2 * 2.6 * 200  # two stacked panels
     w3, h3 = _png_size(tmp_path / "fig3_v1_tracking.png")
-    assert w3 == 700 and 2.6 * 200 <= h3 < h
+    assert w3 == 700 and 2 * 2.6 * 200 <= h3  # tracking panel + error panel
 
 
 def test_formats_are_validated_and_runs_required(runs, tmp_path):
@@ -135,3 +136,64 @@ def test_axis_labels_follow_the_reduction(reduction, v1, nu2):
     assert specs["fig1_position_errors"][0].ylabel.endswith("[m]")
     assert specs["fig1_position_errors"][1].ylabel.endswith("[rad]")
     assert specs["fig3_v1_tracking"][0].reference == "vd1"
+
+
+# --------------------------------------------------------------------------
+# publication-ready output (issue 14)
+# --------------------------------------------------------------------------
+
+
+def test_pdf_embeds_truetype_fonts_not_type3(runs, tmp_path):
+    paths = make_figures(runs, tmp_path, formats=("pdf",))
+    for path in paths:
+        data = path.read_bytes()
+        subtypes = set(re.findall(rb"/Subtype\s*/(Type3|TrueType|Type0|CIDFontType2|Type1)", data))
+        assert b"Type3" not in subtypes, path.name
+        assert subtypes & {b"TrueType", b"CIDFontType2"}, (path.name, subtypes)
+    # the setting stays local: the global rcParams are untouched
+    import matplotlib
+
+    assert matplotlib.rcParams["pdf.fonttype"] == matplotlib.rcParamsDefault["pdf.fonttype"]
+
+
+def test_every_controller_has_its_own_line_style_and_marker():
+    names = ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "ctc_pd", "smc", "mine", "other"]
+    styles = plots.controller_styles(names)
+    pairs = {(str(s["linestyle"]), s["marker"]) for s in styles.values()}
+    assert len(pairs) == len(names)
+    assert len({s["marker"] for s in styles.values()}) == len(names)  # markers alone tell them apart
+
+
+def test_torque_figure_has_one_panel_per_controller(runs):
+    from matplotlib.figure import Figure
+
+    ctx = plots._Ctx(runs, ())
+    fig = Figure()
+    plots._torque_panels(fig, ctx)
+    assert len(fig.axes) == len(runs)
+    titles = [ax.get_title(loc="left") for ax in fig.axes]
+    assert titles == [ctx.labels[n] for n in ctx.order]
+
+
+def test_tracking_and_eta_figures_show_the_differences(runs):
+    specs = plots._specs("y_theta")
+    assert [p.minus for p in specs["fig3_v1_tracking"]] == [None, "vd1"]  # an error panel under v1
+    assert [p.minus for p in specs["fig4_v2_tracking"]] == [None, "vd2"]
+    assert all(p.inset for p in specs["fig1_position_errors"])
+
+
+def test_reference_path_follows_the_constraint_closed_form():
+    # y_theta: theta_d = pi/4 constant, y_d = 0.3 t => x_d = x0 + 0.3 t cot(pi/4) = x0 + 0.3 t (eq. 2)
+    t = np.linspace(0.0, 10.0, 101)
+    frame = pd.DataFrame({"time": t, "vd1": 0.3 * t, "vd2": np.full_like(t, np.pi / 4), "vd_dot1": np.full_like(t, 0.3),
+                          "x": np.full_like(t, 2.0), "y": 0.3 * t})
+    xd, yd = plots.reference_path(frame, "y_theta")
+    np.testing.assert_allclose(xd, 2.0 + 0.3 * t, atol=1e-12)
+    np.testing.assert_allclose(yd, 0.3 * t)
+    # v_omega: s_dot = 1, theta_d = 0 => x_d = x0 + eta1(0) + t, y_d = y0
+    frame = pd.DataFrame({"time": t, "vd1": t, "vd2": np.zeros_like(t), "vd_dot1": np.ones_like(t),
+                          "x": np.zeros_like(t), "y": np.ones_like(t), "eta1": np.full_like(t, 0.05)})
+    xd, yd = plots.reference_path(frame, "v_omega")
+    np.testing.assert_allclose(xd, 0.05 + t, atol=1e-12)
+    np.testing.assert_allclose(yd, 1.0)
+    assert plots.reference_path(frame.drop(columns="vd2"), "y_theta") is None

@@ -29,14 +29,14 @@ __all__ = ["FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "make_
 
 #: File stem → one-line caption, in figure order.
 FIGURES: dict[str, str] = {
-    "fig1_position_errors": "position tracking errors η1(t), η2(t) (η = v_d − v).",
-    "fig2_velocity_errors": "velocity tracking errors η̇1(t), η̇2(t).",
-    "fig3_v1_tracking": "tracking of the first reduced coordinate v1 (y-direction position for the y–θ reduction) and its reference.",
-    "fig4_v2_tracking": "tracking of the orientation θ (v2) and its reference.",
+    "fig1_position_errors": "position tracking errors η1(t), η2(t) (η = v_d − v); insets: zoom on the second half.",
+    "fig2_velocity_errors": "velocity tracking errors η̇1(t), η̇2(t); insets: zoom on the second half.",
+    "fig3_v1_tracking": "tracking of the first reduced coordinate v1 (y-direction position for the y–θ reduction) and its reference; below, the error v1 − v_d1 (inset: second half).",
+    "fig4_v2_tracking": "tracking of the orientation θ (v2) and its reference; below, the error v2 − v_d2 (inset: second half).",
     "fig5_nu1_tracking": "tracking of the first reduced velocity ν1 (y-direction velocity for the y–θ reduction) and its reference.",
     "fig6_nu2_tracking": "tracking of the angular velocity θ̇ (ν2) and its reference.",
-    "fig7_xy_path": "x–y path of the robot (o = start).",
-    "fig8_wheel_torques": "wheel torques τ_right(t), τ_left(t).",
+    "fig7_xy_path": "x–y path of the robot and the reference path (o = start); below, the distance from the reference point at the same time (log scale).",
+    "fig8_wheel_torques": "wheel torques τ_right(t) (solid) and τ_left(t) (dashed), one panel per controller, each on its own scale.",
 }
 
 #: Figures of robustness and sensitivity sweeps (drawn only for such sweeps): stem -> caption.
@@ -69,6 +69,9 @@ _RC = {
     "grid.linewidth": 0.4,
     "grid.alpha": 0.4,
     "axes.formatter.limits": (-3, 4),
+    # TrueType (Type 42) fonts in PDF/PS: publishers' checkers reject Type 3 fonts
+    "pdf.fonttype": 42,
+    "ps.fonttype": 42,
 }
 
 # Okabe–Ito colour-blind-safe palette: fixed colours for the paper's variants,
@@ -83,6 +86,29 @@ _REDUCTIONS: dict[str, dict[str, tuple[str, str]]] = {
     "v_omega": {"v1": ("s", "m"), "v2": (r"\theta", "rad"), "nu1": ("u", "m/s"), "nu2": (r"\omega", "rad/s")},
 }
 _GENERIC = {"v1": ("v_1", ""), "v2": ("v_2", ""), "nu1": (r"\nu_1", ""), "nu2": (r"\nu_2", "")}
+
+
+# Grayscale-safe: every controller also gets its own line style and marker.
+_FIXED_STYLES = {"fosmc_rbf": ("-", "o"), "fosmc_rbf_nochi": ("--", "^"), "smc_rbf": (":", "s")}
+_OTHER_STYLES = (("-.", "D"), ((0, (5, 1, 1, 1, 1, 1)), "v"), ((0, (1, 1)), "P"), ((0, (8, 2)), "X"),
+                 ((0, (3, 1, 3, 3)), "*"), ("-", "<"), ("--", ">"), (":", "h"))
+
+
+def controller_styles(names: Sequence[str]) -> dict[str, dict]:
+    """Matplotlib line properties per controller: colour, line style and marker (with a spacing
+    so that markers of different curves do not coincide), distinguishable in grayscale."""
+    colors = controller_colors(names)
+    styles: dict[str, dict] = {}
+    k = 0
+    for i, name in enumerate(sorted(names, key=controller_sort_key)):
+        if name in _FIXED_STYLES:
+            ls, marker = _FIXED_STYLES[name]
+        else:
+            ls, marker = _OTHER_STYLES[k % len(_OTHER_STYLES)]
+            k += 1
+        styles[name] = {"color": colors[name], "linestyle": ls, "marker": marker, "markersize": 3.0,
+                        "markevery": (0.03 * (i % 4), 0.14)}
+    return styles
 
 
 def controller_colors(names: Sequence[str]) -> dict[str, str]:
@@ -113,6 +139,8 @@ class _Panel:
     ylabel: str
     reference: str | None = None  # signal drawn once, black dashed
     ref_label: str = ""
+    minus: str | None = None  # plot column - minus (an error panel under a tracking panel)
+    inset: bool = False  # zoom on the second half of the horizon, where the curves overlap
 
 
 def _specs(reduction: str) -> dict[str, list[_Panel]]:
@@ -121,15 +149,17 @@ def _specs(reduction: str) -> dict[str, list[_Panel]]:
     (n1, w1), (n2, w2) = sym["nu1"], sym["nu2"]
     return {
         "fig1_position_errors": [
-            _Panel("eta1", rf"$\eta_1 = {v1}_d - {v1}$" + _unit(u1)),
-            _Panel("eta2", rf"$\eta_2 = {v2}_d - {v2}$" + _unit(u2)),
+            _Panel("eta1", rf"$\eta_1 = {v1}_d - {v1}$" + _unit(u1), inset=True),
+            _Panel("eta2", rf"$\eta_2 = {v2}_d - {v2}$" + _unit(u2), inset=True),
         ],
         "fig2_velocity_errors": [
-            _Panel("eta_dot1", r"$\dot{\eta}_1$" + _unit(w1)),
-            _Panel("eta_dot2", r"$\dot{\eta}_2$" + _unit(w2)),
+            _Panel("eta_dot1", r"$\dot{\eta}_1$" + _unit(w1), inset=True),
+            _Panel("eta_dot2", r"$\dot{\eta}_2$" + _unit(w2), inset=True),
         ],
-        "fig3_v1_tracking": [_Panel("v1", f"${v1}$" + _unit(u1), "vd1", f"reference ${v1}_d$")],
-        "fig4_v2_tracking": [_Panel("v2", f"${v2}$" + _unit(u2), "vd2", f"reference ${v2}_d$")],
+        "fig3_v1_tracking": [_Panel("v1", f"${v1}$" + _unit(u1), "vd1", f"reference ${v1}_d$"),
+                             _Panel("v1", f"${v1} - {v1}_d$" + _unit(u1), minus="vd1", inset=True)],
+        "fig4_v2_tracking": [_Panel("v2", f"${v2}$" + _unit(u2), "vd2", f"reference ${v2}_d$"),
+                             _Panel("v2", f"${v2} - {v2}_d$" + _unit(u2), minus="vd2", inset=True)],
         "fig5_nu1_tracking": [_Panel("nu1", f"${n1}$" + _unit(w1), "vd_dot1", f"reference ${n1}_d$")],
         "fig6_nu2_tracking": [_Panel("nu2", f"${n2}$" + _unit(w2), "vd_dot2", f"reference ${n2}_d$")],
         "fig8_wheel_torques": [
@@ -189,10 +219,12 @@ def _note(ax, text: str, *, loc: str = "lower right") -> None:
 class _Ctx:
     """What every panel needs: the runs in display order, labels, colours."""
 
-    def __init__(self, runs: Mapping[str, pd.DataFrame], diverged: Collection[str]):
+    def __init__(self, runs: Mapping[str, pd.DataFrame], diverged: Collection[str], reduction: str = "y_theta"):
         self.runs = runs
+        self.reduction = reduction
         self.order = sorted(runs, key=controller_sort_key)
         self.colors = controller_colors(self.order)
+        self.styles = controller_styles(self.order)
         self.diverged = set(diverged)
         self.labels = {}
         for name in self.order:
@@ -204,25 +236,65 @@ class _Ctx:
             self.labels[name] = label
 
 
+def _panel_values(frame: pd.DataFrame, panel: _Panel) -> np.ndarray | None:
+    y = _series(frame, panel.column)
+    if y is None or panel.minus is None:
+        return y
+    r = _series(frame, panel.minus)
+    return None if r is None else y - r
+
+
+def _inset(ax, curves: Sequence[tuple[np.ndarray, np.ndarray, dict]]) -> None:
+    """Zoom on the second half of the horizon (where the curves of a good run overlap at the
+    panel's scale), in the upper right corner of ``ax``; nothing if there is nothing to show."""
+    ends = [float(np.nanmax(t)) for t, _, _ in curves if np.isfinite(t).any()]
+    if not ends:
+        return
+    t0, t1 = 0.5 * max(ends), max(ends)
+    ins = ax.inset_axes([0.52, 0.55, 0.46, 0.42])
+    shown = []
+    for t, y, style in curves:
+        keep = (t >= t0) & np.isfinite(y)
+        if keep.sum() >= 2:
+            ins.plot(t[keep], y[keep], **{**style, "markevery": (0.05, 0.25)})
+            shown.append(y[keep])
+    if not shown:
+        ins.remove()
+        return
+    lo, hi = _finite_range(shown)
+    pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1e-12) * 0.1
+    ins.set_xlim(t0, t1)
+    ins.set_ylim(lo - pad, hi + pad)
+    ins.tick_params(labelsize=FONT_SIZE - 2, length=2, pad=1)
+    ins.yaxis.get_offset_text().set_fontsize(FONT_SIZE - 2)
+    ins.set_title(f"zoom: t ≥ {t0:.3g} s", fontsize=FONT_SIZE - 2, pad=2)
+    ins.grid(True, linewidth=0.3, alpha=0.4)
+    ins.set_facecolor("white")
+
+
 def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
     normal: list[np.ndarray] = []
     wild: list[np.ndarray] = []
     t_all: list[np.ndarray] = []
+    curves: list[tuple[np.ndarray, np.ndarray, dict]] = []
     for name in ctx.order:
         frame = ctx.runs[name]
-        t, y = _series(frame, "time"), _series(frame, panel.column)
+        t, y = _series(frame, "time"), _panel_values(frame, panel)
         if t is None or y is None:
             continue
-        color = ctx.colors[name]
-        ax.plot(t, y, color=color, label=ctx.labels[name])
+        style = ctx.styles[name]
+        # an error panel carries no legend entries (the tracking panel above has them)
+        ax.plot(t, y, label=ctx.labels[name] if panel.minus is None else "_", **style)
         t_all.append(t)
         if name in ctx.diverged:
             wild.append(y)
             i = _last_finite(t, y)
             if i is not None:
-                ax.plot(t[i], y[i], marker="x", color=color, markersize=5, markeredgewidth=1.2, linestyle="none")
+                ax.plot(t[i], y[i], marker="x", color=style["color"], markersize=5, markeredgewidth=1.2,
+                        linestyle="none")
         else:
             normal.append(y)
+            curves.append((t, y, style))
     if panel.reference:
         for name in ctx.order:
             frame = ctx.runs[name]
@@ -232,15 +304,75 @@ def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
                 normal.append(r)
                 t_all.append(t)
                 break
+    if panel.minus is not None:
+        ax.axhline(0.0, **{**_REF_STYLE, "linewidth": 0.6})
     ax.set_ylabel(panel.ylabel)
     rt = _finite_range(t_all)
     if rt is None:
-        _note(ax, f"'{panel.column}' not recorded", loc="upper left")
+        missing = panel.column if panel.minus is None else f"{panel.column}' or '{panel.minus}"
+        _note(ax, f"'{missing}' not recorded", loc="upper left")
         return
     if rt[1] > rt[0]:
         ax.set_xlim(*rt)
     if _clip(ax.set_ylim, normal, wild):
         _note(ax, "y-range clipped (diverging run)")
+    if panel.inset and len(curves) > 1:
+        _inset(ax, curves)
+
+
+def _torque_panels(fig: Figure, ctx: _Ctx) -> None:
+    """One panel per controller (both wheels), so that one controller's chatter cannot hide
+    the others; each panel keeps its own y-range."""
+    axes = fig.subplots(len(ctx.order), 1, sharex=True, squeeze=False)[:, 0]
+    t_all = []
+    for ax, name in zip(axes, ctx.order):
+        frame = ctx.runs[name]
+        t = _series(frame, "time")
+        color = ctx.colors[name]
+        drawn = False
+        for col, ls, lab in (("tau_right", "-", r"$\tau_\mathrm{right}$"), ("tau_left", "--", r"$\tau_\mathrm{left}$")):
+            y = _series(frame, col)
+            if t is None or y is None:
+                continue
+            ax.plot(t, y, color=color if ls == "-" else "0.35", linestyle=ls, linewidth=0.8, label=lab)
+            drawn = True
+            t_all.append(t)
+        ax.set_title(ctx.labels[name], fontsize=FONT_SIZE, loc="left", pad=2)
+        ax.set_ylabel(r"$\tau$ [N$\cdot$m]")
+        if not drawn:
+            _note(ax, "'tau_right', 'tau_left' not recorded", loc="upper left")
+    rt = _finite_range(t_all)
+    if rt is not None and rt[1] > rt[0]:
+        axes[-1].set_xlim(*rt)
+    axes[-1].set_xlabel("time $t$ [s]")
+
+
+def reference_path(frame: pd.DataFrame, reduction: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The reference path (x_d, y_d) [m] of a run, shape (n,) each, or None if not recorded.
+
+    Only v_d and its derivative are recorded; the path follows from the nonholonomic constraint
+    −ẋ sinθ + ẏ cosθ = 0 (eq. 2): for ``y_theta`` (v = [y, θ]) y_d = v_d1 and ẋ_d = ẏ_d cot θ_d;
+    for ``v_omega`` (v = [s, θ], s the arc length) ẋ_d = ṡ_d cos θ_d, ẏ_d = ṡ_d sin θ_d.  x_d
+    (and y_d for ``v_omega``) is integrated by the trapezoid rule from the robot's start, less
+    the initial error η(0) along the path (for ``y_theta`` y_d(0) is recorded, x_d(0) = x(0))."""
+    t, vd1, vd2, vdd1 = (_series(frame, c) for c in ("time", "vd1", "vd2", "vd_dot1"))
+    x, y = _series(frame, "x"), _series(frame, "y")
+    if any(a is None for a in (t, vd1, vd2, vdd1, x, y)) or t.size < 2:
+        return None
+
+    def integrate(rate: np.ndarray, start: float) -> np.ndarray:
+        rate = np.where(np.isfinite(rate), rate, 0.0)
+        return start + np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+
+    if reduction == "v_omega":
+        eta1 = _series(frame, "eta1")
+        e0 = float(eta1[0]) if eta1 is not None and np.isfinite(eta1[0]) else 0.0
+        th0 = float(vd2[0])
+        x0, y0 = float(x[0]) + e0 * math.cos(th0), float(y[0]) + e0 * math.sin(th0)
+        return integrate(vdd1 * np.cos(vd2), x0), integrate(vdd1 * np.sin(vd2), y0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xdot = vdd1 * np.cos(vd2) / np.sin(vd2)
+    return integrate(xdot, float(x[0])), vd1
 
 
 def _xy_panel(ax, ctx: _Ctx) -> None:
@@ -264,13 +396,18 @@ def _xy_panel(ax, ctx: _Ctx) -> None:
             if first_out.size:
                 x, y = x[: first_out[0]], y[: first_out[0]]
                 cut = was_cut = True
-        ax.plot(x, y, color=color, label=ctx.labels[name])
+        ax.plot(x, y, label=ctx.labels[name], **ctx.styles[name])
         ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
         if ok.size:
             ax.plot(x[ok[0]], y[ok[0]], marker="o", color=color, markersize=3.5, linestyle="none")
             if name in ctx.diverged and not was_cut:  # × = where the run ended
                 ax.plot(x[ok[-1]], y[ok[-1]], marker="x", color=color, markersize=5,
                         markeredgewidth=1.2, linestyle="none")
+    for name in ctx.order:  # the reference path, once (every run tracks the same reference)
+        ref = reference_path(ctx.runs[name], ctx.reduction)
+        if ref is not None:
+            ax.plot(*ref, label="reference path", zorder=3, **_REF_STYLE)
+            break
     ax.set_xlabel("$x$ [m]")
     ax.set_ylabel("$y$ [m]")
     ax.set_aspect("equal", adjustable="datalim")
@@ -278,6 +415,28 @@ def _xy_panel(ax, ctx: _Ctx) -> None:
         _note(ax, "'x', 'y' not recorded", loc="upper left")
     elif cut:
         _note(ax, "diverging path cut at the plot edge")
+
+
+def _path_error_panel(ax, ctx: _Ctx) -> None:
+    """Distance [m] of the robot from the reference point at the same time, per controller
+    (log scale): the x–y paths of good runs overlap at the scale of the path."""
+    drawn = []
+    for name in ctx.order:
+        frame = ctx.runs[name]
+        ref, t = reference_path(frame, ctx.reduction), _series(frame, "time")
+        x, y = _series(frame, "x"), _series(frame, "y")
+        if ref is None or t is None:
+            continue
+        d = np.hypot(x - ref[0], y - ref[1])
+        d = np.where(d > 0, d, np.nan)
+        ax.plot(t, d, label="_", **ctx.styles[name])
+        drawn.append(d)
+    ax.set_xlabel("time $t$ [s]")
+    ax.set_ylabel(r"$\|(x, y) - (x_d, y_d)\|$ [m]")
+    if drawn and _finite_range(drawn) is not None:
+        ax.set_yscale("log")
+    else:
+        _note(ax, "reference path not recorded", loc="upper left")
 
 
 def _new_figure(n_panels: int, n_entries: int) -> Figure:
@@ -360,14 +519,21 @@ def make_figures(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ReportIOError(f"cannot create folder {out}: {err.strerror or err}") from err
-    ctx = _Ctx(runs, diverged)
+    ctx = _Ctx(runs, diverged, reduction)
     specs = _specs(reduction)
     written: list[Path] = []
     with matplotlib.rc_context(_RC):
         for stem in FIGURES:
             if stem == "fig7_xy_path":
-                fig = _new_figure(1, len(ctx.order))
-                _xy_panel(fig.add_subplot(), ctx)
+                fig = _new_figure(1, len(ctx.order) + 1)
+                fig.set_size_inches(PANEL_SIZE[0], fig.get_size_inches()[1] + 0.7 * PANEL_SIZE[1])
+                ax_xy, ax_err = fig.subplots(2, 1, height_ratios=[1.0, 0.7])
+                _xy_panel(ax_xy, ctx)
+                _path_error_panel(ax_err, ctx)
+            elif stem == "fig8_wheel_torques":
+                fig = _new_figure(len(ctx.order), 2)
+                fig.set_size_inches(PANEL_SIZE[0], 0.55 * PANEL_SIZE[1] * len(ctx.order) + 2 * _LEGEND_ROW + 0.1)
+                _torque_panels(fig, ctx)
             else:
                 panels = specs[stem]
                 n_entries = len(ctx.order) + sum(1 for p in panels if p.reference)
