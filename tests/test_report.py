@@ -342,7 +342,7 @@ def test_build_report_writes_report_md_linking_every_figure(built):
     out = built.root / "report"
     assert built.md == out / "report.md" and built.md.is_file()
     figures = sorted(p.name for p in out.iterdir() if p.suffix in (".png", ".pdf"))
-    assert len(figures) == 16  # 8 figures x (png, pdf)
+    assert len(figures) == 18  # (8 figures + the trade-off figure) x (png, pdf)
     links = _links(built.text)
     for name in figures:
         assert name in links, f"{name} not linked from report.md"
@@ -433,7 +433,7 @@ def test_build_report_survives_missing_recordings(sweep, tmp_path):
     md = build_report(sweep, tmp_path / "r", loader=loader, formats=("png",))
     text = md.read_text(encoding="utf-8")
     assert "No figures" in text
-    assert not list((tmp_path / "r").glob("*.png"))
+    assert not list((tmp_path / "r").glob("fig*.png"))  # (the trade-off figure needs no recording)
     assert text.count("no run.mcap") == N_JOBS
 
 

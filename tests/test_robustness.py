@@ -236,7 +236,7 @@ def test_a_table1_sweep_with_seeds_gets_no_extra_outputs(tmp_path):
     assert extra_outputs(frame) == {"robustness": False, "figures": {}}
     md = build_report(root, formats=("png",))
     names = {p.name for p in (root / "report").iterdir()}
-    assert names == {"table1.csv", "table1.md", "table1.tex", "report.md"}
+    assert names == {"table1.csv", "table1.md", "table1.tex", "report.md", "tradeoff.csv", "tradeoff.png"}
     assert "Robustness" not in md.read_text()
 
 

@@ -25,7 +25,8 @@ from matplotlib.figure import Figure
 
 from nhmr_exp.report.common import ReportIOError, atomic_write, controller_label, controller_sort_key
 
-__all__ = ["FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "make_figures", "param_figure"]
+__all__ = ["FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "controller_styles", "long_horizon_figures",
+           "make_figures", "param_figure", "reference_path", "tradeoff_figure"]
 
 #: File stem → one-line caption, in figure order.
 FIGURES: dict[str, str] = {
@@ -49,6 +50,11 @@ STUDY_FIGURES: dict[str, str] = {
     "sensitivity_alpha": "L²[η1], L²[η2] and peak |τ| against the fractional order α (mean over seeds, bars: 95 % "
                          "t-interval); smc_rbf has no α: its line is the integer-order surface S = η̇ + λη at every α.",
     "sensitivity_nodes": "L²[η1], L²[η2] and peak |τ| against the number N of RBF nodes (mean over seeds, bars: 95 % t-interval).",
+    "tradeoff": "L²[η1], L²[η2] against control energy and chattering, one point per controller (and adaptation law), "
+                "mean over the completed runs; hollow markers are dominated in that plane.",
+    "long_mu_hat": "adaptive bound μ̂(t) = Hᵀφ̂ (eq. 15) over the long horizon, one curve per controller and adaptation law "
+                   "(× = divergence).",
+    "long_peak_tau": "peak wheel torque |τ| per 10 s window over the long horizon (× = divergence).",
 }
 
 PANEL_SIZE = (3.5, 2.6)  # inches per panel
@@ -714,4 +720,145 @@ def param_figure(
             written += _save(fig, out, stem, fmts)
         finally:
             fig.clear()
+    return written
+
+
+# --------------------------------------------------------------------------
+# Trade-off and long-horizon figures
+# --------------------------------------------------------------------------
+
+
+def _point_label(row: Mapping) -> str:
+    ad = str(row.get("adaptation") or "")
+    return controller_label(row["controller"]) + (f" [{ad}]" if ad else "")
+
+
+def tradeoff_figure(table: pd.DataFrame, out_dir: str | os.PathLike, *, stem: str = "tradeoff",
+                    formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+    """L²[η1] and L²[η2] (rows) against control energy and chattering (columns), one point per
+    row of ``table`` (:func:`nhmr_exp.report.studies.tradeoff_table`): filled markers on the
+    Pareto front of that plane, hollow markers for dominated points.  Returns the written paths."""
+    fmts = _check_formats(formats)
+    rows = table.to_dict("records")
+    order = sorted({str(r["controller"]) for r in rows}, key=controller_sort_key)
+    styles = controller_styles(order)
+    adaptations = sorted({str(r.get("adaptation") or "") for r in rows})
+    fill = {a: k for k, a in enumerate(adaptations)}
+    with matplotlib.rc_context(_RC):
+        fig = Figure(figsize=(2 * PANEL_SIZE[0], 2 * PANEL_SIZE[1] + _LEGEND_ROW * (len(rows) + 1)),
+                     layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(2, 2, squeeze=False)
+        for i, comp in enumerate(("eta1", "eta2")):
+            for j, cost in enumerate(("energy", "chattering")):
+                ax = axes[i, j]
+                for r in rows:
+                    st = styles[str(r["controller"])]
+                    dom = bool(r.get(f"dominated_{cost}_{comp}", False))
+                    x, y = float(r[cost]), float(r[f"L2_{comp}"])
+                    if not (math.isfinite(x) and math.isfinite(y)):
+                        continue
+                    ms = 6 + 1.5 * fill[str(r.get("adaptation") or "")]
+                    ax.plot(x, y, linestyle="none", marker=st["marker"], markersize=ms, color=st["color"],
+                            markerfacecolor="white" if dom else st["color"], markeredgewidth=1.0,
+                            label=_point_label(r) + (" (dominated)" if r.get("dominated") else ""))
+                ax.set_xlabel({"energy": r"energy $\int\|\tau\|^2 dt$ [N$^2$m$^2$s]",
+                               "chattering": r"chattering [N$\cdot$m/s]"}[cost])
+                ax.set_ylabel(_QUANTITY_AXES[f"L2_{comp}"])
+                _maybe_log_y(ax, [np.array([float(r[f"L2_{comp}"]) for r in rows])])
+                xs = np.array([float(r[cost]) for r in rows])
+                xs = xs[np.isfinite(xs) & (xs > 0)]
+                if xs.size and xs.max() > 30 * xs.min():
+                    ax.set_xscale("log")
+        _legend(fig)
+        fig.text(0.5, 0.0, "hollow = dominated in that plane (another point is no worse on both axes)",
+                 ha="center", va="bottom", fontsize=FONT_SIZE - 1, color="0.35")
+        try:
+            return _save(fig, Path(out_dir), stem, fmts)
+        finally:
+            fig.clear()
+
+
+def _window_peaks(t: np.ndarray, y: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Peak |y| per window of ``window`` seconds: (window starts [s], peaks), shape (k,) each."""
+    ok = np.isfinite(t) & np.isfinite(y)
+    t, y = t[ok], np.abs(y[ok])
+    if not t.size:
+        return np.array([]), np.array([])
+    idx = np.floor((t - t[0]) / window).astype(int)
+    k = int(idx.max()) + 1
+    peaks = np.full(k, np.nan)
+    np.fmax.at(peaks, idx, y)
+    return t[0] + window * np.arange(k), peaks
+
+
+def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.PathLike, *,
+                         diverged: Mapping[str, float] | None = None, window: float = 10.0,
+                         formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+    """Two figures of a long-horizon study, one curve per run (key = a label such as
+    ``controller [adaptation]``): ``long_mu_hat`` (the adaptive bound μ̂(t) of eq. 15, log scale)
+    and ``long_peak_tau`` (peak |τ| of both wheels per ``window`` s, log scale).  ``diverged``
+    maps the labels of diverged runs to their divergence time [s] (marked ×).  Returns the paths."""
+    fmts = _check_formats(formats)
+    diverged = dict(diverged or {})
+    labels = list(runs)
+    styles_by_ctrl = controller_styles(sorted({lab.split(" [")[0] for lab in labels}, key=controller_sort_key))
+    extra = _OTHER_STYLES
+    written: list[Path] = []
+
+    def style(k: int, lab: str) -> dict:
+        base = styles_by_ctrl.get(lab.split(" [")[0], {"color": "0.3", "marker": "o"})
+        ls, _ = extra[k % len(extra)]
+        return {"color": base["color"], "marker": base["marker"], "linestyle": ls, "markersize": 3.0,
+                "markevery": (0.02 * (k % 5), 0.12)}
+
+    def legend_label(lab: str) -> str:
+        return lab + (f" (diverged at t = {diverged[lab]:.3g} s)" if lab in diverged else "")
+
+    with matplotlib.rc_context(_RC):
+        for stem in ("long_mu_hat", "long_peak_tau"):
+            fig = _new_figure(1, len(labels))
+            fig.set_size_inches(2 * PANEL_SIZE[0], fig.get_size_inches()[1])
+            ax = fig.add_subplot()
+            drawn = False
+            for k, lab in enumerate(labels):
+                frame = runs[lab]
+                t = _series(frame, "time")
+                if t is None:
+                    continue
+                st = style(k, lab)
+                if stem == "long_mu_hat":
+                    y = _series(frame, "mu_hat")
+                    if y is None:
+                        continue
+                    y = np.where(y > 0, y, np.nan)
+                    x = t
+                else:
+                    r, lft = _series(frame, "tau_right"), _series(frame, "tau_left")
+                    if r is None or lft is None:
+                        continue
+                    x, y = _window_peaks(t, np.fmax(np.abs(r), np.abs(lft)), window)
+                    st = {**st, "drawstyle": "steps-post", "markevery": 1}
+                if not np.isfinite(y).any():
+                    continue
+                ax.plot(x, y, label=legend_label(lab), **st)
+                drawn = True
+                if lab in diverged:
+                    i = _last_finite(x, y)
+                    if i is not None:
+                        ax.plot(x[i], y[i], marker="x", color=st["color"], markersize=7, markeredgewidth=1.5,
+                                linestyle="none")
+            if drawn:
+                ax.set_yscale("log")
+            else:
+                _note(ax, "'mu_hat' not recorded" if stem == "long_mu_hat" else "'tau_*' not recorded",
+                      loc="upper left")
+            ax.set_xlabel("time $t$ [s]")
+            ax.set_ylabel(r"$\hat\mu = H^\top\hat\phi$ (eq. 15)" if stem == "long_mu_hat"
+                          else rf"peak $|\tau|$ per {window:g} s [N$\cdot$m]")
+            _legend(fig)
+            try:
+                written += _save(fig, Path(out_dir), stem, fmts)
+            finally:
+                fig.clear()
     return written

@@ -75,6 +75,7 @@ from nhmr_exp.report.common import (
     write_text as _write_text,
 )
 from nhmr_exp.report.jobs import Job, find_jobs, metrics_frame
+from nhmr_exp.report.studies import DEFAULT_DEFINITION
 
 #: The paper's Table 1: L² norm of the position error (eq. 29), η1 and η2,
 #: kept as the published strings so that they print exactly as published.
@@ -813,15 +814,30 @@ def _status_rank(job: Job) -> int:
     return {"completed": 0, "diverged": 1}.get(job.status, 2)
 
 
+def _missing_note(job: Job) -> str:
+    """Why a job has no recording to plot (the job's own reason is on its line already)."""
+    if job.batched:
+        return "batched job: no single run.mcap"
+    if job.status in ("failed", "interrupted", "incomplete", "unknown"):
+        return "no run.mcap (the job did not complete)"
+    return "no run.mcap (logging off?)"
+
+
+def _signals_of(run: Any) -> Mapping[str, Any]:
+    signals = run.signals
+    return signals() if callable(signals) else signals
+
+
 def _choose_runs(
-    jobs: Sequence[Job], loader: Callable[[Path], Any] | None, load_error: str
+    jobs: Sequence[Job], loader: Callable[[Path], Any] | None, load_error: str,
+    eligible: Callable[[Job], bool] = lambda job: True,
 ) -> tuple[dict[str, pd.DataFrame], dict[str, Job], dict[int, _Recording]]:
-    """One recording per controller: the first completed job whose recording
-    loads, failing that any job whose recording loads."""
+    """One recording per controller: the first completed eligible job whose recording
+    loads, failing that any eligible job whose recording loads."""
     records: dict[int, _Recording] = {}
     for i, job in enumerate(jobs):
-        if not (job.path / "run.mcap").is_file():
-            records[i] = _Recording("missing", "no run.mcap (logging off?)")
+        if job.batched or not (job.path / "run.mcap").is_file():
+            records[i] = _Recording("missing", _missing_note(job))
         else:
             records[i] = _Recording("not read")
     runs: dict[str, pd.DataFrame] = {}
@@ -829,7 +845,8 @@ def _choose_runs(
     controllers = sorted({j.controller for j in jobs}, key=controller_sort_key)
     for ctrl in controllers:
         candidates = sorted(
-            (i for i, j in enumerate(jobs) if j.controller == ctrl), key=lambda i: _status_rank(jobs[i])
+            (i for i, j in enumerate(jobs) if j.controller == ctrl and eligible(j)),
+            key=lambda i: _status_rank(jobs[i]),
         )
         for i in candidates:
             job, rec = jobs[i], records[i]
@@ -841,9 +858,9 @@ def _choose_runs(
             path = job.path / "run.mcap"
             try:
                 run = loader(path)
-                frame = _signals_frame(run.signals(), _as_float(job.metrics.get("t_end")))
+                frame = _signals_frame(_signals_of(run), _as_float(job.metrics.get("t_end")))
             except FileNotFoundError:
-                rec.state, rec.note = "missing", "no run.mcap (logging off?)"
+                rec.state, rec.note = "missing", _missing_note(job)
                 continue
             except Exception as err:  # noqa: BLE001 - a bad recording must not stop the report
                 rec.state, rec.note = "error", f"unreadable run.mcap: {type(err).__name__}: {_one_line(err)}"
@@ -905,16 +922,31 @@ def build_report(
     parameter that varies across the jobs, except ``seed`` (seeds are
     aggregated into mean +- std).
     """
+    from nhmr_exp.report import studies as study_tables
+
     root = Path(sweep_dir)
     jobs = find_jobs(root)
     out = Path(out_dir) if out_dir is not None else root / "report"
     _mkdir(out)
 
     frame = metrics_frame(jobs)
+    # Table 1 and the figures use the default start-up treatment when several are swept
+    # (the others go to definitions.md|.csv)
+    definitions = study_tables.definitions_table(frame)
+    t1_frame, only_default = frame, None
+    if definitions is not None and (frame["param.gains.definition"] == study_tables.DEFAULT_DEFINITION).any():
+        only_default = study_tables.DEFAULT_DEFINITION
+        t1_frame = frame[frame["param.gains.definition"] == only_default]
     if group_by is None:
-        group_by = default_group_by(frame)
-    table = table1(frame, group_by=group_by)
+        group_by = default_group_by(t1_frame)
+    table = table1(t1_frame, group_by=group_by)
     table_files = write_tables(table, out)
+
+    def eligible(job: Job) -> bool:
+        if only_default is None:
+            return True
+        params = job.metrics.get("sweep_params")
+        return isinstance(params, Mapping) and str(params.get("gains.definition")) == only_default
 
     load_error = ""
     if loader is None and any((j.path / "run.mcap").is_file() for j in jobs):
@@ -923,19 +955,20 @@ def build_report(
         except ImportError as err:
             loader = None
             load_error = f"recording reader unavailable ({_one_line(err)})"
-    runs, chosen, records = _choose_runs(jobs, loader, load_error)
+    runs, chosen, records = _choose_runs(jobs, loader, load_error, eligible)
 
-    # Figures, one set per reduction (normally all runs share one).
+    # Figures, one set per reduction (normally all runs share one); a folder name from job
+    # data is used only if it is a safe name
     by_reduction: dict[str, list[str]] = {}
     for ctrl in runs:
-        red = str(chosen[ctrl].metrics.get("reduction") or "y_theta")
-        by_reduction.setdefault(red, []).append(ctrl)
+        by_reduction.setdefault(chosen[ctrl].reduction, []).append(ctrl)
     figure_sets: list[tuple[str, Path, list[Path]]] = []
     if runs:
         from nhmr_exp.report import plots  # lazy: matplotlib
 
-        for red, ctrls in by_reduction.items():
-            fig_dir = out if len(by_reduction) == 1 else out / f"figures_{red}"
+        for k, (red, ctrls) in enumerate(by_reduction.items()):
+            name = safe_name(red)
+            fig_dir = out if len(by_reduction) == 1 else out / (f"figures_{name}" if name else f"figures_{k}")
             _mkdir(fig_dir)
             diverged = [c for c in ctrls if chosen[c].status == "diverged"]
             files = plots.make_figures(
@@ -943,9 +976,158 @@ def build_report(
             )
             figure_sets.append((red, fig_dir, files))
 
-    studies = _study_outputs(frame, out, formats)
+    studies = _study_outputs(t1_frame, out, formats)
+    studies.definitions = definitions
+    studies.definitions_sentence = study_tables.definitions_sentence(definitions)
+    if definitions is not None:
+        studies.table_files = [*studies.table_files, *_write_definitions(definitions, out, studies.definitions_sentence)]
+    _tradeoff_outputs(t1_frame, out, formats, studies)
+    if study_tables.is_long_horizon(t1_frame):
+        _long_horizon_outputs(t1_frame, jobs, loader, out, formats, studies)
+    studies.scenario = scenario_notes(t1_frame)
     text = _report_markdown(root, out, jobs, records, table, table_files, runs, chosen, figure_sets, studies)
     return _write_text(out / "report.md", text)
+
+
+#: The scenario beside whose numbers Table 1 is printed: the project's reproduction of the paper
+#: (the paper itself states no horizon): key -> (value, what it is).
+PAPER_SCENARIO: dict[str, tuple[str, str]] = {
+    "sim.duration": ("20.0", "the 20 s horizon of the reproduction (the paper gives none)"),
+    "robot": ("paper", "robot=paper"),
+    "trajectory": ("sinusoid", "trajectory=sinusoid"),
+    "disturbance": ("paper", "disturbance=paper"),
+    "gains.definition": ("ramped", "the default start-up treatment"),
+}
+
+
+def scenario_notes(frame: pd.DataFrame) -> list[str]:
+    """One line per way the runs of ``frame`` differ from :data:`PAPER_SCENARIO` ([] if none)."""
+    notes = []
+    dur = pd.to_numeric(frame.get("duration", pd.Series(dtype=float)), errors="coerce").dropna().unique()
+    other = sorted({float(d) for d in dur if abs(float(d) - 20.0) > 1e-9})
+    if other:
+        notes.append("horizon t_f = " + ", ".join(f"{d:g} s" for d in other)
+                     + " (the paper's numbers beside them come from its own horizon; the reproduction uses 20 s)")
+    for key, (value, what) in PAPER_SCENARIO.items():
+        if key == "sim.duration":
+            continue
+        col = f"param.{key}"
+        if col in frame.columns:
+            vals = sorted({str(v) for v in frame[col] if str(v) not in ("", value)})
+            if vals:
+                notes.append(f"{key} = {', '.join(vals)} (paper scenario: {what})")
+    for col in frame.columns:
+        if col.startswith("param.") and col.removeprefix("param.") not in PAPER_SCENARIO:
+            key = col.removeprefix("param.")
+            if key.startswith(("disturbance.", "robot.", "trajectory.", "initial.", "sim.")) and key != "sim.engine":
+                vals = sorted({str(v) for v in frame[col] if str(v) != ""})
+                if vals:
+                    notes.append(f"{key} = {', '.join(vals)} (not the paper scenario's value)")
+    return notes
+
+
+def _write_definitions(table: pd.DataFrame, out: Path, sentence: str) -> list[Path]:
+    md = "# Start-up treatment of the GL derivatives (gains.definition)\n\n" + definitions_markdown(table)
+    if sentence:
+        md += "\n" + sentence + "\n"
+    return [
+        _write_text(out / "definitions.csv", table.to_csv(index=False, lineterminator="\n")),
+        _write_text(out / "definitions.md", md),
+    ]
+
+
+def _quantity_cells(row: Mapping[str, Any]) -> list[str]:
+    cells = []
+    for q in ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering"):
+        x = float(row.get(q, math.nan))
+        text = _fmt(x) if math.isfinite(x) else (_NO_RESULT_DIVERGED if int(row.get("n_diverged", 0)) else "—")
+        if int(row.get(f"{q}_nonfinite", 0)):
+            text += f" ({int(row[f'{q}_nonfinite'])} non-finite)"
+        cells.append(text)
+    return cells
+
+
+_QUANTITY_HEADER = ["L² η1 [m]", "L² η2 [rad]", "Peak \\|τ\\| [N·m]", "Energy [N²·m²·s]", "Chattering [N·m/s]"]
+
+
+def definitions_markdown(table: pd.DataFrame) -> str:
+    """The start-up treatment table as Markdown (treatment, controller, runs, five quantities)."""
+    header = ["Treatment", "Controller", "Runs", *_QUANTITY_HEADER]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * 5) + " |"]
+    for row in table.to_dict("records"):
+        lines.append("| " + " | ".join([f"`{_md_escape(row['definition'])}`", _md_escape(controller_label(row["controller"])),
+                                        f"{row['n']}/{row['n_runs']}", *_quantity_cells(row)]) + " |")
+    return "\n".join(lines) + (
+        "\n\n`ramped` (ours, the default): GL of the error times a smooth fade-in; `caputo`: GL of the error "
+        "less its Taylor start terms; `gl`: the paper's plain Grünwald–Letnikov derivative. Means over the "
+        "completed runs; peak |τ| is the largest wheel torque, energy ∫‖τ‖² dt, chattering the total variation "
+        "of τ per second (mean of both wheels).\n")
+
+
+def _tradeoff_outputs(frame: pd.DataFrame, out: Path, formats: Sequence[str], studies: "_Studies") -> None:
+    from nhmr_exp.report import studies as study_tables
+
+    table = study_tables.tradeoff_table(frame)
+    if table is None:
+        return
+    studies.tradeoff = table
+    studies.table_files = [*studies.table_files,
+                           _write_text(out / "tradeoff.csv", table.to_csv(index=False, lineterminator="\n"))]
+    from nhmr_exp.report import plots
+
+    studies.figures = [*studies.figures, ("tradeoff", plots.tradeoff_figure(table, out, formats=formats))]
+
+
+def _long_horizon_outputs(frame: pd.DataFrame, jobs: Sequence[Job], loader, out: Path,
+                          formats: Sequence[str], studies: "_Studies", max_runs: int = 24) -> None:
+    from nhmr_exp.report import plots
+    from nhmr_exp.report import studies as study_tables
+
+    table = study_tables.long_horizon_table(frame)
+    studies.long_horizon = table
+    md = "# Long horizon\n\n" + long_horizon_markdown(table)
+    studies.table_files = [*studies.table_files,
+                           _write_text(out / "long_horizon.csv", table.to_csv(index=False, lineterminator="\n")),
+                           _write_text(out / "long_horizon.md", md)]
+    runs: dict[str, pd.DataFrame] = {}
+    diverged: dict[str, float] = {}
+    for job in jobs:
+        if loader is None or job.batched or len(runs) >= max_runs or not (job.path / "run.mcap").is_file():
+            continue
+        params = job.metrics.get("sweep_params")
+        ad = str(params.get("gains.adaptation", "")) if isinstance(params, Mapping) else ""
+        label = job.controller + (f" [{ad}]" if ad else "")
+        if label in runs:
+            continue
+        try:
+            runs[label] = _signals_frame(_signals_of(loader(job.path / "run.mcap")), _as_float(job.metrics.get("t_end")))
+        except Exception:  # noqa: BLE001 - a bad recording is listed on the job's line; skip it here
+            continue
+        if job.status == "diverged":
+            diverged[label] = _as_float(job.metrics.get("t_end"))
+    if runs:
+        files = plots.long_horizon_figures(runs, out, diverged=diverged, formats=formats)
+        by_stem: dict[str, list[Path]] = {}
+        for p in files:
+            by_stem.setdefault(p.stem, []).append(p)
+        studies.figures = [*studies.figures, *by_stem.items()]
+
+
+def long_horizon_markdown(table: pd.DataFrame) -> str:
+    """The long-horizon table as Markdown: a diverged law is a result, so its status and time lead."""
+    header = ["Controller", "Adaptation", "Status", "Diverged at [s]", *_QUANTITY_HEADER]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join([":--", ":--", ":--"] + ["--:"] * 6) + " |"]
+    for row in table.to_dict("records"):
+        t_div = float(row["t_diverged"])
+        status = str(row["status"])
+        lines.append("| " + " | ".join([
+            _md_escape(controller_label(row["controller"])), f"`{_md_escape(row['adaptation'])}`" if row["adaptation"] else "—",
+            f"**{_md_escape(status)}**" if "diverged" in status else _md_escape(status),
+            f"{t_div:.4g}" if math.isfinite(t_div) else "—", *_quantity_cells({**row, "n_diverged": 0})]) + " |")
+    return "\n".join(lines) + (
+        "\n\nL², energy and chattering are over the whole horizon of the completed runs; a diverged run "
+        "(|sin θ| or |τ| past its limit) has none and is shown by its divergence time. Under `paper` (eq. 20 as "
+        "printed) φ̂ only grows and δ → 0, so μ̂ and the torque grow without bound.\n")
 
 
 @dataclass
@@ -957,6 +1139,11 @@ class _Studies:
     table_files: Sequence[Path] = ()
     figures: Sequence[tuple[str, list[Path]]] = ()  # (stem, files)
     fixed: str = ""  # the overrides shared by every job, and the seeds
+    definitions: pd.DataFrame | None = None
+    definitions_sentence: str = ""
+    tradeoff: pd.DataFrame | None = None
+    long_horizon: pd.DataFrame | None = None
+    scenario: Sequence[str] = ()
 
 
 def _study_outputs(frame: pd.DataFrame, out: Path, formats: Sequence[str]) -> _Studies:
@@ -1024,9 +1211,17 @@ def _report_markdown(
         if isinstance(params, Mapping) and params:
             line += ", " + ", ".join(f"{k}={v}" for k, v in params.items())
         line += f": **{_md_escape(job.status)}**"
-        reason = _one_line(job.metrics.get("reason") or "")
+        reason = job.reason
         if reason:
             line += f" — {_md_escape(reason)}"
+        if job.batched:
+            batch = job.metrics.get("batch") if isinstance(job.metrics.get("batch"), Mapping) else {}
+            counts = batch.get("counts") if isinstance(batch.get("counts"), Mapping) else {}
+            line += f"; batch of {len(job.runs or ())} simulations"
+            if counts:
+                line += " (" + ", ".join(f"{_md_escape(str(v))} {_md_escape(str(k))}" for k, v in counts.items()) + ")"
+        for note in job.notes:
+            line += f"; {_md_escape(note)}"
         if rec.state == "missing":
             line += f"; {rec.note} — no figures from this job"
         elif rec.state == "error":
@@ -1035,7 +1230,14 @@ def _report_markdown(
             line += f"; recording {_md_escape(rec.note)}"
         L.append(line)
 
-    L += ["", "## Table 1", "", table1_markdown(table).rstrip("\n"), ""]
+    L += ["", "## Table 1", ""]
+    if studies is not None and studies.definitions is not None:
+        L += [f"Rows use the default start-up treatment `{DEFAULT_DEFINITION}` only; every treatment is "
+              "compared under *Start-up treatment* below.", ""]
+    if studies is not None and studies.scenario:
+        L += ["**These runs differ from the scenario beside whose numbers they are printed:** "
+              + "; ".join(_md_escape(n) for n in studies.scenario) + ".", ""]
+    L += [table1_markdown(table).rstrip("\n"), ""]
     L.append("Files: " + ", ".join(f"[{p.name}]({_link(p, out)})" for p in table_files) + ".")
     if studies is not None:
         L += _studies_markdown(studies, out)
@@ -1081,6 +1283,22 @@ def _report_markdown(
 
 def _studies_markdown(studies: _Studies, out: Path) -> list[str]:
     L: list[str] = []
+    if studies.definitions is not None:
+        from nhmr_exp.report.tables import definitions_markdown
+
+        L += ["", "## Start-up treatment (gains.definition)", ""]
+        if studies.definitions_sentence:
+            L += [_md_escape(studies.definitions_sentence).replace("\\|", "|"), ""]
+        L.append(definitions_markdown(studies.definitions).rstrip("\n"))
+    if studies.long_horizon is not None:
+        L += ["", "## Long horizon", "", long_horizon_markdown(studies.long_horizon).rstrip("\n")]
+    if studies.tradeoff is not None:
+        dom = studies.tradeoff[studies.tradeoff["dominated"]]
+        L += ["", "## Trade-off", ""]
+        L.append("Dominated on L² η1, L² η2, energy and chattering together: "
+                 + (", ".join(_md_escape(controller_label(r["controller"]) + (f" [{r['adaptation']}]" if r["adaptation"] else ""))
+                              for r in dom.to_dict("records")) if len(dom) else "none")
+                 + " (see tradeoff.csv and the trade-off figure).")
     if studies.robustness is not None:
         L += ["", "## Robustness (Monte-Carlo over seeds)", ""]
         if studies.fixed:
@@ -1093,7 +1311,7 @@ def _studies_markdown(studies: _Studies, out: Path) -> list[str]:
     if studies.figures:
         from nhmr_exp.report.plots import STUDY_FIGURES
 
-        L += ["", "## Robustness and sensitivity figures"]
+        L += ["", "## Study figures"]
         for stem, files in studies.figures:
             names = sorted(p.name for p in files if p.is_file())
             png = [n for n in names if n.endswith(".png")]

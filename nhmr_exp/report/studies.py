@@ -1,0 +1,207 @@
+"""Tables of the studies beyond Table 1: start-up treatments, the trade-off, the long horizon.
+
+* :func:`definitions_table` — one row per ``gains.definition`` (start-up treatment of the GL
+  derivatives) and controller: L² η1, L² η2 (eq. 29), peak |τ|, energy, chattering, and
+  :func:`definitions_sentence`, the plain sentence on which treatment gives the paper's ordering.
+* :func:`tradeoff_table` — L² against control energy and chattering per controller (and
+  ``gains.adaptation`` law), with the Pareto-dominated points marked.
+* :func:`long_horizon_table` — status, time of divergence, L², energy, chattering per
+  controller and adaptation law, for long runs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from nhmr_exp.report.common import controller_sort_key
+
+__all__ = [
+    "DEFAULT_DEFINITION",
+    "definitions_sentence",
+    "definitions_table",
+    "long_horizon_table",
+    "tradeoff_table",
+]
+
+#: The project's default start-up treatment (conf/gains/paper.yaml): Table 1 and the figures use it.
+DEFAULT_DEFINITION = "ramped"
+DEFINITION_ORDER = ("ramped", "caputo", "gl")
+ADAPTATION_ORDER = ("paper", "deadzone", "projection", "sigma")
+QUANTITIES = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
+PAPER_ORDER = ("fosmc_rbf", "fosmc_rbf_nochi", "smc_rbf")  # best first, as in Table 1
+
+
+def _order_key(value: str, order: Sequence[str]) -> tuple:
+    return (order.index(value), "") if value in order else (len(order), str(value))
+
+
+def _summary(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Mean of each quantity over the completed runs with a finite value, per ``keys``."""
+    from nhmr_exp.report.tables import _per_run, _status_array  # the one definition of the quantities
+
+    rows = []
+    for key, sub in frame.groupby(keys, sort=False, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        status = _status_array(sub)
+        done = status == "completed"
+        values = _per_run(sub[done])
+        row = dict(zip(keys, (str(k) for k in key)))
+        row.update(n_runs=int(len(sub)), n=int(done.sum()), n_diverged=int((status == "diverged").sum()))
+        for q in QUANTITIES:
+            v = np.asarray(values[q], dtype=float)
+            ok = v[np.isfinite(v)]
+            row[q] = float(ok.mean()) if ok.size else math.nan
+            row[f"{q}_nonfinite"] = int(v.size - ok.size)
+        t_end = pd.to_numeric(sub["t_end"], errors="coerce").to_numpy(dtype=float)
+        div = t_end[status == "diverged"]
+        row["t_diverged"] = float(np.nanmin(div)) if div.size and np.isfinite(div).any() else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def definitions_table(frame: pd.DataFrame) -> pd.DataFrame | None:
+    """One row per start-up treatment and controller (None unless ``gains.definition`` is swept).
+
+    Columns: ``definition``, ``controller``, ``n_runs``, ``n`` (completed), ``n_diverged`` and the
+    means over completed runs of ``L2_eta1`` [m], ``L2_eta2`` [rad], ``peak_tau`` [N m],
+    ``energy`` [N² m² s], ``chattering`` [N m/s], each with ``<q>_nonfinite``.
+    """
+    col = "param.gains.definition"
+    if col not in frame.columns or frame[col].nunique() < 2:
+        return None
+    table = _summary(frame, [col, "controller"]).rename(columns={col: "definition"})
+    table = table.drop(columns="t_diverged")
+    table["_k"] = [(_order_key(d, DEFINITION_ORDER), controller_sort_key(c))
+                   for d, c in zip(table["definition"], table["controller"])]
+    return table.sort_values("_k").drop(columns="_k").reset_index(drop=True)
+
+
+def _ordering_holds(sub: pd.DataFrame) -> tuple[bool, bool] | None:
+    """(η1, η2): does L²(fosmc_rbf) < L²(fosmc_rbf_nochi) < L²(smc_rbf) hold? None if a variant is missing."""
+    by = sub.set_index("controller")
+    if not set(PAPER_ORDER) <= set(by.index):
+        return None
+    out = []
+    for q in ("L2_eta1", "L2_eta2"):
+        v = [float(by.at[c, q]) for c in PAPER_ORDER]
+        out.append(all(math.isfinite(x) for x in v) and v[0] < v[1] < v[2])
+    return out[0], out[1]
+
+
+def definitions_sentence(table: pd.DataFrame | None) -> str:
+    """One plain sentence: which treatment gives the paper's ordering, and what the others do."""
+    if table is None:
+        return ""
+    holds, fails = [], []
+    for d in sorted(table["definition"].unique(), key=lambda d: _order_key(d, DEFINITION_ORDER)):
+        sub = table[table["definition"] == d]
+        res = _ordering_holds(sub)
+        if res is None:
+            continue
+        (holds if all(res) else fails).append((d, res, sub.set_index("controller")))
+    if not holds and not fails:
+        return ""
+    parts = []
+    if holds:
+        parts.append("The paper's ordering (proposed < Δ = 0 < stand-in for [32], on both L² components) holds "
+                     "under " + " and ".join(f"`{d}`" for d, _, _ in holds) + " only")
+    else:
+        parts.append("The paper's ordering (proposed < Δ = 0 < stand-in for [32]) holds under no start-up treatment")
+    why = []
+    for d, (h1, h2), by in fails:
+        l2 = {c: (by.at[c, "L2_eta1"], by.at[c, "L2_eta2"]) for c in PAPER_ORDER}
+        peak = float(by.at["fosmc_rbf", "peak_tau"])
+        if (l2["smc_rbf"][0] < l2["fosmc_rbf"][0] or l2["smc_rbf"][1] < l2["fosmc_rbf"][1]):
+            why.append(f"under `{d}` the integer-order stand-in beats the fractional variants"
+                       + (" (the Caputo correction leaves a slow t^-α tail in η)" if d == "caputo" else ""))
+        elif l2["fosmc_rbf_nochi"][0] < l2["fosmc_rbf"][0] or l2["fosmc_rbf_nochi"][1] < l2["fosmc_rbf"][1]:
+            why.append(f"under `{d}` the proposed controller loses to its Δ = 0 variant"
+                       + (f", with a start-up peak torque of {peak:.3g} N·m (the GL singularity at t = 0)"
+                          if d == "gl" else ""))
+        else:
+            why.append(f"under `{d}` it fails on {'η1' if not h1 else 'η2'}")
+    sentence = parts[0]
+    if why:
+        sentence += ": " + "; ".join(why)
+    return sentence + "."
+
+
+def tradeoff_table(frame: pd.DataFrame) -> pd.DataFrame | None:
+    """L² against energy and chattering, one point per controller (and ``gains.adaptation``
+    law when swept), with Pareto dominance marked; None with fewer than two points.
+
+    Columns: ``controller``, ``adaptation`` ("" if not swept), the means of ``L2_eta1``,
+    ``L2_eta2``, ``energy``, ``chattering``, ``peak_tau``, and ``dominated_energy_eta1``,
+    ``dominated_energy_eta2``, ``dominated_chattering_eta1``, ``dominated_chattering_eta2``
+    (another point is at least as good on both axes of that plane and better on one) and
+    ``dominated`` (the same in the four-criteria space L²η1, L²η2, energy, chattering).
+    """
+    keys = ["controller"]
+    if "param.gains.adaptation" in frame.columns and frame["param.gains.adaptation"].nunique() > 1:
+        keys.append("param.gains.adaptation")
+    table = _summary(frame, keys).rename(columns={"param.gains.adaptation": "adaptation"})
+    if "adaptation" not in table.columns:
+        table["adaptation"] = ""
+    table = table[np.isfinite(table[["L2_eta1", "L2_eta2", "energy"]].to_numpy(dtype=float)).all(axis=1)]
+    if len(table) < 2:
+        return None
+
+    def dominated(cols: Sequence[str]) -> np.ndarray:
+        x = table[list(cols)].to_numpy(dtype=float)
+        x = np.where(np.isfinite(x), x, np.inf)
+        out = np.zeros(len(x), dtype=bool)
+        for i in range(len(x)):
+            better_eq = np.all(x <= x[i], axis=1)
+            strictly = np.any(x < x[i], axis=1)
+            out[i] = bool(np.any(better_eq & strictly))
+        return out
+
+    for cost in ("energy", "chattering"):
+        for comp in ("eta1", "eta2"):
+            table[f"dominated_{cost}_{comp}"] = dominated([f"L2_{comp}", cost])
+    table["dominated"] = dominated(["L2_eta1", "L2_eta2", "energy", "chattering"])
+    table["_k"] = [(controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
+                   for c, a in zip(table["controller"], table["adaptation"])]
+    cols = ["controller", "adaptation", "n_runs", "n", "L2_eta1", "L2_eta2", "energy", "chattering", "peak_tau",
+            *[c for c in table.columns if c.startswith("dominated")]]
+    return table.sort_values("_k")[cols].reset_index(drop=True)
+
+
+def is_long_horizon(frame: pd.DataFrame, threshold_s: float = 100.0) -> bool:
+    """A long-horizon study: ``gains.adaptation`` swept, or a horizon of ``threshold_s`` or more."""
+    if "param.gains.adaptation" in frame.columns and frame["param.gains.adaptation"].nunique() > 1:
+        return True
+    d = pd.to_numeric(frame.get("duration", pd.Series(dtype=float)), errors="coerce")
+    return bool(len(d) and np.nanmax(np.where(np.isfinite(d), d, -np.inf)) >= threshold_s)
+
+
+def long_horizon_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per controller and adaptation law: ``status`` (completed / diverged / mixed counts),
+    ``t_diverged`` [s] (earliest divergence time, NaN if none), ``duration`` [s], and the means
+    of ``L2_eta1``, ``L2_eta2``, ``energy``, ``chattering``, ``peak_tau`` over completed runs."""
+    keys = ["controller"]
+    if "param.gains.adaptation" in frame.columns:
+        keys.append("param.gains.adaptation")
+    table = _summary(frame, keys).rename(columns={"param.gains.adaptation": "adaptation"})
+    if "adaptation" not in table.columns:
+        table["adaptation"] = ""
+    status = []
+    for r in table.to_dict("records"):
+        if r["n"] == r["n_runs"]:
+            status.append("completed")
+        elif r["n_diverged"] == r["n_runs"]:
+            status.append("diverged")
+        else:
+            status.append(f"{r['n']} completed, {r['n_diverged']} diverged of {r['n_runs']}")
+    table["status"] = status
+    dur = frame.groupby(keys, sort=False)["duration"].max().to_numpy() if len(frame) else []
+    table["duration"] = pd.to_numeric(pd.Series(dur), errors="coerce").to_numpy()
+    table["_k"] = [(controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
+                   for c, a in zip(table["controller"], table["adaptation"])]
+    cols = ["controller", "adaptation", "status", "t_diverged", "duration", "n_runs", "n", "n_diverged",
+            "L2_eta1", "L2_eta2", "energy", "chattering", "peak_tau"]
+    return table.sort_values("_k")[cols].reset_index(drop=True)
