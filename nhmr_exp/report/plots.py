@@ -91,7 +91,8 @@ _REDUCTIONS: dict[str, dict[str, tuple[str, str]]] = {
     "y_theta": {"v1": ("y", "m"), "v2": (r"\theta", "rad"), "nu1": (r"\dot{y}", "m/s"), "nu2": (r"\dot{\theta}", "rad/s")},
     "v_omega": {"v1": ("s", "m"), "v2": (r"\theta", "rad"), "nu1": ("u", "m/s"), "nu2": (r"\omega", "rad/s")},
 }
-_GENERIC = {"v1": ("v_1", ""), "v2": ("v_2", ""), "nu1": (r"\nu_1", ""), "nu2": (r"\nu_2", "")}
+# braced, so that "{v_1}_d" stays one subscript (an unknown reduction crashed mathtext with "v_1_d")
+_GENERIC = {"v1": ("{v_1}", ""), "v2": ("{v_2}", ""), "nu1": (r"{\nu_1}", ""), "nu2": (r"{\nu_2}", "")}
 
 
 # Grayscale-safe: every controller also gets its own line style and marker.
