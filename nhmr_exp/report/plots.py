@@ -11,6 +11,8 @@ text, 200 dpi PNG) and saved atomically in every requested format.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import os
 from collections.abc import Collection, Mapping, Sequence
@@ -466,6 +468,19 @@ def _legend(fig: Figure) -> None:
         fig.legend(handles, labels, loc="outside upper center", ncols=1, frameon=False, handlelength=2.2)
 
 
+@contextlib.contextmanager
+def _quiet_font_subsetting():
+    """Type 42 embedding subsets the fonts with fontTools, which logs every glyph at INFO; a
+    Hydra job's root logger is at INFO, so keep fontTools at WARNING while saving (restored after)."""
+    logger = logging.getLogger("fontTools")
+    old = logger.level
+    logger.setLevel(max(old, logging.WARNING))
+    try:
+        yield
+    finally:
+        logger.setLevel(old)
+
+
 def _save(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
     paths = []
     for fmt in formats:
@@ -475,7 +490,8 @@ def _save(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list
             kwargs["dpi"] = PNG_DPI
         if fmt == "pdf":
             kwargs["metadata"] = {"CreationDate": None}  # reproducible bytes
-        atomic_write(path, lambda fh: fig.savefig(fh, **kwargs), binary=True)
+        with _quiet_font_subsetting():
+            atomic_write(path, lambda fh: fig.savefig(fh, **kwargs), binary=True)
         paths.append(path)
     return paths
 
@@ -771,9 +787,16 @@ def tradeoff_figure(table: pd.DataFrame, out_dir: str | os.PathLike, *, stem: st
                 xs = xs[np.isfinite(xs) & (xs > 0)]
                 if xs.size and xs.max() > 30 * xs.min():
                     ax.set_xscale("log")
-        _legend(fig)
-        fig.text(0.5, 0.0, "hollow = dominated in that plane (another point is no worse on both axes)",
-                 ha="center", va="bottom", fontsize=FONT_SIZE - 1, color="0.35")
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], linestyle="none", marker=styles[str(r["controller"])]["marker"],
+                          markersize=6 + 1.5 * fill[str(r.get("adaptation") or "")],
+                          color=styles[str(r["controller"])]["color"],
+                          label=_point_label(r) + (" (dominated on all four)" if r.get("dominated") else ""))
+                   for r in rows]
+        handles.append(Line2D([], [], linestyle="none", marker="o", markersize=6, color="0.4", markerfacecolor="white",
+                              label="hollow: dominated in that plane (another point is no worse on both axes)"))
+        fig.legend(handles=handles, loc="outside upper center", ncols=1, frameon=False)
         try:
             return _save(fig, Path(out_dir), stem, fmts)
         finally:
