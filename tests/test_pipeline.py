@@ -10,6 +10,7 @@ import pytest
 from mcap.reader import make_reader
 
 from nhmr_exp.experiment import CHANNELS
+from nhmr_exp.recording import VIZ_TOPICS
 
 SHORT = ["sim=short", "sim.duration=0.5", "sim.steady_state_from=0.25"]
 
@@ -31,10 +32,10 @@ def test_single_run_writes_mcap_and_metrics(cli, tmp_path):
     with open(folder / "run.mcap", "rb") as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None and summary.statistics is not None
-    topics = {ch.topic for ch in summary.channels.values()}
-    assert topics == set(CHANNELS)
+    topics = {ch.topic: cid for cid, ch in summary.channels.items()}
+    assert set(topics) == {"/step", *VIZ_TOPICS}  # the default log: one CDR message a step + Foxglove 3D
     counts = summary.statistics.channel_message_counts
-    assert set(counts.values()) == {501}  # 0.5 s at 1 ms, both ends included
+    assert counts[topics["/step"]] == 501  # 0.5 s at 1 ms, both ends included
     # resolved config and provenance in the metadata
     from nhmr_exp.recording import read_run
 
@@ -105,19 +106,20 @@ def test_inspect_prints_counts(cli, tmp_path):
     res = cli("inspect", "out/i/run.mcap")
     assert res.exit_code == 0, res.output
     assert "complete" in res.output
-    for topic in CHANNELS:
+    for topic in ("/step", *VIZ_TOPICS):
         assert topic in res.output
     assert "501 messages" in res.output
     res = cli("inspect", "out/i/run.mcap", "--json")
     info = json.loads(res.output)
-    assert info["channels"]["/error"]["messages"] == 501
+    assert info["channels"]["/step"]["messages"] == 501
 
 
 def test_log_decimation_and_off(cli, tmp_path):
     assert cli("run", *SHORT, "log=decimated", "hydra.run.dir=out/d").exit_code == 0
     with open(tmp_path / "out/d/run.mcap", "rb") as fh:
-        counts = make_reader(fh).get_summary().statistics.channel_message_counts
-    assert set(counts.values()) == {51}
+        summary = make_reader(fh).get_summary()
+    step = next(cid for cid, ch in summary.channels.items() if ch.topic == "/step")
+    assert summary.statistics.channel_message_counts[step] == 51
     assert cli("run", *SHORT, "log=off", "hydra.run.dir=out/o").exit_code == 0
     assert not (tmp_path / "out/o/run.mcap").exists()
     assert _metrics(tmp_path / "out/o")["status"] == "completed"
@@ -156,38 +158,39 @@ def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
 
 
 @pytest.mark.parametrize("log, topics", [
-    ("log.encoding=cdr", ["/state", "/reference", "/error", "/sliding", "/control", "/adaptation", "/disturbance"]),
+    ("log=json", ["/state", "/reference", "/error", "/sliding", "/control", "/adaptation", "/disturbance"]),
     ("log=fast", ["/step"]),
 ])
 def test_cdr_log_holds_the_same_run_and_feeds_the_report(cli, tmp_path, log, topics):
-    """log.encoding=cdr, and log=fast (CDR, one /step channel, uncompressed chunks): the same
-    signals bit for bit as the default JSON log (the run is finite), the same metrics, and
-    report / inspect work from it."""
+    """log=json (JSON-schema families) and log=fast (CDR, one /step channel, uncompressed chunks)
+    hold the same signals bit for bit as the default log (CDR /step, zstd; the run is finite),
+    the same metrics, and report / inspect work from them."""
     from nhmr_exp.recording import read_run
 
     base = [*SHORT, "controller=smc_rbf,fosmc_rbf", "seed=2"]
-    for name, extra in (("json", []), ("other", [log])):
+    for name, extra in (("default", []), ("other", [log])):
         res = cli("sweep", *base, *extra, f"hydra.sweep.dir=sw_{name}")
         assert res.exit_code == 0, res.output
     for job in ("0", "1"):
-        j = read_run(tmp_path / "sw_json" / job / "run.mcap").signals()
+        j = read_run(tmp_path / "sw_default" / job / "run.mcap").signals()
         other = read_run(tmp_path / "sw_other" / job / "run.mcap")
-        assert list(other.channels) == topics
+        assert [t for t in other.channels if t not in VIZ_TOPICS] == topics
         c = other.signals()
         assert list(j) == list(c)
         for name in j:
             assert np.array_equal(j[name].view(np.uint64), c[name].view(np.uint64)), name
-        assert _metrics(tmp_path / "sw_json" / job)["metrics"] == _metrics(tmp_path / "sw_other" / job)["metrics"]
+        assert _metrics(tmp_path / "sw_default" / job)["metrics"] == _metrics(tmp_path / "sw_other" / job)["metrics"]
     # an independent CDR decoder (mcap-ros2-support) reads the same values
     from mcap_ros2.decoder import DecoderFactory
 
-    with open(tmp_path / "sw_other" / "1" / "run.mcap", "rb") as f:
+    with open(tmp_path / "sw_default" / "1" / "run.mcap", "rb") as f:  # the default log: CDR
         decoded = [(ch.topic, m) for _s, ch, _m, m in
-                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=False)]
-    topic = topics[0] if log == "log=fast" else "/error"
+                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                       topics=["/step"], log_time_order=False)]
+    topic = "/step"
     eta1 = np.array([m.eta1 for tp, m in decoded if tp == topic])
-    assert np.array_equal(eta1, read_run(tmp_path / "sw_json" / "1" / "run.mcap").signals()["eta1"])
+    assert np.array_equal(eta1, read_run(tmp_path / "sw_default" / "1" / "run.mcap").signals()["eta1"])
     table = (tmp_path / "sw_other" / "report" / "table1.csv").read_text()
-    assert table == (tmp_path / "sw_json" / "report" / "table1.csv").read_text()
+    assert table == (tmp_path / "sw_default" / "report" / "table1.csv").read_text()
     shown = cli("inspect", "sw_other/1/run.mcap")
-    assert shown.exit_code == 0 and topics[-1] in shown.output and "eta1, eta2" in shown.output
+    assert shown.exit_code == 0 and topics[-1] in shown.output and "eta1" in shown.output

@@ -82,13 +82,14 @@ def test_robustness_bundle_builds_a_mismatched_plant_with_random_offsets():
     assert not exp.log_mcap
 
 
-@pytest.mark.parametrize("bundle,axes", [
-    ("robustness", {"controller": 3, "seed": 10, "disturbance.scale": 3, "robot.mass_scale": 3,
-                    "robot.inertia_scale": 3, "robot.h_scale": 3}),
-    ("alpha_sweep", {"controller": 3, "gains.alpha": 11, "seed": 3}),
-    ("nodes_sweep", {"controller": 3, "gains.rbf.n_nodes": 8, "seed": 3}),
+@pytest.mark.parametrize("bundle,axes,batched", [
+    # robustness: 27 Hydra jobs (controller x amplitude x mass), each a batch of 90 simulations
+    ("robustness", {"controller": 3, "disturbance.scale": 3, "robot.mass_scale": 3},
+     {"seed": 10, "robot.inertia_scale": 3, "robot.h_scale": 3}),
+    ("alpha_sweep", {"controller": 3, "gains.alpha": 11, "seed": 3}, {}),
+    ("nodes_sweep", {"controller": 3, "gains.rbf.n_nodes": 8, "seed": 3}, {}),
 ])
-def test_bundles_sweep_the_documented_grid(bundle, axes):
+def test_bundles_sweep_the_documented_grid(bundle, axes, batched):
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     cfg = _compose([f"experiment={bundle}"], hydra=True)
@@ -97,6 +98,11 @@ def test_bundles_sweep_the_documented_grid(bundle, axes):
     parsed = OverridesParser.create().parse_overrides([f"{k}={v}" for k, v in params.items()])
     sizes = {ov.get_key_element(): len(list(ov.sweep_string_iterator())) for ov in parsed}
     assert sizes == axes
+    in_job = {k: len(v) for k, v in dict(cfg.batch.axes or {}).items()}
+    assert in_job == batched
+    total = math.prod(axes.values()) * math.prod(batched.values())
+    if bundle == "robustness":
+        assert total == 2430  # the full grid of the issue
     if bundle == "alpha_sweep":
         alphas = [float(a) for a in str(params["gains.alpha"]).split(",")]
         assert all(0 < a < 1 for a in alphas)  # the open interval the controllers accept
