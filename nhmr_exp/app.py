@@ -1,8 +1,22 @@
 """The Hydra task: one job = one closed-loop run (``@hydra.main``).
 
-``python -m nhmr_exp.app [OVERRIDES]`` works like ``nhmr-exp run``; the CLI
-(:mod:`nhmr_exp.cli`) drives the same task function through Hydra so that
-launchers, sweepers and every Hydra flag keep working.
+``python -m nhmr_exp.app [OVERRIDES]`` is Hydra's own entry point for the task; ``nhmr-exp run``
+and ``nhmr-exp sweep`` (:mod:`nhmr_exp.cli`) check the overrides first and then call the same
+:func:`main`, so that Hydra's stock sweeper, every stock launcher and every Hydra flag work.
+
+The job's lines (progress, result, errors) go to the ``nhmr_exp`` logger: Hydra's job logging
+writes them to the job's ``app.log`` and to its console handler.  With Hydra's job logging off
+(``hydra/job_logging=disabled``) they are printed to stderr instead.
+
+Parent watchdog
+---------------
+A job that runs in a worker process of the launching process (joblib's loky workers,
+submitit's local executor) watches its parent: if the launching process dies (SIGKILL, the
+terminal closed), the worker would otherwise go on with jobs whose results nobody collects
+and wait for more.  :func:`start_parent_watchdog` sends the worker SIGTERM (the job stops at its
+next block boundary and records ``interrupted``; between jobs SIGTERM ends the process) and
+repeats it until the process is gone.  It is armed only in a direct child of the process named
+by ``NHMR_LAUNCHER_PID`` (set by the CLI), so a job on a cluster node is never touched.
 """
 
 from __future__ import annotations
@@ -10,7 +24,10 @@ from __future__ import annotations
 import logging
 import math
 import os
+import signal
 import sys
+import threading
+import time
 from pathlib import Path
 
 import hydra
@@ -24,15 +41,75 @@ from nhmr_exp.paths import CONF_DIR
 schema.register()
 log = logging.getLogger("nhmr_exp")
 
+#: environment variable naming the launching process (set by the CLI for the jobs it starts)
+LAUNCHER_PID_ENV = "NHMR_LAUNCHER_PID"
+#: environment variable that makes a job skip itself when already completed (``--resume``)
+RESUME_ENV = "NHMR_RESUME"
+#: [s] how often the watchdog looks at the parent process, and re-sends SIGTERM
+WATCHDOG_PERIOD_S = 1.0
+
+_watchdog_lock = threading.Lock()
+_watchdog_started = False
+
 
 def debug_enabled() -> bool:
-    return os.environ.get("NHMR_DEBUG", "") not in ("", "0") or os.environ.get("HYDRA_FULL_ERROR", "") == "1"
+    """Whether ``--debug`` / ``NHMR_DEBUG=1`` asks for tracebacks."""
+    return os.environ.get("NHMR_DEBUG", "") not in ("", "0")
+
+
+def _say(level: int, msg: str) -> None:
+    """One job line: to the ``nhmr_exp`` logger when logging is configured (Hydra's job logging:
+    console and ``app.log``), else to stderr."""
+    if log.hasHandlers() and not log.disabled and log.isEnabledFor(level):
+        log.log(level, msg)
+    else:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _watch_parent(parent: int, period_s: float) -> None:
+    while os.getppid() == parent:
+        time.sleep(period_s)
+    # the launching process is gone: stop, and keep asking until this process ends
+    while True:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5 * period_s)
+
+
+def start_parent_watchdog(period_s: float = WATCHDOG_PERIOD_S) -> bool:
+    """Start (once per process) a daemon thread that ends this worker when its launcher dies.
+
+    Returns
+    -------
+    bool
+        True if this process is a direct child of the launching process (``NHMR_LAUNCHER_PID``)
+        and is now watched; False otherwise (the launching process itself, a cluster node, no CLI).
+    """
+    global _watchdog_started
+    try:
+        parent = int(os.environ.get(LAUNCHER_PID_ENV, ""))
+    except ValueError:
+        return False
+    if parent <= 1 or os.getppid() != parent:
+        return False
+    with _watchdog_lock:
+        if not _watchdog_started:
+            threading.Thread(target=_watch_parent, args=(parent, period_s), name="nhmr-parent-watchdog",
+                             daemon=True).start()
+            _watchdog_started = True
+    return True
 
 
 def task(cfg: DictConfig) -> float:
-    """Run one job into Hydra's output dir; return the sweep objective."""
+    """Run one job into Hydra's output dir.
+
+    Returns
+    -------
+    float
+        The sweep objective (:func:`nhmr_exp.experiment.objective`; inf unless completed).
+    """
     from nhmr_exp.experiment import ConfigError, completed_record, objective, run_job
 
+    start_parent_watchdog()
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
     choices = {k: str(v) for k, v in hc.runtime.choices.items() if not k.startswith("hydra") and v is not None}
@@ -40,28 +117,27 @@ def task(cfg: DictConfig) -> float:
     multirun = hc.mode == RunMode.MULTIRUN
     tag = f"job {hc.job.num}" if multirun else "run"
     label = choices.get("controller", "?")
-    if os.environ.get("NHMR_RESUME", "") == "1":
+    if os.environ.get(RESUME_ENV, "") == "1":
         done = completed_record(out_dir, cfg)
         if done is not None:
-            print(f"[{tag} {label}] skipped: already completed with the same config ({out_dir})",
-                  file=sys.stderr, flush=True)
+            _say(logging.INFO, f"[{tag} {label}] skipped: already completed with the same config ({out_dir})")
             return objective(done)
     try:
         record = run_job(cfg, out_dir, choices=choices, overrides=overrides,
-                         progress=lambda msg: print(f"[{tag} {label}] {msg}", file=sys.stderr, flush=True))
+                         progress=lambda msg: _say(logging.INFO, f"[{tag} {label}] {msg}"))
     except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr, flush=True)
+        _say(logging.ERROR, f"error: {exc}")
         if debug_enabled():
             raise
         if multirun:
             return math.inf
         raise SystemExit(2)
     except KeyboardInterrupt:
-        print(f"[{tag} {label}] interrupted; partial log kept in {out_dir}", file=sys.stderr, flush=True)
+        _say(logging.WARNING, f"[{tag} {label}] interrupted; partial log kept in {out_dir}")
         raise SystemExit(130)
     except Exception as exc:
-        print(f"error: {tag} ({label}) failed: {type(exc).__name__}: {exc}  (details: set NHMR_DEBUG=1)",
-              file=sys.stderr, flush=True)
+        _say(logging.ERROR, f"error: {tag} ({label}) failed: {type(exc).__name__}: {exc}  "
+             "(details: set NHMR_DEBUG=1)")
         if debug_enabled():
             raise
         if multirun:
@@ -71,16 +147,17 @@ def task(cfg: DictConfig) -> float:
     status = record["status"]
     extra = f" ({record['reason']})" if record["reason"] else ""
     if m:
-        print(f"[{tag} {label}] {status}{extra}: L2[eta1]={m['l2.eta1']:.4g} L2[eta2]={m['l2.eta2']:.4g} "
-              f"peak|tau|={m['peak_tau']:.3g} N m  wall {record['wall_time_s']:.1f} s -> {out_dir}",
-              file=sys.stderr, flush=True)
+        _say(logging.INFO, f"[{tag} {label}] {status}{extra}: L2[eta1]={m['l2.eta1']:.4g} "
+             f"L2[eta2]={m['l2.eta2']:.4g} peak|tau|={m['peak_tau']:.3g} N m  "
+             f"wall {record['wall_time_s']:.1f} s -> {out_dir}")
     else:
-        print(f"[{tag} {label}] {status}{extra} -> {out_dir}", file=sys.stderr, flush=True)
+        _say(logging.INFO, f"[{tag} {label}] {status}{extra} -> {out_dir}")
     if status == "interrupted":
         raise SystemExit(130)
     return objective(record)
 
 
+#: Hydra's entry point for the task (reads ``sys.argv``)
 main = hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")(task)
 
 if __name__ == "__main__":

@@ -1,11 +1,14 @@
 """The ``nhmr-exp`` command line (Typer).
 
-``run`` and ``sweep`` hand their overrides to Hydra's own entry point with
-the task of :mod:`nhmr_exp.app`, so launchers, sweepers, ``--cfg job`` and
-every Hydra flag work as with ``@hydra.main``.  A bad value gives one line
-that names the key, the value and what is allowed (exit code 2): the config
-is composed once and checked before anything is written (:func:`_direct`; a
-sweep's jobs are checked by the project's sweeper before the first one runs).
+``run``, ``sweep`` and ``paper`` check their overrides, then call the ``@hydra.main`` function
+of :mod:`nhmr_exp.app` with ``sys.argv`` set as a console script would: Hydra's stock
+``BasicSweeper`` and stock launchers (``-j N`` is ``hydra/launcher=joblib
+hydra.launcher.n_jobs=N``; ``submitit_local``, ``slurm``, ``ray`` by name) run the jobs.
+
+Before anything runs, the config is composed with Hydra's Compose API and built
+(:func:`nhmr_exp.experiment.build`): a bad value is one line ``error: ...`` and exit 2.  Exit
+codes: 0 ok, 1 a job failed (or an error during the run), 2 bad input, 130 interrupted;
+``--debug`` (or ``NHMR_DEBUG=1``) shows tracebacks.
 """
 
 from __future__ import annotations
@@ -13,34 +16,71 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import sys
+import tempfile
+import threading
 import time
+from importlib import metadata
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
-from nhmr_exp.hydra_errors import compose_error_line as _compose_error_line
-from nhmr_exp.hydra_errors import describe_compose_error as _describe_compose_error
+from nhmr_exp.hydra_errors import compose_error_line, describe_compose_error
+from nhmr_exp.paths import CONF_DIR
+
+
+def _groups() -> dict[str, list[str]]:
+    """Config groups of ``conf/`` and their options (file stems), for help and completion."""
+    out: dict[str, list[str]] = {}
+    for d in sorted(p for p in CONF_DIR.iterdir() if p.is_dir() and p.name != "hydra"):
+        out[d.name] = sorted(f.stem for f in d.glob("*.yaml"))
+    return out
+
+
+def _groups_help() -> str:
+    lines = ["Config groups (group=option):"]
+    lines += [f"{g}: {', '.join(opts)}" for g, opts in _groups().items()]
+    lines.append("Launchers: hydra/launcher=basic|joblib|submitit_local|slurm|ray")
+    return "\n\n".join(lines)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"nhmr-exp {metadata.version('nhmr-exp')}")
+        raise typer.Exit()
+
 
 app = typer.Typer(
-    add_completion=False,
+    add_completion=True,
     no_args_is_help=True,
+    rich_markup_mode=None,
+    pretty_exceptions_enable=False,
     help="nhmr-exp: trajectory-tracking experiments for nonholonomic mobile robots "
     "(RBF-network fractional-order sliding mode control). Overrides are Hydra syntax: key=value, group=option.",
 )
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version of nhmr-exp and exit.")) -> None:
+    """nhmr-exp: trajectory-tracking experiments for nonholonomic mobile robots."""
+
 
 EXTRA = {"allow_extra_args": True, "ignore_unknown_options": True}
 HYDRA_FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp",
                           "--config-name", "-cn", "--config-dir", "-cd", "--experimental-rerun"}
 #: flags whose value is optional (Hydra's --info [all|config|...])
-HYDRA_FLAGS_OPTIONAL_VALUE = {"--info": {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"},
-                              "-i": {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}}
-#: flags that change which config is composed: pre-validation is left to Hydra then
-CONFIG_SOURCE_FLAGS = {"--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd"}
+INFO_VALUES = {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}
+HYDRA_FLAGS_OPTIONAL_VALUE = {"--info": INFO_VALUES, "-i": INFO_VALUES}
+#: flags that only print something: nothing is checked or run
 INFO_FLAGS = {"--cfg", "-c", "--info", "-i", "--help", "-h", "--hydra-help", "--version", "--shell-completion",
               "-sc"}
-HYDRA_FLAGS = {"--resolve", "--help", "-h", "--hydra-help", "--version", "--shell-completion", "-sc",
-               "--run", "-r", "--multirun", "-m"}
+#: keys whose values must stay inside the folder the user named
+PATH_KEYS = ("hydra.sweep.subdir", "hydra.job.name", "hydra.run.dir")
+#: launcher parameters that must be positive when set (submitit, slurm, ray)
+POSITIVE_LAUNCHER_KEYS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nodes", "mem_gb", "array_parallelism")
+STATUSES_FINAL = ("completed", "diverged", "failed", "interrupted")
 
 
 def _err(msg: str, code: int = 2) -> None:
@@ -53,10 +93,13 @@ def _stamp() -> str:
     return time.strftime("%Y-%m-%d_%H-%M-%S") + f"_{os.getpid()}-{secrets.token_hex(2)}"
 
 
+# ---------------------------------------------------------------------------
+# arguments
+# ---------------------------------------------------------------------------
+
 def _split(args: List[str]) -> tuple[list[str], list[str]]:
-    """Separate Hydra flags from overrides."""
+    """Separate Hydra flags (with their values) from overrides."""
     flags, overrides = [], []
-    args = list(args)
     i = 0
     while i < len(args):
         a = args[i]
@@ -72,126 +115,216 @@ def _split(args: List[str]) -> tuple[list[str], list[str]]:
             if i < len(args) and args[i] in HYDRA_FLAGS_OPTIONAL_VALUE[a]:
                 flags.append(args[i])
                 i += 1
-        elif a in HYDRA_FLAGS or name in HYDRA_FLAGS_WITH_VALUE or a.startswith("--"):
+        elif name in HYDRA_FLAGS_WITH_VALUE or a.startswith("-"):
             flags.append(a)
         else:
             overrides.append(a)
     return flags, overrides
 
 
+def _flag(flags: List[str], *names: str) -> Optional[str]:
+    """The value of a Hydra flag (``--config-dir D`` or ``--config-dir=D``), or None."""
+    for i, f in enumerate(flags):
+        key, eq, val = f.partition("=")
+        if key in names:
+            if eq:
+                return val
+            return flags[i + 1] if i + 1 < len(flags) else ""
+    return None
+
+
+def _key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
 def _has(overrides: List[str], key: str) -> bool:
-    return any(o.split("=", 1)[0].lstrip("+~") == key for o in overrides)
+    return any(_key(o) == key for o in overrides)
 
 
 def _is_group(key: str) -> bool:
-    from nhmr_exp.paths import CONF_DIR
-
     key = key.lstrip("+~").split("@")[0]
     return key.startswith("hydra/") or (CONF_DIR / key).is_dir()
 
 
-def _axes(overrides: List[str]) -> tuple[list[str], list[tuple[int, list[str]]], bool]:
-    """First value of every override, the group axes (index, other values), and whether every
-    sweep axis could be enumerated (interval()/tag()/glob() sweeps cannot be here)."""
+def _parse(overrides: List[str]):
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    parsed = OverridesParser.create().parse_overrides(overrides)
-    first: list[str] = []
+    return OverridesParser.create().parse_overrides(list(overrides))
+
+
+def _axes(overrides: List[str]):
+    """First value of every override, the group axes (index, other values), the value axes
+    (key, every value) and whether every sweep axis could be enumerated (interval()/tag() and
+    glob() sweeps cannot be here)."""
+    first: list[Optional[str]] = []
     group_axes: list[tuple[int, list[str]]] = []
+    value_axes: list[tuple[str, list[str]]] = []
     enumerable = True
-    for i, ov in enumerate(parsed):
-        if ov.is_sweep_override():
-            key = ov.get_key_element()
-            try:
-                values = [f"{key}={v}" for v in ov.sweep_string_iterator()]
-            except Exception:  # e.g. interval() for optuna, glob() needs the config loader
-                enumerable = False
-                first.append(None)
-                continue
-            first.append(values[0])
-            if _is_group(key):
-                group_axes.append((i, values[1:]))
-        else:
+    for i, ov in enumerate(_parse(overrides)):
+        if not ov.is_sweep_override():
             first.append(ov.input_line)
-    return first, group_axes, enumerable
-
-
-def _expand(overrides: List[str]) -> tuple[list[list[str]], bool]:
-    """Job configs to pre-validate for a sweep: the first value of every sweep axis, plus one
-    combination per other value of each *group* axis (e.g. ``controller=a,b,c``).
-
-    Composing a config costs ~0.1 s, so value axes (``gains.alpha=0.3,0.5``, ``seed=range(100)``)
-    are not enumerated here: a bad value there fails its own job, which is recorded as failed
-    while the others run.  Returns the combinations and whether they are all the sweep's jobs.
-    """
-    first, group_axes, enumerable = _axes(overrides)
-    combos = [[o for o in first if o is not None]]
-    for i, values in group_axes:
-        for v in values:
-            combo = list(first)
-            combo[i] = v
-            combos.append([o for o in combo if o is not None])
-    return combos, enumerable and len(combos) == _n_jobs(overrides)
+            continue
+        key = ov.get_key_element()
+        try:
+            values = [f"{key}={v}" for v in ov.sweep_string_iterator()]
+        except Exception:  # noqa: BLE001 - interval() for optuna, glob() needs the config loader
+            enumerable = False
+            first.append(None)
+            continue
+        first.append(values[0])
+        if _is_group(key):
+            group_axes.append((i, values[1:]))
+        elif not key.startswith(("hydra.", "+", "~")):
+            value_axes.append((key, values))
+    return first, group_axes, value_axes, enumerable
 
 
 def _n_jobs(overrides: List[str]) -> int:
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
+    """Number of jobs of a basic sweep over ``overrides`` (-1 if it cannot be enumerated)."""
     n = 1
-    for ov in OverridesParser.create().parse_overrides(overrides):
+    for ov in _parse(overrides):
         if ov.is_sweep_override():
             try:
                 n *= len(list(ov.sweep_string_iterator()))
-            except Exception:
+            except Exception:  # noqa: BLE001
                 return -1
     return n
 
 
-def _validate(overrides: List[str], *, multirun: bool) -> None:
-    """Compose and build the jobs' configs before Hydra starts.
+def _check_sweep_syntax(overrides: List[str]) -> None:
+    """interval()/tag() sweeps need an optimising sweeper: one line instead of Hydra's error."""
+    for o in overrides:
+        if any(f"{fn}(" in o.split("=", 1)[-1] for fn in ("interval", "tag")):
+            _err(f"{o}: interval()/tag() sweeps need an optimising sweeper "
+                 "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()")
 
-    A bad value stops a single run with one line and exit 2.  In a sweep, a config that cannot
-    be composed at all (unknown group option, key or type) stops the sweep with exit 2 (Hydra
-    would abort it anyway); a job whose values are invalid is reported and recorded as failed
-    while the others run, unless every job is invalid.
+
+def _check_paths(hydra_node) -> None:
+    """Refuse ``..`` (and absolute sub-folders) that would write outside the folder the user named."""
+    from omegaconf import OmegaConf
+
+    raw = OmegaConf.to_container(hydra_node, resolve=False)
+    values = {"hydra.sweep.subdir": str(raw["sweep"]["subdir"]), "hydra.job.name": str(raw["job"]["name"]),
+              "hydra.run.dir": str(raw["run"]["dir"])}
+    sub = values["hydra.sweep.subdir"]
+    if Path(sub).is_absolute() or ".." in Path(sub).parts:
+        _err(f"hydra.sweep.subdir={sub}: must stay inside hydra.sweep.dir (a relative path without '..')")
+    name = values["hydra.job.name"]
+    if "/" in name or "\\" in name or name in ("", ".", ".."):
+        _err(f"hydra.job.name={name}: must be a plain name (no '/', not '..'); it names files in the job folder")
+    parts = Path(values["hydra.run.dir"]).parts
+    inner = parts[next((i for i, p in enumerate(parts) if p != ".."), len(parts)):]
+    if ".." in inner:
+        _err(f"hydra.run.dir={values['hydra.run.dir']}: '..' after the start of the path leaves the folder it "
+             "names; write the folder without '..' (leading '../' is fine)")
+
+
+def _check_launcher(hydra_node) -> None:
+    """Launcher parameters Hydra would only reject (over many lines) once the sweep starts."""
+    launcher = hydra_node.launcher
+    target = str(launcher.get("_target_", ""))
+    if "n_jobs" in launcher and launcher.n_jobs is not None:
+        n = launcher.n_jobs
+        if not isinstance(n, int) or n == 0:
+            hint = " (-1: one job per CPU)" if "joblib" in target.lower() else ""
+            _err(f"hydra.launcher.n_jobs={n}: must be a nonzero integer{hint}")
+    for key in POSITIVE_LAUNCHER_KEYS:
+        if key in launcher and launcher[key] is not None:
+            v = launcher[key]
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or v <= 0:
+                _err(f"hydra.launcher.{key}={v}: must be a number > 0")
+
+
+def _check_value_axes(cfg, value_axes: list[tuple[str, list[str]]]) -> None:
+    """Every value of every value axis (``seed=0,abc``) applied to the composed config as Hydra
+    applies an override (``OmegaConf.update(..., merge=True)``): a value the schema rejects stops
+    the sweep with one line (Hydra would abort the sweep on it)."""
+    from omegaconf import OmegaConf
+
+    for key, values in value_axes:
+        if OmegaConf.select(cfg, key, default=None) is None:
+            continue  # a new key or a null node: left to Hydra
+        scratch = OmegaConf.masked_copy(cfg, [key.split(".")[0]])
+        for ov in _parse(values):
+            try:
+                OmegaConf.update(scratch, key, ov.value(), merge=True)
+            except Exception as exc:  # noqa: BLE001 - OmegaConf's validation errors
+                _err(f"{ov.input_line}: {compose_error_line(exc)}")
+
+
+def _validate(flags: List[str], overrides: List[str], *, multirun: bool):
+    """Compose and build the job configs before Hydra starts (Compose API, public).
+
+    A single run: its config.  A sweep: the first value of every axis, plus one combination per
+    other value of each *config-group* axis (``controller=a,b,c``); every value of a value axis
+    is type-checked on the composed config.  A config that cannot be composed stops the command
+    (exit 2); a sweep's job whose values are invalid is reported and recorded as failed by its
+    job while the others run, unless every job is invalid.
+
+    Returns
+    -------
+    tuple of (DictConfig, int)
+        The first job's config with its ``hydra`` node (output folders, launcher), and the
+        number of jobs (-1 if the sweep cannot be enumerated here).
     """
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     from nhmr_exp import schema
     from nhmr_exp.experiment import ConfigError, build
-    from nhmr_exp.paths import CONF_DIR
 
     schema.register()
+    config_name = _flag(flags, "--config-name", "-cn") or "config"
+    extra: list[str] = []
+    config_dir = _flag(flags, "--config-dir", "-cd")
+    if config_dir is not None:
+        if not Path(config_dir).is_dir():
+            _err(f"--config-dir={config_dir}: no such folder")
+        if not _has(overrides, "hydra.searchpath"):
+            extra = [f"hydra.searchpath=[file://{Path(config_dir).resolve()}]"]
     errors: list[str] = []
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            def composed(combo: List[str], label: str = "", hydra_node: bool = False):
+                try:
+                    return compose(config_name=config_name, overrides=combo + extra, return_hydra_config=hydra_node)
+                except Exception as exc:  # noqa: BLE001 - Hydra's and OmegaConf's errors: one line
+                    if config_name != "config" and "primary config" in str(exc).lower():
+                        avail = ", ".join(sorted(p.stem for p in CONF_DIR.glob("*.yaml")))
+                        _err(f"--config-name={config_name}: no such config (available in {CONF_DIR}: {avail})")
+                    _err(label + describe_compose_error(exc, combo))
+
             if multirun:
                 try:
-                    first, _, _ = _axes(overrides)
-                    base = compose(config_name="config", overrides=[o for o in first if o is not None],
-                                   return_hydra_config=True)
-                    grid = dict(base.hydra.sweeper.get("params") or {})
-                    sweeper = str(base.hydra.sweeper.get("_target_", ""))
-                except Exception as exc:
-                    _err(_describe_compose_error(exc, overrides))
-                if sweeper.endswith("BasicSweeper"):
-                    _check_sweep_syntax(overrides, grid)
-                # an experiment bundle's own grid counts like sweep overrides
-                extra = [f"{k}={v}" for k, v in grid.items() if not _has(overrides, str(k))]
-                try:
-                    combos, complete = _expand(overrides + extra)
-                except Exception as exc:
-                    _err(f"cannot parse overrides: {_compose_error_line(exc)}")
+                    first, _, _, _ = _axes(overrides)
+                except Exception as exc:  # noqa: BLE001 - the override parser's error
+                    _err(f"cannot parse overrides: {compose_error_line(exc)}")
+                base = composed([o for o in first if o is not None], hydra_node=True)
+                grid = dict(base.hydra.sweeper.get("params") or {})
+                grid_overrides = [f"{k}={v}" for k, v in grid.items() if not _has(overrides, str(k))]
+                every = overrides + grid_overrides
+                if str(base.hydra.sweeper.get("_target_", "")).endswith("BasicSweeper"):
+                    _check_sweep_syntax(every)
+                first, group_axes, value_axes, enumerable = _axes(every)
+                combos = [[o for o in first if o is not None]]
+                for i, values in group_axes:
+                    for v in values:
+                        combo = list(first)
+                        combo[i] = v
+                        combos.append([o for o in combo if o is not None])
+                complete = enumerable and len(combos) == _n_jobs(every)
+                head = base
             else:
-                combos, complete = [overrides], True
+                head = composed(overrides, hydra_node=True)
+                combos, complete, value_axes = [overrides], True, []
+            _check_paths(head.hydra)
+            _check_launcher(head.hydra)
             for combo in combos:
                 label = f"{' '.join(combo) or '(defaults)'}: " if multirun else ""
-                try:
-                    cfg = compose(config_name="config", overrides=combo)
-                except Exception as exc:
-                    _err(label + _describe_compose_error(exc, combo))
+                cfg = composed(combo, label)
+                if combo is combos[0]:
+                    _check_value_axes(cfg, value_axes)
                 try:
                     build(cfg)
                 except ConfigError as exc:
@@ -200,243 +333,312 @@ def _validate(overrides: List[str], *, multirun: bool) -> None:
                     pass           # the job builds again and reports it
     finally:
         GlobalHydra.instance().clear()
-    if not errors:
-        return
-    if not multirun or (complete and len(errors) == len(combos)):
+    if errors and (not multirun or (complete and len(errors) == len(combos))):
         _err(errors[0])
     for e in errors:
         typer.echo(f"warning: invalid job, it will be recorded as failed: {e}", err=True)
+    return head, (_n_jobs(every) if multirun else 1)
 
 
-def _hydra(argv: List[str]) -> None:
-    from hydra._internal.utils import _run_hydra, get_args_parser
-
-    from nhmr_exp import app as task_app
-    from nhmr_exp.paths import CONF_DIR
-
-    parser = get_args_parser()
-    args = parser.parse_args(argv)
-    _run_hydra(args=args, args_parser=parser, task_function=task_app.task,
-               config_path=str(CONF_DIR), config_name="config")
+def _job_folders(folder: Path) -> list[Path]:
+    return [p for p in folder.iterdir() if p.is_dir() and ((p / "metrics.json").exists() or (p / ".hydra").is_dir())]
 
 
-#: the sweeper that checks a sweep's jobs itself (hydra_plugins/nhmr_exp)
-OUR_SWEEPER = "hydra_plugins.nhmr_exp.NhmrBasicSweeper"
-
-
-def _direct_ok(overrides: List[str], flags: List[str]) -> bool:
-    """Whether a command can go through :func:`_direct`: no Hydra flag, and no override of what
-    decides the run mode or the config sources (Hydra's entry point handles those)."""
-    if flags:
-        return False
-    keys = [o.split("=", 1)[0].lstrip("+~") for o in overrides]
-    return not any(k == "hydra.mode" or k.startswith("hydra.searchpath") for k in keys)
-
-
-def _check_sweep_syntax(overrides: List[str], grid: dict) -> None:
-    """interval()/tag() sweeps need an optimising sweeper: one line instead of Hydra's error."""
-    for o in overrides + [f"{k}={v}" for k, v in grid.items()]:
-        if any(f"{fn}(" in o.split("=", 1)[-1] for fn in ("interval", "tag")):
-            _err(f"{o}: interval()/tag() sweeps need an optimising sweeper "
-                 "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()")
-
-
-def _direct(overrides: List[str], *, multirun: bool, debug: bool) -> None:
-    """Hydra's run or multirun of the task, with the config composed once.
-
-    Hydra's entry point (``_run_hydra``) composes the config twice (to read ``hydra.mode``,
-    then to run), and the CLI's check (:func:`_validate`) composed it a third time before
-    Hydra started: ~0.1 s a composition, paid by every command. Here it is composed once, as
-    ``Hydra.run`` / ``Hydra.multirun`` compose it (``hydra.mode=RUN|MULTIRUN`` appended as
-    ``_run_app`` does when no config sets it, which none of ours does: tested), and the rest
-    is those methods' own steps (callbacks, ``run_job`` or the sweeper).
-
-    * A single run is checked on that config (``experiment.build``: one line, exit 2) before
-      ``run_job`` creates its folder.
-    * A sweep with the project's sweeper (:class:`hydra_plugins.nhmr_exp.NhmrBasicSweeper`
-      with ``validate=all``, the default) has its jobs checked by the sweeper on the configs
-      it composes anyway (:func:`nhmr_exp.sweeping.check_jobs`: the errors and warnings of
-      :func:`_validate`); with any other sweeper :func:`_validate` runs first, as before.
-
-    ``tests/test_sweeper.py`` checks that the jobs' ``.hydra/*.yaml`` equal those of Hydra's
-    own entry point (``python -m nhmr_exp.app``).
-    """
-    from hydra._internal.callbacks import Callbacks
-    from hydra._internal.hydra import Hydra
-    from hydra._internal.utils import (create_automatic_config_search_path,
-                                       detect_calling_file_or_module_from_task_function,
-                                       detect_task_name, run_and_report)
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.plugins import Plugins
-    from hydra.core.utils import run_job
-    from hydra.types import HydraContext, RunMode
-    from omegaconf import OmegaConf
-
-    from nhmr_exp import app as task_app
-    from nhmr_exp.paths import CONF_DIR
-    from nhmr_exp.sweeping import SweepCheckError, build_error
-
-    calling_file, calling_module = detect_calling_file_or_module_from_task_function(task_app.task)
-    task_name = detect_task_name(calling_file, calling_module)
-    search_path = create_automatic_config_search_path(calling_file, calling_module, str(CONF_DIR))
-    mode = RunMode.MULTIRUN if multirun else RunMode.RUN
-    argv = list(overrides) + [f"hydra.mode={mode.name}"]  # as _run_app does
-
-    def reraise(exc: BaseException):
-        raise exc
-
-    def hydra_report(exc: Exception) -> None:  # Hydra's own report of an error, exit 1
-        if debug:
-            raise exc
-        run_and_report(lambda: reraise(exc))
-
-    GlobalHydra.instance().clear()
-    hydra = Hydra.create_main_hydra2(task_name=task_name, config_search_path=search_path)
+def _prepare_folder(out: Path, *, key: str, multirun: bool, resume: bool) -> None:
+    """Refuse a sweep folder that already holds jobs (unless resuming), create the folder and
+    check that it can be written, before Hydra starts."""
+    if multirun and not resume and out.is_dir() and ((out / "multirun.yaml").exists() or _job_folders(out)):
+        _err(f"{key}={out}: it exists and holds job folders; use --resume {out} to finish that sweep, "
+             "or another folder")
     try:
-        try:
-            cfg = hydra.compose_config(config_name="config", overrides=argv, with_log_configuration=True,
-                                       run_mode=mode)
-        except Exception as exc:  # bad input: one line, exit 2 (with --debug too, as _validate)
-            _err(_describe_compose_error(exc, list(overrides)))
-        if not multirun:
-            error = build_error(cfg)  # run_job sets the same Hydra config again
-            if error is not None:
-                _err(error)
-            # the rest of Hydra.run
-            try:
-                callbacks = Callbacks(cfg)
-                callbacks.on_run_start(config=cfg, config_name="config")
-                ret = run_job(hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
-                              task_function=task_app.task, config=cfg, job_dir_key="hydra.run.dir",
-                              job_subdir_key=None, configure_logging=True)
-                callbacks.on_run_end(config=cfg, config_name="config", job_return=ret)
-                _ = ret.return_value  # re-raises the job's exception
-            except (typer.Exit, SystemExit):
-                raise
-            except Exception as exc:
-                hydra_report(exc)
-            return
-        sweeper_cfg = cfg.hydra.sweeper
-        ours = str(sweeper_cfg.get("_target_", "")) == OUR_SWEEPER and sweeper_cfg.get("validate") == "all"
-        if ours:
-            _check_sweep_syntax(list(overrides), dict(sweeper_cfg.get("params") or {}))
-        else:  # _validate checks the syntax for any basic sweeper, then the jobs
-            GlobalHydra.instance().clear()
-            _validate(list(overrides), multirun=True)
-            hydra = Hydra.create_main_hydra2(task_name=task_name, config_search_path=search_path)
-        # the rest of Hydra.multirun
-        try:
-            callbacks = Callbacks(cfg)
-            callbacks.on_multirun_start(config=cfg, config_name="config")
-            sweeper = Plugins.instance().instantiate_sweeper(
-                config=cfg, hydra_context=HydraContext(config_loader=hydra.config_loader, callbacks=callbacks),
-                task_function=task_app.task)
-            task_overrides = OmegaConf.to_container(cfg.hydra.overrides.task, resolve=False)
-            sweeper.sweep(arguments=task_overrides)
-            callbacks.on_multirun_end(config=cfg, config_name="config")
-        except SweepCheckError as exc:  # bad input: one line, exit 2
-            _err(str(exc))
-        except (typer.Exit, SystemExit):
-            raise
-        except Exception as exc:
-            hydra_report(exc)
-    finally:
-        GlobalHydra.instance().clear()
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        _err(f"{key}={out}: cannot write there ({exc.strerror or type(exc).__name__})")
 
 
-def _sweep_summary(sweep_dir: Path) -> dict[str, int]:
+# ---------------------------------------------------------------------------
+# progress of a sweep
+# ---------------------------------------------------------------------------
+
+def _statuses(sweep_dir: Path) -> dict[str, int]:
+    """Statuses of the job records (``*/metrics.json``) under a sweep folder."""
     counts: dict[str, int] = {}
+    if not Path(sweep_dir).is_dir():
+        return counts
     for p in sorted(Path(sweep_dir).glob("**/metrics.json")):
         if "report" in p.relative_to(sweep_dir).parts:
             continue
         try:
             status = json.loads(p.read_text()).get("status", "failed")
         except (OSError, ValueError):
-            status = "failed"
+            status = "running"  # being replaced (atomic rename) or cut short: look again later
         counts[status] = counts.get(status, 0) + 1
     return counts
 
 
-def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
-            resume: Optional[Path] = None) -> Optional[Path]:
-    flags, overrides = _split(args)
-    if debug:
-        os.environ["NHMR_DEBUG"] = "1"
-    if resume is not None:
-        if not (resume / "multirun.yaml").is_file() and not any(resume.glob("*/metrics.json")):
-            _err(f"--resume {resume}: not a sweep folder (no multirun.yaml or job folders)")
-        if _has(overrides, "hydra.sweep.dir"):
-            _err("--resume DIR sets hydra.sweep.dir itself; do not pass both")
-        overrides = overrides + [f"hydra.sweep.dir={resume}"]
-        os.environ["NHMR_RESUME"] = "1"
-    info_only = any(f.split("=", 1)[0] in INFO_FLAGS for f in flags)
-    custom_source = any(f.split("=", 1)[0] in CONFIG_SOURCE_FLAGS for f in flags)
-    direct = not info_only and not custom_source and _direct_ok(overrides, flags)
-    if not info_only and not custom_source and not direct:
-        _validate(overrides, multirun=multirun)
-    out: Optional[Path] = None
-    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
-    if not _has(overrides, key) and not info_only:
-        out = Path("runs") / default_dir / _stamp()
-        overrides = overrides + [f"{key}={out}"]
-    elif _has(overrides, key):
-        out = Path(next(o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0].lstrip("+~") == key))
-    # overrides before flags: an optional-valued flag (--info) must not swallow an override
-    argv = (["--multirun"] if multirun else []) + overrides + flags
+def _fmt_s(s: float) -> str:
+    s = max(0.0, s)
+    return f"{s:.0f} s" if s < 120 else f"{s // 60:.0f} min {s % 60:02.0f} s"
+
+
+class SweepProgress(threading.Thread):
+    """Watch a sweep folder's ``*/metrics.json`` statuses while Hydra runs the sweep, and print
+    ``k/N done, F failed, D diverged, elapsed, ETA`` to ``stream``: one line updated in place when
+    it is a terminal (every ``tty_period_s``), plain lines otherwise (at most every ``period_s``,
+    only when something changed).  Works with every launcher (it only reads files)."""
+
+    def __init__(self, sweep_dir: Path, total: int, *, stream=None, period_s: float = 10.0,
+                 tty_period_s: float = 1.0) -> None:
+        super().__init__(name="nhmr-sweep-progress", daemon=True)
+        self.sweep_dir, self.total = Path(sweep_dir), total
+        self.stream = stream if stream is not None else sys.stderr
+        tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.tty = bool(tty)
+        self.period_s = tty_period_s if self.tty else period_s
+        self._halt = threading.Event()
+        self._t0 = time.monotonic()
+        self._done0 = sum(_statuses(self.sweep_dir).get(s, 0) for s in STATUSES_FINAL)
+        self._last = ""
+
+    def line(self) -> str:
+        counts = _statuses(self.sweep_dir)
+        done = sum(counts.get(s, 0) for s in STATUSES_FINAL)
+        elapsed = time.monotonic() - self._t0
+        total = f"/{self.total}" if self.total > 0 else ""
+        text = (f"progress: {done}{total} done, {counts.get('failed', 0)} failed, "
+                f"{counts.get('diverged', 0)} diverged, elapsed {_fmt_s(elapsed)}")
+        new = done - self._done0
+        if self.total > 0 and 0 < new and done < self.total:
+            text += f", ETA {_fmt_s(elapsed / new * (self.total - done))}"
+        return text
+
+    def run(self) -> None:
+        while not self._halt.wait(self.period_s):
+            self._show()
+
+    def _show(self) -> None:
+        text = self.line()
+        try:
+            if self.tty:
+                self.stream.write("\r\x1b[2K" + text)
+                self.stream.flush()
+            elif text.split(", elapsed")[0] != self._last.split(", elapsed")[0]:
+                self.stream.write(text + "\n")
+                self.stream.flush()
+        except (OSError, ValueError):  # the stream was closed
+            return
+        self._last = text
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=5)
+        if self.tty and self._last:
+            try:
+                self.stream.write("\n")
+                self.stream.flush()
+            except (OSError, ValueError):
+                pass
+
+
+# ---------------------------------------------------------------------------
+# running Hydra
+# ---------------------------------------------------------------------------
+
+def _call_hydra(argv: List[str], *, debug: bool, env: dict[str, str]) -> None:
+    """Call :func:`nhmr_exp.app.main` (``@hydra.main``) with ``sys.argv = ["nhmr-exp", *argv]``.
+
+    ``HYDRA_FULL_ERROR=1`` makes Hydra raise instead of printing its multi-line report; the
+    error is then one line (exit 1; exit 2 for a config that does not exist), or the traceback
+    with ``--debug``.
+    """
+    from hydra.errors import MissingConfigException
+
+    from nhmr_exp import app as task_app
+
+    env = dict(env, HYDRA_FULL_ERROR="1")
+    saved_env = {k: os.environ.get(k) for k in env}
+    saved_argv = sys.argv
+    os.environ.update(env)
+    sys.argv = ["nhmr-exp", *argv]
     try:
-        if direct:
-            _direct(overrides, multirun=multirun, debug=debug)
-        else:
-            _hydra(argv)
+        task_app.main()
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if code:
             raise typer.Exit(code)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        raise typer.Exit(130)
+    except Exception as exc:
+        if debug:
+            raise
+        line = compose_error_line(exc).replace(", set env var HYDRA_FULL_ERROR=1 to see chained exception", "")
+        if not isinstance(exc, MissingConfigException):
+            line = f"{type(exc).__name__}: {line}"
+        _err(f"{line}  (details: --debug)", 2 if isinstance(exc, MissingConfigException) else 1)
     finally:
-        os.environ.pop("NHMR_RESUME", None)
+        sys.argv = saved_argv
+        for k, v in saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
+            resume: Optional[Path] = None) -> Optional[Path]:
+    """Check, then run Hydra. Returns the run or sweep folder (None for --cfg/--info/--help)."""
+    flags, overrides = _split(list(args))
+    if debug:
+        os.environ["NHMR_DEBUG"] = "1"
+    env: dict[str, str] = {}
+    from nhmr_exp.app import LAUNCHER_PID_ENV, RESUME_ENV
+
+    if resume is not None:
+        if not resume.is_dir() or (not (resume / "multirun.yaml").is_file() and not _job_folders(resume)):
+            _err(f"--resume {resume}: not a sweep folder (no multirun.yaml or job folders)")
+        if _has(overrides, "hydra.sweep.dir"):
+            _err("--resume DIR sets hydra.sweep.dir itself; do not pass both")
+        overrides = overrides + [f"hydra.sweep.dir={resume}", f"hydra.job.env_set.{RESUME_ENV}=1"]
+    if any(f.split("=", 1)[0] in INFO_FLAGS for f in flags):  # --cfg, --info, --help: Hydra prints
+        _call_hydra((["--multirun"] if multirun else []) + overrides + flags, debug=debug, env=env)
+        return None
+    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    if not _has(overrides, key):
+        overrides = overrides + [f"{key}={Path('runs') / default_dir / _stamp()}"]
+    if _flag(flags, "--config-path", "-cp") is None:
+        head, n_jobs = _validate(flags, overrides, multirun=multirun)
+        out = Path(str(head.hydra.sweep.dir if multirun else head.hydra.run.dir))
+    else:  # another primary config folder: Hydra checks it (a missing one is exit 2, see _call_hydra)
+        out = Path(next(o.split("=", 1)[1] for o in overrides if _key(o) == key))
+        n_jobs = -1
+    _prepare_folder(out, key=key, multirun=multirun, resume=resume is not None)
+    if multirun:
+        # absolute: a launcher's workers (joblib, submitit) may start in another folder
+        overrides = [o for o in overrides if _key(o) != key] + [f"{key}={out.resolve()}"]
+    env[LAUNCHER_PID_ENV] = str(os.getpid())
+    argv = (["--multirun"] if multirun else []) + overrides + flags
+    progress = SweepProgress(out, n_jobs) if multirun and _progress_enabled() else None
+    if progress is not None:
+        progress.start()
+    try:
+        _call_hydra(argv, debug=debug, env=env)
+    finally:
+        if progress is not None:
+            progress.stop()
     return out
 
 
-@app.command(context_settings=EXTRA)
+def _progress_enabled() -> bool:
+    return os.environ.get("NHMR_PROGRESS", "1") not in ("0", "")
+
+
+# ---------------------------------------------------------------------------
+# shell completion of overrides
+# ---------------------------------------------------------------------------
+
+def complete_override(incomplete: str) -> list[str]:
+    """Shell completion for Hydra overrides: ``group=option`` for config groups, dotted keys of
+    the default config otherwise (``sim.d`` -> ``sim.dt=``, ``sim.duration=``)."""
+    groups = _groups()
+    if "=" in incomplete:
+        key, _, prefix = incomplete.partition("=")
+        opts = groups.get(key.lstrip("+"))
+        if key.startswith("hydra/"):
+            opts = ["basic", "joblib", "submitit_local", "slurm", "ray"] if key == "hydra/launcher" else None
+        return [f"{key}={o}" for o in (opts or []) if o.startswith(prefix)]
+    out = [f"{g}=" for g in groups if g.startswith(incomplete)]
+    try:
+        keys = _config_keys()
+    except Exception:  # noqa: BLE001 - completion must never fail loudly
+        keys = []
+    out += [f"{k}=" for k in keys if k.startswith(incomplete) and k not in groups]
+    return out
+
+
+def _config_keys() -> list[str]:
+    """Dotted leaf keys of the default config (composed with the Compose API)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import DictConfig, OmegaConf
+
+    from nhmr_exp import schema
+
+    schema.register()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose(config_name="config")
+    finally:
+        GlobalHydra.instance().clear()
+    keys: list[str] = []
+
+    def walk(node, prefix: str) -> None:
+        for k in node.keys():
+            if k == "_target_":
+                continue
+            child = OmegaConf.select(node, str(k), throw_on_missing=False)
+            path = f"{prefix}{k}"
+            if isinstance(child, DictConfig):
+                walk(child, path + ".")
+            else:
+                keys.append(path)
+
+    walk(cfg, "")
+    return keys
+
+
+OVERRIDES_ARG = typer.Argument(None, autocompletion=complete_override, show_default=False,
+                               help="Hydra overrides (key=value, group=option) and Hydra flags.")
+
+
+# ---------------------------------------------------------------------------
+# commands
+# ---------------------------------------------------------------------------
+
+@app.command(context_settings=EXTRA, epilog=_groups_help())
 def run(
-    ctx: typer.Context,
+    overrides: Optional[List[str]] = OVERRIDES_ARG,
     multirun: bool = typer.Option(False, "--multirun", "-m", help="Hydra multirun: sweep comma-separated values."),
     debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
 ) -> None:
     """One run (or a sweep with -m). Extra arguments are Hydra overrides and flags, e.g.
     `nhmr-exp run controller=smc_rbf sim.duration=5` or `nhmr-exp run --cfg job`."""
-    out = _launch(list(ctx.args), multirun=multirun, debug=debug, default_dir="sweeps" if multirun else "single")
+    out = _launch(list(overrides or []), multirun=multirun, debug=debug,
+                  default_dir="sweeps" if multirun else "single")
     if multirun and out is not None:
         _finish_sweep(out)
     elif out is not None:
         typer.echo(f"run folder: {out}", err=True)
 
 
-@app.command(context_settings=EXTRA)
+@app.command(context_settings=EXTRA, epilog=_groups_help())
 def sweep(
-    ctx: typer.Context,
+    overrides: Optional[List[str]] = OVERRIDES_ARG,
     debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
     report: bool = typer.Option(True, "--report/--no-report", help="Build the report when the sweep ends."),
     resume: Optional[Path] = typer.Option(
         None, "--resume", help="Re-run a sweep into its folder DIR: jobs already completed with the same "
         "resolved config are skipped, the others run again. Pass the same overrides as the first time."),
     jobs: Optional[int] = typer.Option(
-        None, "--jobs", "-j", min=1, help="Run N jobs at a time on this machine (the nhmr_pool launcher; "
-        "same as hydra/launcher=nhmr_pool hydra.launcher.n_jobs=N)."),
+        None, "--jobs", "-j", min=1, help="Run N jobs at a time on this machine (Hydra's joblib launcher: "
+        "same as hydra/launcher=joblib hydra.launcher.n_jobs=N)."),
 ) -> None:
     """A Hydra multirun (same as `run -m`), e.g. `nhmr-exp sweep -j 2 controller=smc_rbf,fosmc_rbf seed=0,1,2`."""
-    args = list(ctx.args)
+    args = list(overrides or [])
     if jobs is not None:
         if _has(args, "hydra/launcher") or _has(args, "hydra.launcher.n_jobs"):
             _err(f"--jobs {jobs}: pass either --jobs or hydra/launcher / hydra.launcher.n_jobs, not both")
-        args += ["hydra/launcher=nhmr_pool", f"hydra.launcher.n_jobs={jobs}"]
+        args += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
     out = _launch(args, multirun=True, debug=debug, default_dir="sweeps", resume=resume)
     if out is not None:
         _finish_sweep(out, build=report)
 
 
 def _finish_sweep(out: Path, *, build: bool = True) -> None:
-    counts = _sweep_summary(out)
+    counts = _statuses(out)
     if build and counts:
         _build_report(out, None)
     total = sum(counts.values())
@@ -455,24 +657,25 @@ def _build_report(sweep_dir: Path, out: Optional[Path]) -> Path:
         _err(str(exc))
     except OSError as exc:
         _err(str(exc).splitlines()[0], 1)
+    raise AssertionError("unreachable")
 
 
 @app.command()
 def paper(
     out: Optional[Path] = typer.Option(None, "--out", help="Sweep folder (default runs/paper/<timestamp>)."),
-    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Parallel jobs (the nhmr_pool launcher when > 1)."),
-    overrides: Optional[List[str]] = typer.Argument(None, help="Extra Hydra overrides for every job."),
+    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Parallel jobs (Hydra's joblib launcher when > 1)."),
+    overrides: Optional[List[str]] = typer.Argument(None, autocompletion=complete_override,
+                                                    help="Extra Hydra overrides for every job."),
 ) -> None:
     """The main job: Table 1 and Figures 1-6 of the paper (three controller variants), then the report."""
     out = out or Path("runs") / "paper" / _stamp()
-    extra = list(overrides or [])
-    args = ["experiment=paper_table1", f"hydra.sweep.dir={out}"] + extra
+    args = ["experiment=paper_table1", f"hydra.sweep.dir={out}"] + list(overrides or [])
     if jobs > 1:
-        args += ["hydra/launcher=nhmr_pool", f"hydra.launcher.n_jobs={jobs}"]
+        args += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
     t0 = time.perf_counter()
     typer.echo(f"nhmr-exp paper: 3 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf) into {out}", err=True)
     _launch(args, multirun=True, debug=False, default_dir="paper")
-    counts = _sweep_summary(out)
+    counts = _statuses(out)
     report_md = _build_report(out, None)
     table = Path(report_md).parent / "table1.md"
     if table.is_file():
@@ -536,60 +739,9 @@ def inspect(
         typer.echo(md["config"].get("yaml", ""))
 
 
-@app.command()
-def bench(
-    quick: bool = typer.Option(False, "--quick", help="Fewer repetitions and a smaller sweep."),
-    as_json: bool = typer.Option(False, "--json", help="Also print the figures as JSON."),
-) -> None:
-    """Benchmarks for this machine: simulation speed, horizons, kernels, MCAP, whole runs, sweeps."""
-    from nhmr_exp.bench import run_benchmarks
-
-    figures = run_benchmarks(quick=quick, out=typer.echo)
-    if as_json:
-        typer.echo(json.dumps(figures, indent=2))
-
-
 def main() -> None:
     """Console-script entry point (``nhmr-exp``, ``python -m nhmr_exp.cli``)."""
-    try:
-        app()
-    except SystemExit as exc:
-        _exit(exc.code)
-    _exit(0)
-
-
-def _exit(code) -> None:
-    """Leave the process with ``code`` after running every exit handler, but without the
-    interpreter's teardown.
-
-    By the time a command returns, every file it wrote is closed; what is left is freeing
-    ~150 000 objects and numba's compiled code, ~0.3 s per command on the reference machine
-    (docs/performance.md). Exit handlers (``atexit``: logging's flush and close, multiprocessing's
-    clean-up of children, ``weakref.finalize``) still run, then stdout and stderr are flushed.
-    Falls back to a normal exit when another thread is alive (the interpreter would join it) or
-    when ``NHMR_FULL_EXIT=1``.
-    """
-    import atexit
-    import sys
-    import threading
-
-    if code is None:
-        code = 0
-    elif not isinstance(code, int):  # sys.exit("message"): printed, status 1, as Python does
-        print(code, file=sys.stderr)
-        code = 1
-    if os.environ.get("NHMR_FULL_EXIT", "") not in ("", "0") or threading.active_count() > 1:
-        sys.exit(code)
-    atexit._run_exitfuncs()
-    for stream in (sys.stdout, sys.stderr):
-        if stream is None:  # the descriptor was closed (`>&-`)
-            continue
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            if stream is sys.stdout and code == 0:
-                code = 120  # what Python exits with when stdout cannot be flushed at exit
-    os._exit(code)
+    app(prog_name="nhmr-exp")
 
 
 if __name__ == "__main__":
