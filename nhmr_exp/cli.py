@@ -13,6 +13,7 @@ codes: 0 ok, 1 a job failed (or an error during the run), 2 bad input, 130 inter
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import secrets
@@ -244,7 +245,7 @@ def _check_value_axes(cfg, value_axes: list[tuple[str, list[str]]]) -> None:
     for key, values in value_axes:
         if OmegaConf.select(cfg, key, default=None) is None:
             continue  # a new key or a null node: left to Hydra
-        scratch = OmegaConf.masked_copy(cfg, [key.split(".")[0]])
+        scratch = copy.deepcopy(cfg)  # keeps the typed schema nodes (masked_copy would not)
         for ov in _parse(values):
             try:
                 OmegaConf.update(scratch, key, ov.value(), merge=True)
@@ -434,6 +435,7 @@ class SweepProgress(threading.Thread):
     def stop(self) -> None:
         self._halt.set()
         self.join(timeout=5)
+        self._show()  # the final count
         if self.tty and self._last:
             try:
                 self.stream.write("\n")

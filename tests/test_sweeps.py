@@ -1,0 +1,201 @@
+"""Sweeps on Hydra's stock path: BasicSweeper, the basic and joblib launchers, the CLI's checks
+before the first job, refusing a used sweep folder, and the progress watcher."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+SHORT = ["sim.duration=0.5", "sim.steady_state_from=0.25", "log=off"]
+BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+
+
+def _jobs(folder):
+    return sorted(Path(folder).glob("*/metrics.json"))
+
+
+def _records(folder):
+    return sorted((r["controller"], r["seed"], r["status"], r["metrics"].get("l2.eta1"))
+                  for r in (json.loads(p.read_text()) for p in _jobs(folder)))
+
+
+def test_sweep_runs_on_hydras_basic_sweeper_and_launcher(cli, tmp_path):
+    res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1", "+extra_note=x",
+              "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output
+    saved = OmegaConf.load(tmp_path / "sw" / "multirun.yaml")
+    assert saved.hydra.sweeper._target_ == BASIC_SWEEPER
+    assert saved.hydra.launcher._target_.endswith("BasicLauncher")
+    assert "nhmr" not in (tmp_path / "sw" / "multirun.yaml").read_text().lower().replace("nhmr_exp.model", "")
+    recs = _records(tmp_path / "sw")
+    assert len(recs) == 4 and {r[2] for r in recs} == {"completed"}
+    for p in _jobs(tmp_path / "sw"):
+        assert OmegaConf.load(p.parent / ".hydra" / "config.yaml").extra_note == "x"
+    assert "sweep folder: sw  (4 jobs: 4 completed)" in res.output
+
+
+def test_jobs_option_is_hydras_joblib_launcher_and_gives_the_serial_numbers(cli, tmp_path):
+    args = ["--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", "seed=0,1"]
+    res = cli("sweep", "-j", "2", *args, "hydra.sweep.dir=par")
+    assert res.exit_code == 0, res.output
+    saved = OmegaConf.load(tmp_path / "par" / "multirun.yaml")
+    assert saved.hydra.launcher._target_ == "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"
+    assert saved.hydra.launcher.n_jobs == 2 and saved.hydra.sweeper._target_ == BASIC_SWEEPER
+    # the workers wrote into the sweep folder the user named (the CLI hands Hydra its absolute path)
+    assert Path(saved.hydra.sweep.dir) == (tmp_path / "par").resolve()
+    assert cli("sweep", *args, "hydra.sweep.dir=ser").exit_code == 0
+    assert _records(tmp_path / "par") == _records(tmp_path / "ser")
+    assert len(_records(tmp_path / "par")) == 6
+
+
+@pytest.mark.parametrize("extra", [["hydra/launcher=joblib"], ["hydra.launcher.n_jobs=2"]])
+def test_jobs_option_conflicts_are_one_line(cli, extra):
+    res = cli("sweep", "-j", "2", *SHORT, "seed=0,1", *extra)
+    assert res.exit_code == 2
+    assert res.output.startswith("error: --jobs 2") and "Traceback" not in res.output
+    assert cli("sweep", "-j", "0", *SHORT, "seed=0,1").exit_code == 2
+
+
+@pytest.mark.parametrize("bad", ["0", "two"])
+def test_bad_launcher_parameter_is_one_line_before_anything_runs(cli, tmp_path, bad):
+    res = cli("sweep", *SHORT, "seed=0,1", "hydra/launcher=joblib", f"hydra.launcher.n_jobs={bad}",
+              "hydra.sweep.dir=sw")
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "n_jobs" in lines[0], res.output
+    assert not (tmp_path / "sw").exists()
+
+
+def test_bad_value_in_a_value_axis_stops_the_sweep_before_any_job(cli, tmp_path):
+    res = cli("sweep", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1,abc", "hydra.sweep.dir=sw")
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith("error: seed=abc") and len(res.output.strip().splitlines()) == 1
+    assert not (tmp_path / "sw").exists()
+
+
+def test_key_missing_in_one_group_option_stops_the_sweep(cli, tmp_path):
+    """controller.alpha exists for fosmc_rbf only: the smc_rbf jobs cannot be composed."""
+    res = cli("sweep", *SHORT, "controller=fosmc_rbf,smc_rbf", "controller.alpha=0.5,0.6", "hydra.sweep.dir=sw")
+    assert res.exit_code == 2, res.output
+    assert "controller=smc_rbf" in res.output and "controller.alpha" in res.output
+    assert not (tmp_path / "sw").exists()
+
+
+def test_bad_sweeper_option_is_one_line(cli, tmp_path):
+    res = cli("sweep", *SHORT, "seed=0,1", "hydra.sweeper.validate=sometimes", "hydra.sweep.dir=sw")
+    assert res.exit_code == 2
+    assert res.output.startswith("error: ") and "hydra.sweeper.validate" in res.output
+    assert not (tmp_path / "sw").exists()
+
+
+def test_a_used_sweep_folder_is_refused_without_resume(cli, tmp_path):
+    assert cli("sweep", "--no-report", *SHORT, "seed=0,1", "hydra.sweep.dir=sw").exit_code == 0
+    before = {p: p.read_text() for p in _jobs(tmp_path / "sw")}
+    res = cli("sweep", "--no-report", *SHORT, "seed=2,3", "hydra.sweep.dir=sw")
+    assert res.exit_code == 2
+    assert res.output.strip() == ("error: hydra.sweep.dir=sw: it exists and holds job folders; use --resume sw "
+                                  "to finish that sweep, or another folder")
+    assert {p: p.read_text() for p in _jobs(tmp_path / "sw")} == before
+    # an empty folder is fine
+    (tmp_path / "empty").mkdir()
+    assert cli("sweep", "--no-report", *SHORT, "seed=0", "hydra.sweep.dir=empty").exit_code == 0
+
+
+@pytest.mark.parametrize("override, key", [
+    ("hydra.sweep.subdir=../escaped", "hydra.sweep.subdir"),
+    ("hydra.sweep.subdir=a/../../escaped", "hydra.sweep.subdir"),
+    ("hydra.job.name=../../escaped", "hydra.job.name"),
+])
+def test_sweep_outputs_stay_inside_the_sweep_folder(cli, tmp_path, override, key):
+    res = cli("sweep", *SHORT, "seed=0,1", "hydra.sweep.dir=sw/inner", override)
+    assert res.exit_code == 2, res.output
+    assert res.output.startswith(f"error: {key}=") and len(res.output.strip().splitlines()) == 1
+    assert not (tmp_path / "sw").exists() and not (tmp_path / "escaped").exists()
+
+
+def test_run_dir_that_climbs_out_of_its_folder_is_refused(cli, tmp_path):
+    res = cli("run", *SHORT, "hydra.run.dir=out/../../elsewhere")
+    assert res.exit_code == 2 and res.output.startswith("error: hydra.run.dir=")
+    res = cli("run", *SHORT, "hydra.job.name=a/b", "hydra.run.dir=r")
+    assert res.exit_code == 2 and res.output.startswith("error: hydra.job.name=")
+    # a leading ../ is the folder the user named
+    (tmp_path / "here").mkdir()
+    os.chdir(tmp_path / "here")
+    assert cli("run", *SHORT, "hydra.run.dir=../there").exit_code == 0
+    assert json.loads((tmp_path / "there" / "metrics.json").read_text())["status"] == "completed"
+
+
+def _read_only_dir(tmp_path: Path) -> Path:
+    """A folder this process cannot create files in (root ignores permission bits: /sys)."""
+    if os.geteuid() != 0:
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o555)
+        return ro / "out"
+    probe = Path("/sys/nhmr-exp-probe")
+    try:
+        probe.mkdir()
+    except OSError:
+        return probe / "out"
+    probe.rmdir()
+    pytest.skip("no read-only folder available")
+
+
+def test_a_read_only_output_folder_is_one_line_naming_it(cli, tmp_path):
+    target = _read_only_dir(tmp_path)
+    for cmd, key in (("run", "hydra.run.dir"), ("sweep", "hydra.sweep.dir")):
+        res = cli(cmd, *SHORT, "seed=0,1" if cmd == "sweep" else "seed=0", f"{key}={target}")
+        assert res.exit_code == 2, res.output
+        lines = res.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: {key}={target}: cannot write there"), res.output
+
+
+def test_progress_watcher_counts_the_job_records(tmp_path):
+    from nhmr_exp.cli import SweepProgress
+
+    sw = tmp_path / "sw"
+    for i, status in enumerate(["completed", "diverged", "failed", "running"]):
+        (sw / str(i)).mkdir(parents=True)
+        (sw / str(i) / "metrics.json").write_text(json.dumps({"status": status}))
+    (sw / "report").mkdir()
+    (sw / "report" / "metrics.json").write_text(json.dumps({"status": "failed"}))  # not a job
+    stream = io.StringIO()
+    prog = SweepProgress(sw, 6, stream=stream, period_s=0.05)
+    line = prog.line()
+    assert line.startswith("progress: 3/6 done, 1 failed, 1 diverged, elapsed ")
+    assert "ETA" not in line  # nothing finished since the watcher started
+    (sw / "3" / "metrics.json").write_text(json.dumps({"status": "completed"}))
+    assert "4/6 done" in prog.line() and "ETA" in prog.line()
+    prog.start()
+    import time
+
+    time.sleep(0.3)
+    prog.stop()
+    out = stream.getvalue().splitlines()
+    assert out and all(ln.startswith("progress: 4/6 done") for ln in out)
+    assert len(out) == 1  # plain lines only when something changed
+
+
+def test_sweep_prints_progress_lines(tmp_path):
+    env = dict(os.environ)
+    env.pop("NHMR_PROGRESS", None)
+    code = textwrap.dedent("""
+        import nhmr_exp.cli as c
+        c.SweepProgress.__init__.__kwdefaults__["period_s"] = 0.2
+        c.main()
+    """)
+    proc = subprocess.run([sys.executable, "-c", code, "sweep", "--no-report", *SHORT, "seed=0,1,2,3",
+                           "hydra.sweep.dir=sw", "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("progress: ")]
+    assert lines and lines[-1].startswith("progress: 4/4 done, 0 failed, 0 diverged"), proc.stderr
+    assert "sweep folder: sw  (4 jobs: 4 completed)" in proc.stderr
