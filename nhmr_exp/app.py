@@ -16,7 +16,9 @@ terminal closed), the worker would otherwise go on with jobs whose results nobod
 and wait for more.  :func:`start_parent_watchdog` sends the worker SIGTERM (the job stops at its
 next block boundary and records ``interrupted``; between jobs SIGTERM ends the process) and
 repeats it until the process is gone.  It is armed only in a direct child of the process named
-by ``NHMR_LAUNCHER_PID`` (set by the CLI), so a job on a cluster node is never touched.
+by ``NHMR_LAUNCHER_PID`` on the host ``NHMR_LAUNCHER_HOST`` (both set by the CLI), or in a
+worker of that host that takes a queued job after the launcher died; a job on a cluster node or
+in a Ray worker is never touched.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import logging
 import math
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -43,6 +46,8 @@ log = logging.getLogger("nhmr_exp")
 
 #: environment variable naming the launching process (set by the CLI for the jobs it starts)
 LAUNCHER_PID_ENV = "NHMR_LAUNCHER_PID"
+#: environment variable naming the host of the launching process
+LAUNCHER_HOST_ENV = "NHMR_LAUNCHER_HOST"
 #: environment variable that makes a job skip itself when already completed (``--resume``)
 RESUME_ENV = "NHMR_RESUME"
 #: [s] how often the watchdog looks at the parent process, and re-sends SIGTERM
@@ -75,22 +80,38 @@ def _watch_parent(parent: int, period_s: float) -> None:
         time.sleep(5 * period_s)
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
 def start_parent_watchdog(period_s: float = WATCHDOG_PERIOD_S) -> bool:
     """Start (once per process) a daemon thread that ends this worker when its launcher dies.
+
+    Armed in a direct child of the launching process named by ``NHMR_LAUNCHER_PID`` on the host
+    ``NHMR_LAUNCHER_HOST``, and in a worker of that host whose launcher is already gone (a queued
+    job taken after the launcher died): the job then stops at once, recorded ``interrupted``.
 
     Returns
     -------
     bool
-        True if this process is a direct child of the launching process (``NHMR_LAUNCHER_PID``)
-        and is now watched; False otherwise (the launching process itself, a cluster node, no CLI).
+        True if this process is now watched; False otherwise (the launching process itself, a job
+        on another host, no CLI).
     """
     global _watchdog_started
     try:
         parent = int(os.environ.get(LAUNCHER_PID_ENV, ""))
     except ValueError:
         return False
-    if parent <= 1 or os.getppid() != parent:
+    if parent <= 1 or parent == os.getpid() or os.environ.get(LAUNCHER_HOST_ENV) != socket.gethostname():
         return False
+    if os.getppid() != parent and _alive(parent):
+        return False  # not a worker of the launcher (e.g. a Ray worker): nothing to watch
     with _watchdog_lock:
         if not _watchdog_started:
             threading.Thread(target=_watch_parent, args=(parent, period_s), name="nhmr-parent-watchdog",

@@ -17,6 +17,7 @@ import copy
 import json
 import os
 import secrets
+import socket
 import sys
 import tempfile
 import threading
@@ -82,6 +83,8 @@ PATH_KEYS = ("hydra.sweep.subdir", "hydra.job.name", "hydra.run.dir")
 #: launcher parameters that must be positive when set (submitit, slurm, ray)
 POSITIVE_LAUNCHER_KEYS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nodes", "mem_gb", "array_parallelism")
 STATUSES_FINAL = ("completed", "diverged", "failed", "interrupted")
+#: [s] idle loky workers of Hydra's joblib launcher exit after this (joblib's default: 300 s)
+LOKY_IDLE_S = 10.0
 
 
 def _err(msg: str, code: int = 2) -> None:
@@ -448,6 +451,22 @@ class SweepProgress(threading.Thread):
 # running Hydra
 # ---------------------------------------------------------------------------
 
+def _worker_lifetime(hydra_node):
+    """A context for the launcher's run: for Hydra's joblib launcher on its default (loky)
+    backend, idle workers exit after :data:`LOKY_IDLE_S` instead of joblib's 300 s, through
+    joblib's public ``parallel_config``.  With the parent watchdog of :mod:`nhmr_exp.app` (a
+    worker inside a job, or taking one after its launcher died, stops at once), no worker
+    outlives a killed launcher by much more than this.  Other launchers: nothing to do."""
+    import contextlib
+
+    launcher = hydra_node.launcher if hydra_node is not None else None
+    if launcher is None or "joblib" not in str(launcher.get("_target_", "")) or launcher.get("backend") is not None:
+        return contextlib.nullcontext()
+    import joblib
+
+    return joblib.parallel_config(backend="loky", idle_worker_timeout=LOKY_IDLE_S)
+
+
 def _call_hydra(argv: List[str], *, debug: bool, env: dict[str, str]) -> None:
     """Call :func:`nhmr_exp.app.main` (``@hydra.main``) with ``sys.argv = ["nhmr-exp", *argv]``.
 
@@ -496,14 +515,14 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
     if debug:
         os.environ["NHMR_DEBUG"] = "1"
     env: dict[str, str] = {}
-    from nhmr_exp.app import LAUNCHER_PID_ENV, RESUME_ENV
+    from nhmr_exp.app import LAUNCHER_HOST_ENV, LAUNCHER_PID_ENV, RESUME_ENV
 
     if resume is not None:
         if not resume.is_dir() or (not (resume / "multirun.yaml").is_file() and not _job_folders(resume)):
             _err(f"--resume {resume}: not a sweep folder (no multirun.yaml or job folders)")
         if _has(overrides, "hydra.sweep.dir"):
             _err("--resume DIR sets hydra.sweep.dir itself; do not pass both")
-        overrides = overrides + [f"hydra.sweep.dir={resume}", f"hydra.job.env_set.{RESUME_ENV}=1"]
+        overrides = overrides + [f"hydra.sweep.dir={resume}", f"+hydra.job.env_set.{RESUME_ENV}=1"]
     if any(f.split("=", 1)[0] in INFO_FLAGS for f in flags):  # --cfg, --info, --help: Hydra prints
         _call_hydra((["--multirun"] if multirun else []) + overrides + flags, debug=debug, env=env)
         return None
@@ -512,21 +531,24 @@ def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
         overrides = overrides + [f"{key}={Path('runs') / default_dir / _stamp()}"]
     if _flag(flags, "--config-path", "-cp") is None:
         head, n_jobs = _validate(flags, overrides, multirun=multirun)
+        hydra_node = head.hydra
         out = Path(str(head.hydra.sweep.dir if multirun else head.hydra.run.dir))
     else:  # another primary config folder: Hydra checks it (a missing one is exit 2, see _call_hydra)
         out = Path(next(o.split("=", 1)[1] for o in overrides if _key(o) == key))
-        n_jobs = -1
+        n_jobs, hydra_node = -1, None
     _prepare_folder(out, key=key, multirun=multirun, resume=resume is not None)
     if multirun:
         # absolute: a launcher's workers (joblib, submitit) may start in another folder
         overrides = [o for o in overrides if _key(o) != key] + [f"{key}={out.resolve()}"]
     env[LAUNCHER_PID_ENV] = str(os.getpid())
+    env[LAUNCHER_HOST_ENV] = socket.gethostname()
     argv = (["--multirun"] if multirun else []) + overrides + flags
     progress = SweepProgress(out, n_jobs) if multirun and _progress_enabled() else None
     if progress is not None:
         progress.start()
     try:
-        _call_hydra(argv, debug=debug, env=env)
+        with _worker_lifetime(hydra_node):
+            _call_hydra(argv, debug=debug, env=env)
     finally:
         if progress is not None:
             progress.stop()
