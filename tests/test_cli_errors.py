@@ -119,8 +119,8 @@ def test_hydra_info_flag_does_not_swallow_overrides(tmp_path):
 
 
 def test_console_entry_point_exits_with_the_commands_status_and_flushes_everything(tmp_path):
-    """cli.main skips the interpreter's teardown (cli._exit): the exit status and everything
-    printed to a pipe must survive it."""
+    """The console entry point's exit status, and everything printed to a pipe; the job's lines
+    go through Hydra's job logging (console and the job's app.log)."""
     import subprocess
     import sys
 
@@ -130,7 +130,9 @@ def test_console_entry_point_exits_with_the_commands_status_and_flushes_everythi
 
     ok = run("run", "sim=short", "hydra.run.dir=r")
     assert ok.returncode == 0, ok.stderr
-    assert "run folder: r" in ok.stderr and "completed" in ok.stderr
+    assert "run folder: r" in ok.stderr and "[run fosmc_rbf] completed" in ok.stdout
+    app_log = (tmp_path / "r" / "app.log").read_text()
+    assert "[nhmr_exp][INFO] - [run fosmc_rbf] completed: L2[eta1]=" in app_log
     shown = run("inspect", "--json", "r/run.mcap")
     assert shown.returncode == 0, shown.stderr
     assert json.loads(shown.stdout)["complete"] is True  # the whole JSON document reached the pipe
@@ -189,13 +191,51 @@ def _closer(fd):
     return close
 
 
-def test_hydra_entry_point_prints_the_sweep_check_compactly(tmp_path):
+def test_hydra_entry_point_runs_the_task(tmp_path):
+    """`python -m nhmr_exp.app` is Hydra's own entry point for the task (no checks of ours)."""
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.app", "-m", "sim=short", "log=off", "seed=0,abc",
+    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.app", "-m", "sim=short", "log=off", "seed=0,1",
                            "hydra.sweep.dir=e", "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert proc.returncode != 0
-    assert "seed=abc" in proc.stderr and "Traceback" not in proc.stderr
-    assert not (tmp_path / "e").exists()
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(json.loads(p.read_text())["seed"] for p in (tmp_path / "e").glob("*/metrics.json")) == [0, 1]
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--config-name", "nosuch"], "error: --config-name=nosuch: no such config"),
+    (["--config-dir", "missing_dir"], "error: --config-dir=missing_dir: no such folder"),
+    (["--config-path", "/nonexistent/conf"], "error: "),
+])
+def test_hydra_config_source_errors_are_one_line(cli, tmp_path, args, expected):
+    res = cli("run", *args, "sim=short", "hydra.run.dir=r")
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(expected), res.output
+    assert "Traceback" not in res.output
+
+
+def test_config_dir_adds_a_config_group_option(cli, tmp_path):
+    extra = tmp_path / "mine" / "controller"
+    extra.mkdir(parents=True)
+    (extra / "stiff.yaml").write_text("defaults:\n  - smc_rbf\n  - _self_\n")
+    res = cli("run", "--config-dir", str(tmp_path / "mine"), "controller=stiff", "sim=short", "log=off",
+              "hydra.run.dir=r")
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["status"] == "completed"
+    res = cli("run", "--config-dir", str(tmp_path / "mine"), "controller=nosuch", "sim=short", "hydra.run.dir=r2")
+    assert res.exit_code == 2 and "stiff" in res.output
+
+
+def test_debug_shows_the_traceback_of_an_error_during_the_run(tmp_path):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "nhmr_exp.cli", "run", "sim=short", "log=off", "+hydra.callbacks.p._target_=nomod.P",
+           "hydra.run.dir=r"]
+    plain = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert plain.returncode == 1 and "Traceback" not in plain.stderr
+    debug = subprocess.run(cmd[:4] + ["--debug"] + cmd[4:], cwd=tmp_path, capture_output=True, text=True,
+                           timeout=300)
+    assert debug.returncode == 1 and "Traceback" in debug.stderr

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-
+import pytest
 from conftest import QUIET
 
 SHORT = ["sim=short", "log=off"]
@@ -139,3 +139,63 @@ def test_same_config_and_seed_bit_identical_across_processes(tmp_path):
         outs.append(_metrics(tmp_path / name))
     assert outs[0]["metrics"] == outs[1]["metrics"]
     assert outs[0]["config_hash"] == outs[1]["config_hash"]
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_sigkill_of_a_parallel_sweep_leaves_no_worker_and_resume_finishes_it(tmp_path):
+    """SIGKILL of the launcher of `sweep -j 2`: every process it started is gone within ~30 s
+    (the jobs' parent watchdog, loky's idle timeout), and `--resume` with the same overrides
+    runs what did not complete and skips what did."""
+    args = ["sweep", "-j", "2", "--no-report", "seed=0,1,2,3", "sim.duration=12", "sim.engine=reference",
+            "log=off", *QUIET]
+    proc = _spawn([*args, "hydra.sweep.dir=sw"], tmp_path)
+    sw = tmp_path / "sw"
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 120:
+            running = [p for p in sw.glob("*/metrics.json") if '"running"' in p.read_text()]
+            if running:
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("no job started")
+        kids = _children(proc.pid)
+        assert kids, "the joblib launcher started no worker process"
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=30)
+        t_kill = time.time()
+        while time.time() - t_kill < 30 and any(_alive(k) for k in kids):
+            time.sleep(0.5)
+        assert not [k for k in kids if _alive(k)], "workers outlived the killed launcher by 30 s"
+    finally:
+        proc.kill()
+    statuses = {p.parent.name: _metrics(p.parent)["status"] for p in sw.glob("*/metrics.json")}
+    assert "running" not in statuses.values(), statuses  # the watchdog let each job record its end
+    done_before = [name for name, s in statuses.items() if s == "completed"]
+    res = _spawn([*args, "--resume", "sw"], tmp_path)
+    out, err = res.communicate(timeout=600)
+    assert res.returncode == 0, err
+    assert "4 jobs: 4 completed" in err
+    assert (out + err).count("skipped: already completed") == len(done_before)

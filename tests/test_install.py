@@ -1,4 +1,4 @@
-"""A non-editable install (a wheel) finds its configs: conf/ ships inside the package."""
+"""A non-editable install (a wheel) finds its configs (conf/ ships inside the package) and adds\nno Hydra plugin."""
 
 from __future__ import annotations
 
@@ -37,16 +37,15 @@ def test_wheel_carries_conf_and_runs(tmp_path):
                          cwd=work, env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert json.loads((work / "out" / "metrics.json").read_text())["status"] == "completed"
-    # the Hydra plugins travel in the wheel: a parallel sweep with the project's sweeper and launcher
-    probe = subprocess.run([sys.executable, "-c", "import hydra_plugins.nhmr_exp as m; print(m.__file__)"],
-                           cwd=work, env=env, capture_output=True, text=True, timeout=120)
-    assert probe.returncode == 0, probe.stderr
-    assert Path(probe.stdout.strip()).is_relative_to(target)
-    sweep = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "sweep", "--no-report", "sim=short", "log=off",
-                            "seed=0,1", "hydra/launcher=nhmr_joblib", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw",
-                            "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"],
+    # the wheel registers nothing with Hydra: no hydra_plugins package of ours, and a parallel
+    # sweep runs on Hydra's own sweeper and joblib launcher
+    assert not (target / "hydra_plugins").exists()
+    sweep = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "sweep", "--no-report", "-j", "2", "sim=short",
+                            "log=off", "seed=0,1", "hydra.sweep.dir=sw", "hydra/hydra_logging=disabled",
+                            "hydra/job_logging=disabled"],
                            cwd=work, env=env, capture_output=True, text=True, timeout=300)
     assert sweep.returncode == 0, sweep.stderr
     assert len(list((work / "sw").glob("*/metrics.json"))) == 2
     saved = (work / "sw" / "multirun.yaml").read_text()
-    assert "hydra_plugins.nhmr_exp.NhmrBasicSweeper" in saved
+    assert "hydra._internal.core_plugins.basic_sweeper.BasicSweeper" in saved
+    assert "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher" in saved
