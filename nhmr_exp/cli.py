@@ -319,14 +319,16 @@ def _validate(flags: List[str], overrides: List[str], *, multirun: bool):
                         combos.append([o for o in combo if o is not None])
                 complete = enumerable and len(combos) == _n_jobs(every)
                 head = base
+                head_combo = [o for o in _axes(overrides)[0] if o is not None]
             else:
                 head = composed(overrides, hydra_node=True)
-                combos, complete, value_axes = [overrides], True, []
+                combos, complete, value_axes, head_combo = [list(overrides)], True, [], list(overrides)
             _check_paths(head.hydra)
             _check_launcher(head.hydra)
             for combo in combos:
                 label = f"{' '.join(combo) or '(defaults)'}: " if multirun else ""
-                cfg = composed(combo, label)
+                # the head's composition serves its own combination (one composition less)
+                cfg = head if combo == head_combo else composed(combo, label)
                 if combo is combos[0]:
                     _check_value_axes(cfg, value_axes)
                 try:
