@@ -96,6 +96,10 @@ def test_signal_stops_the_batch_and_keeps_finished_runs(tmp_path, monkeypatch):
     def spy(**kw):
         calls.append(1)
         if len(calls) == 2:
+            # the main thread writes the checkpoint once it sees the first run finished
+            deadline = time.monotonic() + 20.0
+            while not _read(out).get("runs") and time.monotonic() < deadline:
+                time.sleep(0.01)
             checkpoints.append(_read(out))
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.5)  # the main thread's handler sets the flag meanwhile

@@ -64,7 +64,7 @@ def no_horizon(monkeypatch):
     (["gains.rbf.n_nodes=1e8"], "gains.rbf.n_nodes=100000000: more RBF nodes than limits.max_rbf_nodes"),
     (["sim.duration=1.2e4", "log=off"], "limits.max_memory_bytes"),
     (["limits.max_memory_bytes=1e6"], "sim.duration=20.0: about"),
-    (["sim.duration=8000"], "limits.max_log_bytes"),
+    (["sim.duration=8000", "log=json"], "limits.max_log_bytes"),
     (["limits.max_log_bytes=1e3"], "log.decimation=1: about"),
 ])
 def test_problem_size_is_refused_before_allocation(no_horizon, overrides, needle):
