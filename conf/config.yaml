@@ -10,6 +10,7 @@ defaults:
   - log: default
   - _self_
   - experiment: null       # override bundles (conf/experiment/*.yaml), applied last
+  - override hydra/job_logging: nhmr   # plain lines on stderr, timed ones in the job's app.log
 
 seed: 0                    # seeds the run's only numpy Generator (noise disturbance, measurement noise, random offsets)
 

@@ -693,13 +693,15 @@ def paper(
     overrides: Optional[List[str]] = typer.Argument(None, autocompletion=complete_override,
                                                     help="Extra Hydra overrides for every job."),
 ) -> None:
-    """The main job: Table 1 and Figures 1-6 of the paper (three controller variants), then the report."""
+    """The main job: Table 1 and Figures 1-6 of the paper (three controller variants), the same variants under
+    each GL start-up treatment (report/definitions.md), then the report."""
     out = out or Path("runs") / "paper" / _stamp()
     args = ["experiment=paper_table1", f"hydra.sweep.dir={out}"] + list(overrides or [])
     if jobs > 1:
         args += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
     t0 = time.perf_counter()
-    typer.echo(f"nhmr-exp paper: 3 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf) into {out}", err=True)
+    typer.echo(f"nhmr-exp paper: 9 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf x gains.definition=ramped, caputo, gl; "
+               f"Table 1 and its figures from the ramped runs) into {out}", err=True)
     _launch(args, multirun=True, debug=False, default_dir="paper")
     counts = _statuses(out)
     report_md = _build_report(out, None)
@@ -748,8 +750,13 @@ def inspect(
     if as_json:
         typer.echo(json.dumps(info, indent=2, default=str))
         return
-    state = "complete" if info["complete"] else f"INCOMPLETE ({info['note']})"
-    typer.echo(f"{info['path']}: {state}")
+    state = "complete" if info["complete"] else "INCOMPLETE"
+    typer.echo(f"{info['path']}: {state} (chunk CRCs {'verified' if info.get('crc_checked') else 'not checked'}, "
+               f"{info.get('chunks_ok', '?')} chunk(s) readable)")
+    for part in info.get("damaged", []):
+        typer.echo(f"  damaged: {part}")
+    if not info["complete"] and info.get("note"):
+        typer.echo(f"  {info['note']}")
     typer.echo(f"time span: {info['start_s']} .. {info['end_s']} s (simulation time)")
     typer.echo("channels:")
     for topic, ch in info["channels"].items():
@@ -763,6 +770,39 @@ def inspect(
     if config and "config" in md:
         typer.echo("config:")
         typer.echo(md["config"].get("yaml", ""))
+
+
+@app.command()
+def export(
+    files: List[Path] = typer.Argument(..., help="run.mcap files to merge (e.g. the jobs of a sweep)."),
+    out: Path = typer.Option(..., "--out", "-o", help="The merged .mcap file to write."),
+    prefix: Optional[List[str]] = typer.Option(
+        None, "--prefix", "-p", help="Topic prefix of each input, in order (default /run0, /run1, ...)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite OUT if it exists."),
+) -> None:
+    """Merge several runs into one MCAP, each under its own topic prefix, to compare them in one
+    Foxglove session (docs/foxglove.md)."""
+    from nhmr_exp.recording import NotAnMcapFile, export_runs
+
+    for f in files:
+        if not f.is_file():
+            _err(f"{f}: no such file (expected a run.mcap)")
+    if out.exists() and not force:
+        _err(f"--out {out}: exists; pass --force to overwrite it")
+    if out.resolve() in {f.resolve() for f in files}:
+        _err(f"--out {out}: is one of the inputs")
+    if prefix and len(prefix) != len(files):
+        _err(f"--prefix: {len(prefix)} given for {len(files)} file(s); give one per file or none")
+    try:
+        result = export_runs(files, out, prefixes=list(prefix) if prefix else None)
+    except (ValueError, NotAnMcapFile) as exc:
+        _err(str(exc).splitlines()[0])
+    except OSError as exc:
+        _err(f"--out {out}: {exc.strerror or exc}", 1)
+    n = sum(result["messages"].values())
+    typer.echo(f"{out}: {n} messages on {len(result['messages'])} topics from {len(files)} run(s)", err=True)
+    for path in result.get("incomplete", []):
+        typer.echo(f"warning: {path} was incomplete; what it held up to the damage was merged", err=True)
 
 
 def main() -> None:

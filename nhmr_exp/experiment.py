@@ -182,11 +182,15 @@ def resolve(cfg) -> dict:
     :class:`ConfigError`."""
     if isinstance(cfg, Mapping) and not isinstance(cfg, DictConfig):
         return {k: v for k, v in cfg.items() if k != "hydra"}
-    try:
-        out = OmegaConf.to_container(cfg, resolve=True)
-    except Exception as exc:  # InterpolationResolutionError and friends
-        raise ConfigError(f"config: {_first_line(exc)}") from None
-    out.pop("hydra", None)
+    out: dict = {}
+    for key in cfg:
+        if key == "hydra":  # Hydra's own node (its ${hydra.job.num} & co. exist only inside a job)
+            continue
+        try:
+            value = cfg[key]
+            out[key] = OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
+        except Exception as exc:  # InterpolationResolutionError and friends
+            raise ConfigError(f"config: {_first_line(exc)}") from None
     return out
 
 

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import os
 import secrets
+from collections.abc import Callable
 from pathlib import Path
+from typing import IO, Any
 
 #: status of a simulation or a job, in report order. ``completed``: ran to the horizon;
 #: ``diverged``: the loop stopped at a divergence limit (a result, not an error);
@@ -17,9 +19,10 @@ from pathlib import Path
 STATUSES = ("completed", "diverged", "interrupted", "failed")
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically: a temporary file in the same folder,
-    ``fsync``, then ``os.replace``. Readers see the old content or the new, never a part.
+def atomic_write(path: str | os.PathLike, write: Callable[[IO[Any]], object], *, binary: bool = False) -> Path:
+    """Write ``path`` atomically: ``write(fileobj)`` fills a temporary file in the same folder,
+    which is ``fsync``-ed and then replaces ``path`` (``os.replace``). Readers see the old content
+    or the new, never a part; on any error the temporary file is removed and ``path`` is untouched.
 
     The temporary file is created with mode ``0o666`` through ``os.open``, so the kernel applies
     the process umask (and a default ACL) exactly as for a plain ``open(path, "w")``: with
@@ -30,8 +33,15 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     ----------
     path : path-like
         Final file; its folder is created if missing.
-    text : str
-        The whole content.
+    write : callable
+        Called once with the open file object (text, UTF-8 with ``\\n`` newlines, or binary).
+    binary : bool, default False
+        Open the temporary file in binary mode.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -46,10 +56,16 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     else:  # pragma: no cover
         raise FileExistsError(f"{path}: could not create a temporary file beside it")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        if binary:
+            with os.fdopen(fd, "wb") as fh:
+                write(fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+        else:
+            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+                write(fh)
+                fh.flush()
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -57,3 +73,9 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         except OSError:
             pass
         raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write`)."""
+    atomic_write(path, lambda fh: fh.write(text))

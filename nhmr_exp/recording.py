@@ -60,6 +60,8 @@ from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Sche
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
+from nhmr_exp.files import atomic_write
+
 __all__ = [
     "CDR_MESSAGE_ENCODING",
     "CDR_SCHEMA_ENCODING",
@@ -1068,32 +1070,36 @@ def export_runs(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[
         raise ValueError(f"compression={compression!r}: must be one of {', '.join(COMPRESSIONS)}")
     scans = [_scan(p, keep_data=True) for p in paths]
     counts: dict[str, int] = {}
-    with open(out, "wb") as fh:
-        writer = Writer(fh, compression=COMPRESSIONS[compression])
-        try:
-            writer.start(profile=scans[0].profile, library=LIBRARY)
-            streams = []
-            for k, (scan, prefix) in enumerate(zip(scans, prefixes)):
-                schema_ids: dict[int, int] = {}
-                for cid, ch in sorted(scan.channels.items()):
-                    sid = 0
-                    schema = scan.schemas.get(ch.schema_id)
-                    if schema is not None:
-                        if schema.id not in schema_ids:
-                            schema_ids[schema.id] = writer.register_schema(
-                                name=schema.name, encoding=schema.encoding, data=schema.data)
-                        sid = schema_ids[schema.id]
-                    topic = prefix + (ch.topic if ch.topic.startswith("/") else "/" + ch.topic)
-                    new_id = writer.register_channel(topic=topic, message_encoding=ch.message_encoding,
-                                                     schema_id=sid, metadata=dict(ch.metadata))
-                    lts, datas = scan.log_times.get(cid, []), scan.data.get(cid, [])
-                    counts[topic] = counts.get(topic, 0) + len(lts)
-                    streams.append(sorted(((lt, k, new_id, d) for lt, d in zip(lts, datas)),
-                                          key=lambda r: r[0]))
-                for name, data in scan.metadata:
-                    writer.add_metadata(f"{prefix.lstrip('/')}/{name}", data)
-            for lt, _k, cid, data in heapq.merge(*streams, key=lambda r: (r[0], r[1])):
-                writer.add_message(cid, lt, data, lt)
-        finally:
-            writer.finish()
+    # written beside OUT and renamed at the end: a failure never leaves a half file or clobbers OUT
+    atomic_write(out, lambda fh: _write_export(fh, scans, prefixes, compression, counts), binary=True)
     return {"messages": counts, "incomplete": [str(p) for p, s in zip(paths, scans) if not s.complete]}
+
+
+def _write_export(fh, scans: list, prefixes: list[str], compression: str, counts: dict[str, int]) -> None:
+    writer = Writer(fh, compression=COMPRESSIONS[compression])
+    try:
+        writer.start(profile=scans[0].profile, library=LIBRARY)
+        streams = []
+        for k, (scan, prefix) in enumerate(zip(scans, prefixes)):
+            schema_ids: dict[int, int] = {}
+            for cid, ch in sorted(scan.channels.items()):
+                sid = 0
+                schema = scan.schemas.get(ch.schema_id)
+                if schema is not None:
+                    if schema.id not in schema_ids:
+                        schema_ids[schema.id] = writer.register_schema(
+                            name=schema.name, encoding=schema.encoding, data=schema.data)
+                    sid = schema_ids[schema.id]
+                topic = prefix + (ch.topic if ch.topic.startswith("/") else "/" + ch.topic)
+                new_id = writer.register_channel(topic=topic, message_encoding=ch.message_encoding,
+                                                 schema_id=sid, metadata=dict(ch.metadata))
+                lts, datas = scan.log_times.get(cid, []), scan.data.get(cid, [])
+                counts[topic] = counts.get(topic, 0) + len(lts)
+                streams.append(sorted(((lt, k, new_id, d) for lt, d in zip(lts, datas)),
+                                      key=lambda r: r[0]))
+            for name, data in scan.metadata:
+                writer.add_metadata(f"{prefix.lstrip('/')}/{name}", data)
+        for lt, _k, cid, data in heapq.merge(*streams, key=lambda r: (r[0], r[1])):
+            writer.add_message(cid, lt, data, lt)
+    finally:
+        writer.finish()

@@ -30,20 +30,3 @@ def cli(tmp_path, monkeypatch):
         return runner.invoke(app, argv, catch_exceptions=False)
 
     return invoke
-
-
-@pytest.fixture(autouse=True)
-def _fresh_loky_workers():
-    """joblib keeps its loky worker processes alive between calls, in the working directory
-    they started in; Hydra's joblib launcher resolves a relative hydra.sweep.dir there. Shut
-    them down after each test so that no test inherits another test's folder (the
-    nhmr_joblib launcher itself runs jobs in the launching directory)."""
-    yield
-    try:
-        from joblib.externals.loky import reusable_executor
-    except ImportError:  # pragma: no cover
-        return
-    executor = getattr(reusable_executor, "_executor", None)
-    if executor is not None:
-        executor.shutdown(wait=True)
-        reusable_executor._executor = None

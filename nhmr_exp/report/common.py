@@ -9,11 +9,11 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
-import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from nhmr_exp import files
 
 __all__ = [
     "CONTROLLER_LABELS",
@@ -60,8 +60,9 @@ CONTROLLER_SHORT_TEX: dict[str, str] = {
 }
 DISPLAY_ORDER: tuple[str, ...] = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "smc", "ctc_pd")
 
-#: Job / simulation statuses, in report order (a job still "running" is read as "incomplete").
-STATUSES = ("completed", "diverged", "interrupted", "failed", "incomplete")
+#: Job / simulation statuses, in report order: the project's (nhmr_exp.files.STATUSES), then
+#: "incomplete" for a job whose metrics.json still says "running" (killed, or not finished yet).
+STATUSES = (*files.STATUSES, "incomplete")
 
 
 def controller_label(name: Any) -> str:
@@ -125,49 +126,13 @@ def io_error(action: str, path: Path, err: OSError) -> ReportIOError:
     return ReportIOError(f"cannot {action} {path}: {reason}")
 
 
-_UMASK_LOCK = threading.Lock()
-
-
-def _file_mode() -> int:
-    """0o666 minus the process umask (what ``open(path, "w")`` would give a new file)."""
-    with _UMASK_LOCK:  # os.umask can only be read by setting it
-        mask = os.umask(0o022)
-        os.umask(mask)
-    return 0o666 & ~mask
-
-
 def atomic_write(path: str | os.PathLike, write: Callable[[Any], None], *, binary: bool = False) -> Path:
-    """Write ``path`` atomically: ``write(fileobj)`` fills a temporary file in the same folder,
-    which then replaces ``path`` (``os.replace``).  The file's mode follows the umask, as a file
-    made by ``open`` would (``tempfile`` alone makes it 0600).
-
-    Raises :class:`ReportIOError` (one line naming ``path``) on I/O errors.
-
-    .. note:: ``nhmr_exp.files.atomic_write_text`` (temp + rename, mode following the umask)
-       is the project's one writer once it lands; text files can then go through it.
-    """
-    path = Path(path)
-    tmp_name: str | None = None
+    """:func:`nhmr_exp.files.atomic_write` (temp file + rename, mode following the umask) with a
+    one-line :class:`ReportIOError` naming ``path`` on I/O errors."""
     try:
-        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        os.fchmod(fd, _file_mode())
-        mode = "wb" if binary else "w"
-        kwargs = {} if binary else {"encoding": "utf-8", "newline": "\n"}
-        with os.fdopen(fd, mode, **kwargs) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp_name, path)
-        tmp_name = None
+        return files.atomic_write(path, write, binary=binary)
     except OSError as err:
-        raise io_error("write", path, err) from err
-    finally:
-        if tmp_name is not None:
-            try:
-                os.unlink(tmp_name)
-            except OSError:
-                pass
-    return path
+        raise io_error("write", Path(path), err) from err
 
 
 def write_text(path: Path, text: str) -> Path:
