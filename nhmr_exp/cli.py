@@ -275,7 +275,7 @@ def _validate(flags: List[str], overrides: List[str], *, multirun: bool):
     from hydra.core.global_hydra import GlobalHydra
 
     from nhmr_exp import schema
-    from nhmr_exp.experiment import ConfigError, build
+    from nhmr_exp.experiment import ConfigError, NeedsHydraConfig, build
 
     schema.register()
     config_name = _flag(flags, "--config-name", "-cn") or "config"
@@ -333,6 +333,8 @@ def _validate(flags: List[str], overrides: List[str], *, multirun: bool):
                     _check_value_axes(cfg, value_axes)
                 try:
                     build(cfg)
+                except NeedsHydraConfig:  # ${hydra:...} resolves in the job, which checks it then
+                    pass
                 except ConfigError as exc:
                     errors.append(f"{label}{exc}")
                 except Exception:  # noqa: BLE001 - not checkable before Hydra runs (e.g. ${hydra:...});

@@ -106,6 +106,11 @@ class ConfigError(ValueError):
     """A config value is invalid; the message is one line naming key, value and what is allowed."""
 
 
+class NeedsHydraConfig(ConfigError):
+    """A value uses a ``${hydra:...}`` resolver, which only resolves inside a Hydra job: checks made
+    before Hydra runs (the CLI's) leave such a config to the job, which checks it again."""
+
+
 @dataclass
 class Experiment:
     """Everything a run needs, built from a config."""
@@ -190,6 +195,8 @@ def resolve(cfg) -> dict:
             value = cfg[key]
             out[key] = OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
         except Exception as exc:  # InterpolationResolutionError and friends
+            if "HydraConfig was not set" in str(exc):  # ${hydra:...}: resolvable only inside a job
+                raise NeedsHydraConfig(f"{key}: {_first_line(exc)}") from None
             raise ConfigError(f"config: {_first_line(exc)}") from None
     return out
 

@@ -8,7 +8,7 @@ import pytest
 
 BAD = [
     # (override, text the message must contain)
-    ("controller=foo", "available: fosmc_rbf, fosmc_rbf_nochi, smc_rbf"),
+    ("controller=foo", "available: ctc_pd, fosmc_rbf, fosmc_rbf_nochi, smc, smc_rbf"),
     ("sim.dtt=0.001", "sim.dtt: unknown key under sim; allowed: dt, duration"),
     ("robot.mass=3", "robot.mass: unknown key under robot; allowed: reduction, m, inertia"),
     ("+controller.bogus=1", "controller.bogus: unknown key"),
@@ -97,7 +97,7 @@ def test_inspect_on_a_file_that_is_not_mcap(cli, tmp_path):
 def test_unknown_option_inside_a_sweep_stops_it(cli, tmp_path):
     res = cli("sweep", "controller=smc_rbf,bogus", "sim=short", "hydra.sweep.dir=sw")
     assert res.exit_code == 2
-    assert "controller=bogus" in res.output and "available: fosmc_rbf" in res.output
+    assert "controller=bogus" in res.output and "available: ctc_pd, fosmc_rbf" in res.output
     assert not (tmp_path / "sw").exists()
 
 
@@ -130,7 +130,8 @@ def test_console_entry_point_exits_with_the_commands_status_and_flushes_everythi
 
     ok = run("run", "sim=short", "hydra.run.dir=r")
     assert ok.returncode == 0, ok.stderr
-    assert "run folder: r" in ok.stderr and "[run fosmc_rbf] completed" in ok.stdout
+    assert "run folder: r" in ok.stderr and "[run fosmc_rbf] completed" in ok.stderr
+    assert ok.stdout == ""  # stdout stays free for what a command prints as its result
     app_log = (tmp_path / "r" / "app.log").read_text()
     assert "[nhmr_exp][INFO] - [run fosmc_rbf] completed: L2[eta1]=" in app_log
     shown = run("inspect", "--json", "r/run.mcap")

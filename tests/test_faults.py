@@ -77,7 +77,7 @@ def test_sigint_finishes_the_mcap_and_exits_nonzero(tmp_path):
     log = read_run(tmp_path / "out/run.mcap")
     assert log.complete
     assert log.metadata["status"]["status"] == "interrupted"
-    n = log.message_counts()["/error"]
+    n = log.message_counts()["/step"]
     assert abs(n - (round(m["t_end"] * 1000) + 1)) <= 1
 
 
@@ -95,7 +95,7 @@ def test_sigkill_leaves_a_readable_log(cli, tmp_path):
     from nhmr_exp.recording import read_run
 
     log = read_run(tmp_path / "out/run.mcap")
-    assert not log.complete and log.message_counts()["/error"] >= 3000
+    assert not log.complete and log.message_counts()["/step"] >= 3000
     assert _metrics(tmp_path / "out")["status"] == "running"
     res = cli("report", "out")
     assert res.exit_code == 0, res.output

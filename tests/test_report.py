@@ -475,7 +475,8 @@ def test_build_report_rejects_non_sweep(tmp_path):
 
 
 def test_atomic_write_reports_one_line_error_naming_path(tmp_path):
-    target = tmp_path / "missing_dir" / "x.txt"
+    (tmp_path / "a_file").write_text("not a folder")
+    target = tmp_path / "a_file" / "x.txt"  # its folder cannot be made: a file is in the way
     with pytest.raises(OSError) as info:
         report.atomic_write(target, lambda fh: fh.write("x"))
     assert str(target) in str(info.value) and "\n" not in str(info.value)
