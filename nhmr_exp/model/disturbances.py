@@ -172,9 +172,18 @@ class MeasurementNoise:
     Note that the controller differentiates the measured error to fractional
     orders alpha + 1 and alpha + 2: white noise of std ``e`` on v shows up in
     ``D^{alpha+2} eta`` amplified by about ``e sum|w_j| dt^{-(alpha+2)}``.
+
+    ``encoder_cpr`` (counts per wheel revolution, 0 = off) reads v and nu through quantized
+    wheel encoders and odometry instead (:mod:`nhmr_exp.model.hardware`); the noise adds to
+    that reading.
     """
 
-    def __init__(self, *, std_v=(0.0, 0.0), std_nu=(0.0, 0.0)) -> None:
+    def __init__(self, *, std_v=(0.0, 0.0), std_nu=(0.0, 0.0), encoder_cpr: int = 0) -> None:
+        ok = isinstance(encoder_cpr, (int, float)) and not isinstance(encoder_cpr, bool)
+        if not ok or not math.isfinite(encoder_cpr) or encoder_cpr != int(encoder_cpr) or encoder_cpr < 0:
+            raise ValueError(f"measurement.encoder_cpr={encoder_cpr!r}: must be a whole number >= 0 "
+                             "(counts per wheel revolution; 0 = ideal sensors)")
+        self.encoder_cpr = int(encoder_cpr)
         self.std_v = np.broadcast_to(np.asarray(std_v, dtype=float), (2,)).copy()
         self.std_nu = np.broadcast_to(np.asarray(std_nu, dtype=float), (2,)).copy()
         for name, arr in (("std_v", self.std_v), ("std_nu", self.std_nu)):

@@ -26,6 +26,8 @@ import math
 import numpy as np
 
 from nhmr_exp.model.controllers.law import HAVE_NUMBA, law_step, njit
+from nhmr_exp.model.guidance import reference_step
+from nhmr_exp.model.hardware import WS_SAT, WS_TAU, actuate, measure
 from nhmr_exp.model.robot import rhs_scalar, wheel_torques_scalar
 
 __all__ = ["HAVE_NUMBA", "run"]
@@ -39,6 +41,7 @@ _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 #: turns a division by zero into inf/nan, which the kernel reports as a non-finite state
 _rhs6 = njit(**_JIT)(rhs_scalar)
 _wheel = njit(**_JIT)(wheel_torques_scalar)
+_measure, _reference, _actuate = measure, reference_step, actuate
 
 
 @njit(**_JIT)
@@ -49,9 +52,11 @@ def _rhs(z, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta, out):
 
 
 @njit(**_JIT)
-def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, vd, vdd, vddd, td, noise, pm, pI, ph, geo, ytheta,
-            law, tau_max, sin_min, state_max, ST, ETA, V, TAUB, TAU, bad):
+def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, ratio, vd, vdd, vddd, pr, guided, gk, td, noise,
+            pm, pI, ph, geo, ytheta, law, tau_max, sin_min, state_max, tau_lim, delay, cpr, ws,
+            ST, ETA, V, REF, TAUB, TAU, SAT, bad):
     r, b, fv, fc, eps = geo[0], geo[1], geo[2], geo[3], geo[4]
+    tc = ratio * dt
     k1v = np.empty(6)
     k2v = np.empty(6)
     k3v = np.empty(6)
@@ -74,30 +79,55 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, vd, vdd, vddd, td, noise, pm
         v2 = th
         V[k, 0] = v1
         V[k, 1] = v2
-        mv1 = v1 + noise[k, 0]
-        mv2 = v2 + noise[k, 1]
-        nu1 = n1 + noise[k, 2]
-        nu2 = n2 + noise[k, 3]
-        e1 = vd[k, 0] - mv1
-        e2 = vd[k, 1] - mv2
-        ed1 = vdd[k, 0] - nu1
-        ed2 = vdd[k, 1] - nu2
-        # the recorded (true) tracking error; the controller sees the measured one
-        ETA[k, 0] = vd[k, 0] - v1
-        ETA[k, 1] = vd[k, 1] - v2
-        ETA[k, 2] = vdd[k, 0] - n1
-        ETA[k, 3] = vdd[k, 1] - n2
-        tb1, tb2 = law_step(k, e1, e2, ed1, ed2, nu1, nu2, mv2, vddd[k, 0], vddd[k, 1], law, yv, xi)
-        tr, tl = _wheel(tb1, tb2, mv2, r, b, ytheta)   # tau = (P^T B)^-1 tau_bar
-        TAUB[k, 0] = tb1
-        TAUB[k, 1] = tb2
+        if k % ratio == 0:
+            # ---- control instant j: measure, reference, law (17), wheels, limits -----------
+            j = k // ratio
+            mv1, mv2, nu1, nu2, px, py, pth = _measure(j, z, noise[k, 0], noise[k, 1], noise[k, 2],
+                                                       noise[k, 3], ytheta, r, b, cpr, tc, ws)
+            rd1, rd2, rdd1, rdd2, rddd1, rddd2 = _reference(k, j, guided, pr, vd, vdd, vddd, gk, mv1,
+                                                            mv2, nu1, nu2, px, py, pth, tc, ws)
+            REF[k, 0] = rd1
+            REF[k, 1] = rd2
+            REF[k, 2] = rdd1
+            REF[k, 3] = rdd2
+            REF[k, 4] = rddd1
+            REF[k, 5] = rddd2
+            tb1, tb2 = law_step(j, rd1 - mv1, rd2 - mv2, rdd1 - nu1, rdd2 - nu2, nu1, nu2, mv2, rddd1,
+                                rddd2, law, yv, xi)
+            tr, tl = _wheel(tb1, tb2, mv2, r, b, ytheta)   # tau = (P^T B)^-1 tau_bar
+            TAUB[k, 0] = tb1
+            TAUB[k, 1] = tb2
+            if not (math.isfinite(tr) and math.isfinite(tl)):
+                TAU[k, 0] = tr
+                TAU[k, 1] = tl
+                return k, NONFINITE_TAU
+            if max(abs(tr), abs(tl)) > tau_max:   # the computed torque, before saturation
+                TAU[k, 0] = tr
+                TAU[k, 1] = tl
+                bad[0] = max(abs(tr), abs(tl))
+                return k + 1, TAU_MAX
+            _actuate(tr, tl, tau_lim, delay, ws)
+        else:
+            for i in range(6):
+                REF[k, i] = REF[k - 1, i]
+            TAUB[k, 0] = TAUB[k - 1, 0]
+            TAUB[k, 1] = TAUB[k - 1, 1]
+        tr = ws[WS_TAU]
+        tl = ws[WS_TAU + 1]
         TAU[k, 0] = tr
         TAU[k, 1] = tl
-        if not (math.isfinite(tr) and math.isfinite(tl)):
-            return k, NONFINITE_TAU
-        if max(abs(tr), abs(tl)) > tau_max:
-            bad[0] = max(abs(tr), abs(tl))
-            return k + 1, TAU_MAX
+        SAT[k] = ws[WS_SAT]
+        # the recorded (true) tracking error; the controller sees the measured one
+        if guided:
+            ETA[k, 0] = REF[k, 0] - v1
+            ETA[k, 1] = REF[k, 1] - v2
+            ETA[k, 2] = REF[k, 2] - n1
+            ETA[k, 3] = REF[k, 3] - n2
+        else:
+            ETA[k, 0] = vd[k, 0] - v1
+            ETA[k, 1] = vd[k, 1] - v2
+            ETA[k, 2] = vdd[k, 0] - n1
+            ETA[k, 3] = vdd[k, 1] - n2
         if k == n_last:
             return k + 1, DONE
         # ---- plant: RK4 over the hold interval ------------------------------------------
@@ -132,13 +162,15 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, vd, vdd, vddd, td, noise, pm
 
 
 def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, sig, on_block, block_steps,
-        should_stop):
+        should_stop, setup):
     """Run the compiled loop on a controller already ``reset`` for this grid.
 
     ``sig`` is the dict of result arrays (full length, allocated by the caller); the kernel
     writes the plant and torque columns in place and the law writes the controller's logs.
     Returns ``(status, reason, k_done, k_block)``: the status and reason of the reference loop,
     the number of valid samples and the end of the last block already handed to ``on_block``.
+    ``setup`` is the :class:`~nhmr_exp.model.simulate.LoopSetup` (control period, guidance,
+    limits, encoders and their workspace) the reference loop reads too.
     """
     n_rec = t.size
     n = n_rec - 1
@@ -166,18 +198,24 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, sig, on_bloc
     V = rows("v1", "v2")
     TAUB = rows("tau_bar1", "tau_bar2")
     TAU = rows("tau_right", "tau_left")
+    REF = rows("vd1", "vd2", "vd_dot1", "vd_dot2", "vd_ddot1", "vd_ddot2")
+    SAT = sig["saturated"]
+    ratio = setup.ratio
 
-    chunk = controller.chunk_steps or max(block_steps, 1)
+    # far-history updates of the GL sums every `chunk` control instants = chunk * ratio steps
+    chunk = (controller.chunk_steps or max(block_steps, 1)) * ratio
     status, reason = "completed", ""
     k = 0
     k_block = 0
     k_done = n_rec
     while k < n_rec:
-        controller.far_update(k)
+        controller.far_update(-(-k // ratio))   # before the next control instant
         k_stop = min(n_rec, (k // chunk + 1) * chunk, (k // block_steps + 1) * block_steps)
         k_next, code = _kernel(
-            k, k_stop, n, z, dt, dt / sim.substeps, sim.substeps, vd, vdd, vddd, td, noise, pm, pI, ph,
-            geo, ytheta, law, sim.tau_max, sim.sin_min, sim.state_max, ST, ETA, V, TAUB, TAU, bad)
+            k, k_stop, n, z, dt, dt / sim.substeps, sim.substeps, ratio, vd, vdd, vddd, setup.pr,
+            setup.guided, setup.gk, td, noise, pm, pI, ph, geo, ytheta, law, sim.tau_max, sim.sin_min,
+            sim.state_max, setup.tau_lim, setup.delay, setup.cpr, setup.ws, ST, ETA, V, REF, TAUB, TAU,
+            SAT, bad)
         if code == DONE:
             break
         if code != OK:

@@ -128,14 +128,22 @@ class Robot:
         The parameters a model-based controller may know: the configured
         robot *without* the plant/nominal mismatch factors and without the
         payload changes (see :func:`make_robot`).  ``None`` means ``params``.
+    tau_limit : float, optional
+        Wheel torque saturation [N m] (> 0): each applied wheel torque is clipped to
+        ``[-tau_limit, tau_limit]`` (:mod:`nhmr_exp.model.hardware`); ``None``: no limit.
     """
 
     params: RobotParams = field(default_factory=RobotParams)
     reduction: str = "y_theta"
     changes: tuple[ParameterChange, ...] = ()
     nominal: RobotParams | None = None
+    tau_limit: float | None = None
 
     def __post_init__(self) -> None:
+        if self.tau_limit is not None:
+            lim = self.tau_limit
+            if not (isinstance(lim, (int, float)) and not isinstance(lim, bool) and math.isfinite(lim) and lim > 0):
+                raise ValueError(f"robot.tau_limit={lim!r}: must be > 0 [N m] or null (no saturation)")
         if self.nominal is None:
             object.__setattr__(self, "nominal", self.params)
         if self.reduction not in REDUCTIONS:
@@ -196,6 +204,7 @@ def make_robot(
     mass_scale: float = 1.0,
     inertia_scale: float = 1.0,
     h_scale: float = 1.0,
+    tau_limit: float | None = None,
 ) -> Robot:
     """Keyword-only factory used by the configs (``_target_``).
 
@@ -204,7 +213,8 @@ def make_robot(
     the configured values times these factors, at ``t = 0`` and in every entry
     of ``changes`` alike (a payload change from 10 to 12 kg becomes 12 to
     14.4 kg at ``mass_scale=1.2``).  The controllers use no model of m, I, h,
-    so the factors change only the plant.
+    so the factors change only the plant.  ``tau_limit`` [N m] (> 0, or null): wheel torque
+    saturation, applied (see :class:`Robot`).
     """
     ms = _check_positive("robot.mass_scale", mass_scale)
     js = _check_positive("robot.inertia_scale", inertia_scale)
@@ -234,7 +244,7 @@ def make_robot(
             if c.get(key) is not None:
                 c[key] = float(c[key]) * factor
         chs.append(ParameterChange(**c))
-    return Robot(params=params, reduction=reduction, changes=tuple(chs), nominal=nominal)
+    return Robot(params=params, reduction=reduction, changes=tuple(chs), nominal=nominal, tau_limit=tau_limit)
 
 
 # ---------------------------------------------------------------------------

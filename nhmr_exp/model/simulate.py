@@ -23,14 +23,16 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
 from nhmr_exp.model import fast
+from nhmr_exp.model import hardware as hw
 from nhmr_exp.model import robot as rb
 from nhmr_exp.model.disturbances import Disturbance, MeasurementNoise, NoDisturbance
-from nhmr_exp.model.trajectories import Trajectory
+from nhmr_exp.model.guidance import Guidance, NoGuidance, reference_step
+from nhmr_exp.model.trajectories import PlanarTrajectory, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +78,10 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "dist_x": ("N", "disturbance F_x"),
     "dist_y": ("N", "disturbance F_y"),
     "dist_theta": ("N m", "disturbance torque"),
+    "x_ref": ("m", "planar reference x_d (0 for a reference in reduced coordinates)"),
+    "y_ref": ("m", "planar reference y_d"),
+    "theta_ref": ("rad", "planar reference heading theta_d"),
+    "saturated": ("-", "1 while the applied torque is the saturated one (robot.tau_limit), else 0"),
 }
 
 
@@ -105,6 +111,13 @@ class SimSettings:
         ``reference``: the Python loop below; ``fast``: the compiled loop of
         :mod:`nhmr_exp.model.fast` (RK4 only, the built-in RBF sliding mode
         controllers); ``auto``: fast where supported, else reference.
+    control_dt : float or None
+        Control period T_c [s], a whole multiple of ``dt`` (``None``: ``dt``).  The law runs
+        every ``T_c / dt`` plant steps and its torque is held in between (zero-order hold);
+        the signals are recorded every ``dt``.
+    control_delay : bool
+        One period of computation delay: the torque computed at ``t_j`` is applied on
+        ``[t_{j+1}, t_{j+2})`` (zero on the first period).
     """
 
     dt: float = 1e-3
@@ -117,6 +130,8 @@ class SimSettings:
     sin_min: float = 0.05
     state_max: float = 1e6
     engine: str = "auto"
+    control_dt: Optional[float] = None
+    control_delay: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and self.dt > 0):
@@ -140,10 +155,32 @@ class SimSettings:
                 raise ValueError(f"sim.{name}={v!r}: must be > 0")
         if self.sin_min >= 1:
             raise ValueError(f"sim.sin_min={self.sin_min!r}: must be < 1")
+        if self.control_dt is not None:
+            c = self.control_dt
+            ok = isinstance(c, (int, float)) and math.isfinite(c) and c > 0
+            q = c / self.dt if ok else 0.0
+            if not ok or abs(q - round(q)) > 1e-6 * max(1.0, q) or round(q) < 1:
+                raise ValueError(f"sim.control_dt={c!r}: must be a whole multiple (>= 1) of sim.dt={self.dt!r} [s], "
+                                 "or null (= sim.dt)")
+            if self.n_steps % int(round(q)):
+                raise ValueError(f"sim.control_dt={c!r}: must divide sim.duration={self.duration!r} into a "
+                                 "whole number of control periods")
+        if not isinstance(self.control_delay, bool):
+            raise ValueError(f"sim.control_delay={self.control_delay!r}: must be true or false")
 
     @property
     def n_steps(self) -> int:
         return int(round(self.duration / self.dt))
+
+    @property
+    def ratio(self) -> int:
+        """Plant steps per control period (``control_dt / dt``, 1 when ``control_dt`` is null)."""
+        return 1 if self.control_dt is None else int(round(self.control_dt / self.dt))
+
+    @property
+    def period(self) -> float:
+        """The control period T_c [s]."""
+        return self.ratio * self.dt
 
 
 @dataclass(frozen=True)
@@ -233,7 +270,11 @@ def _rk45(z, tau, p, reduction, td, dt, rtol, atol):
 
 def initial_state(trajectory: Trajectory, reduction: str, initial: InitialCondition,
                   rng: np.random.Generator | None = None) -> np.ndarray:
-    """Plant state z(0) = [x, y, theta, arc, nu1, nu2] from the reference and the offset."""
+    """Plant state z(0) = [x, y, theta, arc, nu1, nu2] from the reference and the offset.
+
+    For a :class:`~nhmr_exp.model.trajectories.PlanarTrajectory` the robot starts at
+    ``(x_d(0) + x0, y_d(0) + y0)``: ``initial.x0, y0`` [m] are then offsets from the start of
+    the path (the heading and arc length as for any reference, ``v(0) = v_d(0) - offset``)."""
     vd, _, _ = trajectory.evaluate(np.array([0.0]))
     off = np.asarray(initial.offset, dtype=float)
     std = np.asarray(initial.offset_std, dtype=float)
@@ -241,9 +282,32 @@ def initial_state(trajectory: Trajectory, reduction: str, initial: InitialCondit
         off = off + rng.standard_normal(2) * std
     v0 = vd[0] - off
     nu0 = np.asarray(initial.nu0, dtype=float)
+    if isinstance(trajectory, PlanarTrajectory):
+        p0 = trajectory.evaluate_planar(np.array([0.0]))[0]
+        return np.array([p0[0] + initial.x0, p0[1] + initial.y0, v0[1], v0[0], nu0[0], nu0[1]])
     if reduction == "y_theta":
         return np.array([initial.x0, v0[0], v0[1], 0.0, nu0[0], nu0[1]])
     return np.array([initial.x0, initial.y0, v0[1], v0[0], nu0[0], nu0[1]])
+
+
+@dataclass
+class LoopSetup:
+    """What both loops need beyond the plant and the controller (one source for both).
+
+    ``ratio`` plant steps per control period; ``guided`` and ``gk`` the guidance and its gains
+    (:mod:`nhmr_exp.model.guidance`); ``pr`` the planar reference on the plant grid ((n, 7),
+    or (1, 7) zeros); ``tau_lim`` [N m] (0: none), ``delay``, ``cpr`` (0: ideal sensors) and
+    the workspace ``ws`` of :mod:`nhmr_exp.model.hardware`.
+    """
+
+    ratio: int
+    guided: bool
+    gk: np.ndarray
+    pr: np.ndarray
+    tau_lim: float
+    delay: bool
+    cpr: float
+    ws: np.ndarray
 
 
 def simulate(
@@ -255,6 +319,7 @@ def simulate(
     sim: SimSettings | None = None,
     initial: InitialCondition | None = None,
     measurement: MeasurementNoise | None = None,
+    guidance: Guidance | None = None,
     rng: np.random.Generator | None = None,
     on_block: Callable[[dict, int, int], None] | None = None,
     block_steps: int = 1000,
@@ -270,6 +335,11 @@ def simulate(
     sim : SimSettings
     initial : InitialCondition
     measurement : MeasurementNoise, optional
+        Sensor noise and encoders (:mod:`nhmr_exp.model.hardware`).
+    guidance : Guidance, optional
+        How the reference reaches the controller (:mod:`nhmr_exp.model.guidance`); default none.
+        An active guidance needs a :class:`~nhmr_exp.model.trajectories.PlanarTrajectory`
+        (hence the ``v_omega`` reduction).
     rng : numpy.random.Generator
         The run's only source of randomness; three independent child
         streams (``rng.spawn(3)``) drive the disturbance, the measurement
@@ -285,21 +355,30 @@ def simulate(
     Returns
     -------
     SimulationResult
+        Signals on the plant grid ``k sim.dt``; the controller runs every ``sim.ratio`` steps.
     """
     sim = sim or SimSettings()
     initial = initial or InitialCondition()
     disturbance = disturbance or NoDisturbance()
     measurement = measurement or MeasurementNoise()
+    guidance = guidance or NoGuidance()
     rng = rng if rng is not None else np.random.default_rng(0)
     reduction = robot.reduction
     if trajectory.reduction != reduction:
         raise ValueError(
             f"trajectory is for reduction {trajectory.reduction!r} but robot.reduction={reduction!r}"
         )
+    planar = isinstance(trajectory, PlanarTrajectory)
+    if guidance.active and not planar:
+        raise ValueError(f"guidance: {type(guidance).__name__} needs a planar trajectory (a PlanarTrajectory), "
+                         f"got {type(trajectory).__name__}")
     dt, n = sim.dt, sim.n_steps
     n_rec = n + 1
+    ratio = sim.ratio
+    n_ctrl = n // ratio + 1
     t = np.arange(n_rec) * dt
     vd, vdd, vddd = trajectory.evaluate(t)
+    pr = np.ascontiguousarray(trajectory.evaluate_planar(t)) if planar else np.zeros((1, 7))
     td = np.zeros((n_rec, 3))
     # independent streams: the disturbance, the sensor noise and the initial offset do not
     # shift each other when one of them changes (horizon, dt, noise on/off)
@@ -308,27 +387,43 @@ def simulate(
     td[n] = td[n - 1]
     noise = measurement.sample(n_rec, rng_meas)
     z = initial_state(trajectory, reduction, initial, rng_init)
+    setup = LoopSetup(ratio=ratio, guided=bool(guidance.active), gk=np.asarray(guidance.gains(), dtype=float),
+                      pr=pr, tau_lim=float(getattr(robot, "tau_limit", None) or 0.0),
+                      delay=bool(sim.control_delay),
+                      cpr=float(getattr(measurement, "encoder_cpr", 0) or 0), ws=hw.workspace(z))
 
     engine, why = _engine_and_reason(sim, controller)
     if why is not None and sim.engine == "auto":
         log.warning("sim.engine=auto: %s cannot run in the compiled loop (%s); using the reference "
                     "loop (tens of times slower)", type(controller).__name__, why)
+    tc = sim.period
     if getattr(controller, "uses_model", False):
-        controller.reset(dt=dt, n_steps=n_rec, robot=robot)
+        controller.reset(dt=tc, n_steps=n_ctrl, robot=robot)
     else:
-        controller.reset(dt=dt, n_steps=n_rec)
-    sig = allocate_signals(controller, t, vd, vdd, vddd, td)
+        controller.reset(dt=tc, n_steps=n_ctrl)
+    sig = allocate_signals(controller, t, vd, vdd, vddd, td, ratio=ratio, pr=pr if planar else None)
+    user_block = on_block
+
+    def on_block(sg, k0, k1):  # noqa: F811 - the controller's logs to the plant grid first
+        expand_logs(sg, controller.log, k0, k1, ratio)
+        if user_block is not None:
+            user_block(sg, k0, k1)
+
+    info = {"engine": engine, "control_ratio": ratio, "planar": planar, "guided": setup.guided}
     if engine == "fast":
         status, reason, k_done, k_block = fast.run(
             robot=robot, controller=controller, t=t, vd=vd, vdd=vdd, vddd=vddd, td=td, noise=noise, z0=z,
-            sim=sim, sig=sig, on_block=on_block, block_steps=block_steps, should_stop=should_stop)
+            sim=sim, sig=sig, on_block=on_block, block_steps=block_steps, should_stop=should_stop,
+            setup=setup)
         return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction,
-                       controller, engine)
+                       controller, info)
 
     state_cols = [sig["x"], sig["y"], sig["theta"], sig["arc"], sig["nu1"], sig["nu2"]]
     eta_c = (sig["eta1"], sig["eta2"], sig["eta_dot1"], sig["eta_dot2"])
+    ref_c = (sig["vd1"], sig["vd2"], sig["vd_dot1"], sig["vd_dot2"], sig["vd_ddot1"], sig["vd_ddot2"])
     v1c, v2c = sig["v1"], sig["v2"]
     tbc = (sig["tau_bar1"], sig["tau_bar2"], sig["tau_right"], sig["tau_left"])
+    satc = sig["saturated"]
     status, reason = "completed", ""
     p_sets, p_idx = robot.schedule(t)
     p_cur = p_sets[0]
@@ -337,6 +432,9 @@ def simulate(
     k_done = n_rec  # number of valid recorded samples
     k_block = 0
     y_theta = reduction == "y_theta"
+    ws, guided = setup.ws, setup.guided
+    ref = (0.0,) * 6
+    tau_bar = np.zeros(2)
     for k in range(n_rec):
         for col, val in zip(state_cols, z):
             col[k] = val
@@ -345,32 +443,53 @@ def simulate(
         else:
             v1, v2 = z[3], z[2]
         v1c[k], v2c[k] = v1, v2
-        nz = noise[k]
-        mv1, mv2 = v1 + nz[0], v2 + nz[1]
-        nu_m = np.array([z[4] + nz[2], z[5] + nz[3]])
-        eta = np.array([vd[k, 0] - mv1, vd[k, 1] - mv2])
-        eta_dot = np.array([vdd[k, 0] - nu_m[0], vdd[k, 1] - nu_m[1]])
-        # the recorded (true) tracking error; the controller sees the measured one
-        eta_c[0][k], eta_c[1][k] = vd[k, 0] - v1, vd[k, 1] - v2
-        eta_c[2][k], eta_c[3][k] = vdd[k, 0] - z[4], vdd[k, 1] - z[5]
-        if model_kw:
-            tau_bar = controller.step(eta, eta_dot, nu_m, theta=mv2, acc=vddd[k])
+        if k % ratio == 0:
+            j = k // ratio
+            nz = noise[k]
+            # the measurement (encoders, noise) and the reference (guidance): the compiled
+            # functions the kernel calls too
+            mv1, mv2, nu1, nu2, px, py, pth = hw.measure(j, z, nz[0], nz[1], nz[2], nz[3], y_theta, geom.r,
+                                                         geom.b, setup.cpr, tc, ws)
+            ref = reference_step(k, j, guided, setup.pr, vd, vdd, vddd, setup.gk, mv1, mv2, nu1, nu2, px,
+                                 py, pth, tc, ws)
+            nu_m = np.array([nu1, nu2])
+            eta = np.array([ref[0] - mv1, ref[1] - mv2])
+            eta_dot = np.array([ref[2] - nu1, ref[3] - nu2])
+            if model_kw:
+                tau_bar = controller.step(eta, eta_dot, nu_m, theta=mv2, acc=(ref[4], ref[5]))
+            else:
+                tau_bar = controller.step(eta, eta_dot, nu_m)
+            tau = rb.wheel_torques(tau_bar, mv2, geom, reduction)
+            tbc[0][k], tbc[1][k] = tau_bar
+            if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+                if k == 0:
+                    raise FloatingPointError("controller returned a non-finite torque at t=0 s")
+                # drop sample k: its control (and possibly the controller logs) are not finite
+                status, reason, k_done = "diverged", f"non-finite torque at t={t[k]:.6g} s", k
+                break
+            if max(abs(tau[0]), abs(tau[1])) > sim.tau_max:   # the computed torque, before saturation
+                for c, val in zip(ref_c, ref):
+                    c[k] = val
+                tbc[2][k], tbc[3][k] = tau
+                status, k_done = "diverged", k + 1
+                reason = (f"|wheel torque| {max(abs(tau[0]), abs(tau[1])):.4g} N m exceeds sim.tau_max="
+                          f"{sim.tau_max:g} at t={t[k]:.6g} s")
+                break
+            hw.actuate(float(tau[0]), float(tau[1]), setup.tau_lim, setup.delay, ws)
         else:
-            tau_bar = controller.step(eta, eta_dot, nu_m)
-        tau = rb.wheel_torques(tau_bar, mv2, geom, reduction)
-        tbc[0][k], tbc[1][k] = tau_bar
+            tbc[0][k], tbc[1][k] = tau_bar
+        for c, val in zip(ref_c, ref):
+            c[k] = val
+        tau = np.array([ws[hw.WS_TAU], ws[hw.WS_TAU + 1]])
         tbc[2][k], tbc[3][k] = tau
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
-            if k == 0:
-                raise FloatingPointError("controller returned a non-finite torque at t=0 s")
-            # drop sample k: its control (and possibly the controller logs) are not finite
-            status, reason, k_done = "diverged", f"non-finite torque at t={t[k]:.6g} s", k
-            break
-        if max(abs(tau[0]), abs(tau[1])) > sim.tau_max:
-            status, k_done = "diverged", k + 1
-            reason = (f"|wheel torque| {max(abs(tau[0]), abs(tau[1])):.4g} N m exceeds sim.tau_max="
-                      f"{sim.tau_max:g} at t={t[k]:.6g} s")
-            break
+        satc[k] = ws[hw.WS_SAT]
+        # the recorded (true) tracking error; the controller sees the measured one
+        if guided:
+            eta_c[0][k], eta_c[1][k] = ref[0] - v1, ref[1] - v2
+            eta_c[2][k], eta_c[3][k] = ref[2] - z[4], ref[3] - z[5]
+        else:
+            eta_c[0][k], eta_c[1][k] = vd[k, 0] - v1, vd[k, 1] - v2
+            eta_c[2][k], eta_c[3][k] = vdd[k, 0] - z[4], vdd[k, 1] - z[5]
         if k == n:
             break
         p_cur = p_sets[p_idx[k]]
@@ -400,18 +519,27 @@ def simulate(
             break
         z = z_new
         if (k + 1) % block_steps == 0:
-            if on_block is not None:
-                on_block(sig, k_block, k + 1)
-                k_block = k + 1
+            on_block(sig, k_block, k + 1)
+            k_block = k + 1
             if should_stop is not None and should_stop():
                 status, reason, k_done = "interrupted", f"stopped by request at t={t[k + 1]:.6g} s", k + 1
                 break
-    return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, engine)
+    return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, info)
 
 
-def allocate_signals(controller, t, vd, vdd, vddd, td) -> dict[str, np.ndarray]:
+#: signal -> (controller log key, column or None)
+_LOG_SIGNALS = {
+    "s1": ("s", 0), "s2": ("s", 1), "frac1_1": ("frac1", 0), "frac1_2": ("frac1", 1),
+    "frac2_1": ("frac2", 0), "frac2_2": ("frac2", 1), "chi1": ("chi", 0), "chi2": ("chi", 1),
+    "w_hat_norm": ("w_hat_norm", None), "mu_hat": ("mu_hat", None), "delta": ("delta", None),
+}
+
+
+def allocate_signals(controller, t, vd, vdd, vddd, td, *, ratio: int = 1, pr=None) -> dict[str, np.ndarray]:
     """The result arrays of :data:`SIGNALS` for a run on grid ``t``: open-loop signals filled
-    in, the controller's own logs (allocated by its ``reset``) shared as views, the rest zero."""
+    in, the controller's own logs (allocated by its ``reset``) shared as views when the
+    controller runs every step (``ratio == 1``; else :func:`expand_logs` copies them), the rest
+    zero.  ``pr``: the planar reference ((n, 7)) for ``x_ref, y_ref, theta_ref``."""
     n_rec = t.size
     sig = {name: np.zeros(n_rec) for name in SIGNALS}
     sig["time"][:] = t
@@ -419,15 +547,24 @@ def allocate_signals(controller, t, vd, vdd, vddd, td) -> dict[str, np.ndarray]:
     sig["vd_dot1"][:], sig["vd_dot2"][:] = vdd[:, 0], vdd[:, 1]
     sig["vd_ddot1"][:], sig["vd_ddot2"][:] = vddd[:, 0], vddd[:, 1]
     sig["dist_x"][:], sig["dist_y"][:], sig["dist_theta"][:] = td[:, 0], td[:, 1], td[:, 2]
-    log = controller.log
-    for name, (key, col) in {
-        "s1": ("s", 0), "s2": ("s", 1), "frac1_1": ("frac1", 0), "frac1_2": ("frac1", 1),
-        "frac2_1": ("frac2", 0), "frac2_2": ("frac2", 1), "chi1": ("chi", 0), "chi2": ("chi", 1),
-    }.items():
-        sig[name] = log[key][:, col]
-    for name in ("w_hat_norm", "mu_hat", "delta"):
-        sig[name] = log[name]
+    if pr is not None:
+        sig["x_ref"][:], sig["y_ref"][:], sig["theta_ref"][:] = pr[:, 0], pr[:, 1], pr[:, 2]
+    if ratio == 1:
+        log = controller.log
+        for name, (key, col) in _LOG_SIGNALS.items():
+            sig[name] = log[key] if col is None else log[key][:, col]
     return sig
+
+
+def expand_logs(sig: dict, log: dict, k0: int, k1: int, ratio: int) -> None:
+    """Samples ``k0:k1`` of the controller's signals from its logs (one row per control
+    instant ``j = k // ratio``: held between instants).  No-op for ``ratio == 1`` (views)."""
+    if ratio == 1 or k1 <= k0:
+        return
+    j = np.arange(k0, k1) // ratio
+    for name, (key, col) in _LOG_SIGNALS.items():
+        src = log[key] if col is None else log[key][:, col]
+        sig[name][k0:k1] = src[j]
 
 
 def _engine_and_reason(sim: SimSettings, controller) -> tuple[str, str | None]:
@@ -455,7 +592,7 @@ def resolve_engine(sim: SimSettings, controller) -> str:
     return _engine_and_reason(sim, controller)[0]
 
 
-def _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, engine):
+def _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, info):
     if k_done < n_rec:
         sig = {name: arr[:k_done].copy() for name, arr in sig.items()}
     if on_block is not None and k_block < k_done:
@@ -463,5 +600,5 @@ def _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reductio
     return SimulationResult(
         signals=sig, status=status, reason=reason, t_end=float(sig["time"][-1]), dt=sim.dt,
         duration=sim.duration, reduction=reduction, controller=type(controller).__name__,
-        info={"engine": engine},
+        info=info,
     )
