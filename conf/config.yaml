@@ -6,6 +6,7 @@ defaults:
   - disturbance: paper
   - gains: paper
   - controller: fosmc_rbf
+  - guidance: none         # none (reference in reduced coordinates) | kinematic (Kanayama 1990, planar references)
   - sim: default
   - log: default
   - _self_
@@ -34,6 +35,8 @@ limits:                    # refused (exit 2) before anything is allocated; rais
 measurement:
   std_v: [0.0, 0.0]        # std of noise on the measured v [m, rad]; off by default
   std_nu: [0.0, 0.0]       # std of noise on the measured nu [m/s, rad/s]
+  encoder_cpr: 0           # wheel encoders, counts per wheel revolution (whole number); 0 = ideal sensors.
+                           # > 0: v, nu and the pose from quantized wheel angles and odometry, velocities by differences
 
 hydra:
   run:

@@ -49,6 +49,7 @@ CHANNELS: dict[str, list[str]] = {
     "/control": ["tau_bar1", "tau_bar2", "tau_right", "tau_left"],
     "/adaptation": ["chi1", "chi2", "w_hat_norm", "mu_hat", "delta"],
     "/disturbance": ["dist_x", "dist_y", "dist_theta"],
+    "/planar": ["x_ref", "y_ref", "theta_ref", "saturated"],
 }
 
 #: ``log.layout`` -> MCAP channels. ``families``: one channel per signal family (above);
@@ -126,6 +127,7 @@ class Experiment:
     log_layout: str = "step"
     log_compression: str = "zstd"
     log_viz_rate_hz: float = 50.0
+    guidance: Any = None
 
 
 def _first_line(exc: BaseException) -> str:
@@ -358,6 +360,10 @@ def check_values(resolved: Mapping, located: Mapping[str, Any] | None = None) ->
         if not (_is_number(val) and math.isfinite(val)):
             raise ConfigError(f"initial.{name}={_show(val)}: must be a finite number [m]")
     meas = resolved.get("measurement", {})
+    cpr = meas.get("encoder_cpr", 0)
+    if not (_is_number(cpr) and math.isfinite(cpr) and cpr == int(cpr) and cpr >= 0):
+        raise ConfigError(f"measurement.encoder_cpr={_show(cpr)}: must be a whole number >= 0 "
+                          "(counts per wheel revolution; 0 = ideal sensors)")
     for name in ("std_v", "std_nu"):
         val = meas.get(name)
         if not (isinstance(val, list) and len(val) == 2
@@ -460,7 +466,7 @@ def check_config(resolved: Mapping, *, concurrent: int = 1, n_sims: int = 1) -> 
     s = resolved.get("sim", {})
     try:
         # every field of SimSettings comes from sim.* (the typed schema adds steady_state_from)
-        sim = SimSettings(**{f.name: s[f.name] for f in dataclasses.fields(SimSettings)})
+        sim = SimSettings(**{f.name: s[f.name] if f.name in s else f.default for f in dataclasses.fields(SimSettings)})
     except (ValueError, TypeError) as exc:
         raise ConfigError(_first_line(exc)) from None
     check_sizes(resolved, sim, concurrent=concurrent, n_sims=n_sims)
@@ -575,9 +581,11 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
                f"singularity margin sim.sin_min={sim.sin_min:g}")
     try:
         measurement = MeasurementNoise(std_v=list(resolved["measurement"]["std_v"]),
-                                       std_nu=list(resolved["measurement"]["std_nu"]))
+                                       std_nu=list(resolved["measurement"]["std_nu"]),
+                                       encoder_cpr=int(resolved["measurement"].get("encoder_cpr", 0)))
     except ValueError as exc:
         raise ConfigError(_first_line(exc)) from None
+    guidance = _build_guidance(resolved, robot, trajectory)
     lg = resolved["log"]
     _check(_is_number(lg["decimation"]) and int(lg["decimation"]) >= 1,
            f"log.decimation={lg['decimation']!r}: must be an integer >= 1")
@@ -597,7 +605,31 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
                       steady_state_from=ssf, log_mcap=bool(lg["mcap"]), log_decimation=int(lg["decimation"]),
                       log_block_s=float(lg["block_s"]), log_encoding=str(lg["encoding"]),
                       log_layout=str(lg["layout"]), log_compression=str(lg["compression"]),
-                      log_viz_rate_hz=float(lg["viz_rate_hz"]))
+                      log_viz_rate_hz=float(lg["viz_rate_hz"]), guidance=guidance)
+
+
+def _build_guidance(resolved: Mapping, robot: Robot, trajectory: Trajectory):
+    """The ``guidance`` group (absent: none), checked against the trajectory and the reduction."""
+    from nhmr_exp.model.guidance import Guidance, NoGuidance
+    from nhmr_exp.model.trajectories import PlanarTrajectory
+
+    node = resolved.get("guidance")
+    if node is None:
+        return NoGuidance()
+    if not isinstance(node, dict) or "_target_" not in node:
+        raise ConfigError("guidance: missing `_target_` (choose an option of conf/guidance/)")
+    cls = _locate("guidance", node["_target_"])
+    if not (inspect.isclass(cls) and issubclass(cls, Guidance)):
+        raise ConfigError(f"guidance._target_={node['_target_']}: must be a subclass of nhmr_exp.model.guidance.Guidance")
+    _check_annotated("guidance", node, cls)
+    guidance = _instantiate("guidance", node)
+    if guidance.active:
+        _check(isinstance(trajectory, PlanarTrajectory),
+               f"guidance._target_={node['_target_']}: needs a planar trajectory (trajectory=circle_xy, eight_xy, "
+               f"lane_change or line_step), got {type(trajectory).__name__}")
+        _check(robot.reduction == "v_omega",
+               f"robot.reduction={robot.reduction}: guidance {type(guidance).__name__} needs v_omega (robot=vomega)")
+    return guidance
 
 
 # ---------------------------------------------------------------------------
@@ -749,7 +781,7 @@ def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: 
                                metadata=dict(metadata or {}))
         result = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
                           disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                          measurement=exp.measurement, rng=rng, on_block=on_block,
+                          measurement=exp.measurement, guidance=exp.guidance, rng=rng, on_block=on_block,
                           block_steps=block_steps, should_stop=stop)
         t0 = time.perf_counter()
         metrics = compute_metrics(result, steady_state_from=exp.steady_state_from)
@@ -760,6 +792,10 @@ def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: 
             reason = f"{signal.Signals(signum).name} received; " + reason
         into.update(status=result.status, reason=reason, t_end=result.t_end,
                     engine=result.info.get("engine", ""), metrics=metrics)
+        if result.info.get("planar"):
+            from nhmr_exp.model.metrics import planar_path
+
+            into["path"] = planar_path(result)
     finally:
         if writer is not None:
             try:

@@ -60,6 +60,7 @@ class InitialConf:
 class MeasurementConf:
     std_v: List[float] = field(default_factory=lambda: [0.0, 0.0])
     std_nu: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    encoder_cpr: int = 0
 
 
 @dataclass
@@ -97,6 +98,7 @@ class Config:
     disturbance: Any = None
     gains: Any = None
     controller: Any = None
+    guidance: Any = None
     sim: SimConf = field(default_factory=SimConf)
     log: LogConf = field(default_factory=LogConf)
     initial: InitialConf = field(default_factory=InitialConf)

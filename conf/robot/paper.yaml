@@ -12,5 +12,6 @@ friction_eps: 0.1          # [rad/s] tanh smoothing speed
 mass_scale: 1.0            # plant/nominal mismatch: the true m (and every payload change's m) is scaled by this (> 0)
 inertia_scale: 1.0         # idem for I
 h_scale: 1.0               # idem for h
+tau_limit: null            # [N m] wheel torque saturation, applied (> 0); null = none
 changes:                   # parameter uncertainty: a payload picked up at t = 10 s (the controllers do not know)
   - {time: 10.0, m: 12.0, inertia: 6.0}

@@ -58,7 +58,9 @@ def compute_metrics(result, *, steady_state_from: float = 10.0) -> dict[str, flo
         ``peak_tau.right, peak_tau.left`` [N m], ``peak_tau`` (max of both),
         ``energy`` (int ||tau||^2 dt [N^2 m^2 s]),
         ``chattering.right, chattering.left`` (total variation of tau per
-        second [N m / s]).
+        second [N m / s]), ``sat_frac`` (fraction of control instants whose wheel torque was
+        saturated, ``robot.tau_limit``) and, on a planar reference, the
+        :func:`planar_metrics`.
     """
     s = result.signals
     t = s["time"]
@@ -77,4 +79,51 @@ def compute_metrics(result, *, steady_state_from: float = 10.0) -> dict[str, flo
     out["energy"] = float(np.trapezoid(tau2, t)) if t.size > 1 else float("nan")
     for side in ("right", "left"):
         out[f"chattering.{side}"] = total_variation_rate(t, s[f"tau_{side}"])
+    ratio = int(result.info.get("control_ratio", 1)) if hasattr(result, "info") else 1
+    if "saturated" in s:
+        sat = np.asarray(s["saturated"])[::ratio]   # one sample per control instant
+        out["sat_frac"] = float(sat.mean()) if sat.size else float("nan")
+    if getattr(result, "info", {}).get("planar"):
+        out.update(planar_metrics(result))
     return out
+
+
+def planar_errors(result) -> dict[str, np.ndarray]:
+    """Position and heading errors of a run on a planar reference, in the frame of the
+    reference (tangent, left normal)::
+
+        e_lon = cos(theta_d) (x_d - x) + sin(theta_d) (y_d - y)      [m]
+        e_lat = -sin(theta_d) (x_d - x) + cos(theta_d) (y_d - y)     [m]
+        e_pos = |p_d - p| = sqrt(e_lon^2 + e_lat^2)                  [m]
+        e_head = theta_d - theta wrapped to (-pi, pi]                [rad]
+    """
+    s = result.signals
+    dx, dy = s["x_ref"] - s["x"], s["y_ref"] - s["y"]
+    c, sn = np.cos(s["theta_ref"]), np.sin(s["theta_ref"])
+    dth = s["theta_ref"] - s["theta"]
+    return {"pos": np.hypot(dx, dy), "longitudinal": c * dx + sn * dy, "lateral": -sn * dx + c * dy,
+            "heading": np.arctan2(np.sin(dth), np.cos(dth))}
+
+
+def planar_metrics(result) -> dict[str, float]:
+    """``l2.pos, l2.lateral, l2.longitudinal, l2.heading`` (eq. 29 applied to the errors of
+    :func:`planar_errors`; ``l2.pos^2 = l2.lateral^2 + l2.longitudinal^2``), ``peak.pos`` [m]
+    (max |p_d - p|), ``final.pos`` [m] (|p_d - p| at the end)."""
+    t = result.signals["time"]
+    e = planar_errors(result)
+    out = {f"l2.{k}": l2_norm(t, v) for k, v in e.items()}
+    out["peak.pos"] = float(np.max(e["pos"])) if t.size else float("nan")
+    out["final.pos"] = float(e["pos"][-1]) if t.size else float("nan")
+    return out
+
+
+def planar_path(result, n_max: int = 400) -> dict[str, list[float]]:
+    """The robot's and the reference's x-y path, decimated to at most ``n_max + 1`` points
+    (the last one kept): ``{"t", "x", "y", "x_ref", "y_ref"}`` as lists [s, m] (for the report's
+    x-y figure without a recording)."""
+    s = result.signals
+    n = s["time"].size
+    step = max(1, -(-n // n_max))
+    idx = np.unique(np.append(np.arange(0, n, step), n - 1)) if n else np.arange(0)
+    return {k: [float(v) for v in s[name][idx]]
+            for k, name in (("t", "time"), ("x", "x"), ("y", "y"), ("x_ref", "x_ref"), ("y_ref", "y_ref"))}
