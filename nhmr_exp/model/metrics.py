@@ -58,7 +58,8 @@ def compute_metrics(result, *, steady_state_from: float = 10.0) -> dict[str, flo
         ``peak_tau.right, peak_tau.left`` [N m], ``peak_tau`` (max of both),
         ``energy`` (int ||tau||^2 dt [N^2 m^2 s]),
         ``chattering.right, chattering.left`` (total variation of tau per
-        second [N m / s]), ``sat_frac`` (fraction of control instants whose wheel torque was
+        second [N m / s]), ``rms.frac1, rms.frac2`` (RMS of ||D^{alpha+1} eta||,
+        ||D^{alpha+2} eta||; 0 for integer surfaces), ``sat_frac`` (fraction of control instants whose wheel torque was
         saturated, ``robot.tau_limit``) and, on a planar reference, the
         :func:`planar_metrics`.
     """
@@ -79,6 +80,9 @@ def compute_metrics(result, *, steady_state_from: float = 10.0) -> dict[str, flo
     out["energy"] = float(np.trapezoid(tau2, t)) if t.size > 1 else float("nan")
     for side in ("right", "left"):
         out[f"chattering.{side}"] = total_variation_rate(t, s[f"tau_{side}"])
+    for fam in ("frac1", "frac2"):   # D^{alpha+1} eta, D^{alpha+2} eta: what measurement error becomes
+        if f"{fam}_1" in s:
+            out[f"rms.{fam}"] = rms(np.hypot(s[f"{fam}_1"], s[f"{fam}_2"]))
     ratio = int(result.info.get("control_ratio", 1)) if hasattr(result, "info") else 1
     if "saturated" in s:
         sat = np.asarray(s["saturated"])[::ratio]   # one sample per control instant

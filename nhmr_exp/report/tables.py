@@ -986,6 +986,9 @@ def build_report(
         _long_horizon_outputs(t1_frame, jobs, loader, out, formats, studies)
     studies.scenario = scenario_notes(t1_frame)
     text = _report_markdown(root, out, jobs, records, table, table_files, runs, chosen, figure_sets, studies)
+    from nhmr_exp.report import cartesian  # issue 16: Cartesian and implementation studies (their own module)
+
+    text += cartesian.report_section(frame, jobs, out, formats)
     return _write_text(out / "report.md", text)
 
 

@@ -1,0 +1,235 @@
+"""Report of the Cartesian and implementation studies (issue 16; ``experiment=cartesian``,
+``experiment=implementation``).
+
+* ``cartesian.md|.csv``: per planar reference and controller, the planar metrics of
+  :func:`nhmr_exp.model.metrics.planar_metrics` (``l2.pos``, lateral, longitudinal, heading,
+  ``peak.pos``) and the control energy (mean over seeds);
+* ``cartesian_xy.<fmt>``: one column per reference, the x-y paths (reference dashed, start
+  marked) over the position error |p_d - p|(t) on a log scale (from the decimated ``path`` in
+  ``metrics.json``, so no recording is needed);
+* ``implementation.md|.csv``: per controller, control period, encoder resolution and torque
+  limit: status, ``l2.pos``, ``peak.pos``, ``sat_frac``, RMS of ||D^{alpha+2} eta||, and where each
+  controller breaks (diverged, or ``l2.pos`` above :data:`BREAK_POS`).
+
+:func:`report_section` writes them for a sweep whose metrics frame has planar metrics and
+returns the Markdown to append to ``report.md`` ("" otherwise).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import pandas as pd
+
+from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
+
+#: the sweep keys of the implementation study (any of them varying selects its table)
+IMPLEMENTATION_KEYS = ("sim.control_dt", "measurement.encoder_cpr", "robot.tau_limit", "sim.control_delay")
+#: a run whose l2.pos exceeds this [m] counts as broken (ours: ten times the ~5 mm of the ideal loop)
+BREAK_POS = 0.05
+#: columns of the Cartesian table: metric key -> header
+CARTESIAN_COLUMNS = {
+    "l2.pos": "L² pos [m]", "l2.lateral": "L² lateral [m]", "l2.longitudinal": "L² longitudinal [m]",
+    "l2.heading": "L² heading [rad]", "peak.pos": "peak pos [m]", "energy": "energy [N²·m²·s]",
+}
+
+
+def _fmt(x: Any) -> str:
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return "—"
+    if not math.isfinite(x):
+        return "—"
+    return f"{x:.3g}" if abs(x) < 1e4 else f"{x:.2e}"
+
+
+def _param(frame: pd.DataFrame, key: str) -> pd.Series:
+    col = f"param.{key}"
+    return frame[col].astype(str) if col in frame.columns else pd.Series([""] * len(frame), index=frame.index)
+
+
+def is_planar(frame: pd.DataFrame) -> bool:
+    return "l2.pos" in frame.columns and bool(pd.to_numeric(frame["l2.pos"], errors="coerce").notna().any())
+
+
+def is_implementation(frame: pd.DataFrame) -> bool:
+    return any(f"param.{k}" in frame.columns and frame[f"param.{k}"].astype(str).nunique() > 1
+               for k in IMPLEMENTATION_KEYS)
+
+
+def cartesian_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """One row per (trajectory, controller): runs completed / all and the means of
+    :data:`CARTESIAN_COLUMNS` over the completed runs."""
+    f = frame.assign(trajectory=_param(frame, "trajectory"))
+    rows = []
+    for (traj, ctrl), g in f.groupby(["trajectory", "controller"], sort=False):
+        ok = g[g["status"] == "completed"]
+        row = {"trajectory": traj, "controller": ctrl, "n": len(ok), "n_runs": len(g)}
+        for key in CARTESIAN_COLUMNS:
+            vals = pd.to_numeric(ok.get(key, pd.Series(dtype=float)), errors="coerce")
+            row[key] = float(vals.mean()) if vals.notna().any() else math.nan
+        rows.append(row)
+    out = pd.DataFrame(rows, columns=["trajectory", "controller", "n", "n_runs", *CARTESIAN_COLUMNS])
+    if len(out):
+        out = out.sort_values(["trajectory", "controller"], key=lambda c: c.map(
+            controller_sort_key) if c.name == "controller" else c).reset_index(drop=True)
+    return out
+
+
+def cartesian_markdown(table: pd.DataFrame) -> str:
+    head = ["Trajectory", "Controller", "Runs", *CARTESIAN_COLUMNS.values()]
+    lines = ["| " + " | ".join(head) + " |", "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * 6) + " |"]
+    for r in table.to_dict("records"):
+        lines.append("| " + " | ".join([f"`{r['trajectory']}`", controller_label(r["controller"]),
+                                        f"{r['n']}/{r['n_runs']}", *(_fmt(r[k]) for k in CARTESIAN_COLUMNS)]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _rate(dt_text: str) -> str:
+    try:
+        return f"{1.0 / float(dt_text):.0f} Hz"
+    except (TypeError, ValueError, ZeroDivisionError):
+        return "sim.dt"
+
+
+def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """One row per (controller, control period, encoder, torque limit, delay): status counts and
+    the means of l2.pos, peak.pos, sat_frac, rms.frac2, peak_tau; ``broken`` when a run diverged
+    or l2.pos > :data:`BREAK_POS`."""
+    f = frame.assign(**{k: _param(frame, k) for k in IMPLEMENTATION_KEYS})
+    rows = []
+    for keys, g in f.groupby(["controller", *IMPLEMENTATION_KEYS], sort=False):
+        ctrl, dt, cpr, lim, delay = keys
+        ok = g[g["status"] == "completed"]
+        row = {"controller": ctrl, "control_dt": dt, "encoder_cpr": cpr, "tau_limit": lim, "delay": delay,
+               "n": len(ok), "n_runs": len(g),
+               "status": "completed" if len(ok) == len(g) else ", ".join(sorted(set(g["status"]) - {"completed"}))}
+        for key in ("l2.pos", "peak.pos", "sat_frac", "rms.frac2", "peak_tau"):
+            vals = pd.to_numeric(ok.get(key, pd.Series(dtype=float)), errors="coerce")
+            row[key] = float(vals.mean()) if vals.notna().any() else math.nan
+        row["broken"] = len(ok) < len(g) or not (row["l2.pos"] <= BREAK_POS)
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    if len(out):
+        def num(c):
+            return pd.to_numeric(c.replace({"": "0", "None": "0", "null": "0"}), errors="coerce").fillna(0)
+        out = out.assign(_c=out["controller"].map(controller_sort_key), _dt=num(out["control_dt"]),
+                         _cpr=num(out["encoder_cpr"]).map(lambda v: math.inf if v == 0 else -v),
+                         _lim=num(out["tau_limit"]).map(lambda v: math.inf if v == 0 else -v))
+        out = out.sort_values(["_c", "_dt", "_cpr", "_lim", "delay"]).drop(columns=["_c", "_dt", "_cpr", "_lim"])
+        out = out.reset_index(drop=True)
+    return out
+
+
+def _config_text(r: Mapping) -> str:
+    cpr = r["encoder_cpr"]
+    enc = "ideal sensors" if cpr in ("", "0", "None", "null") else f"{cpr} cpr"
+    lim = "no limit" if r["tau_limit"] in ("", "None", "null") else f"|τ| ≤ {r['tau_limit']} N·m"
+    delay = " + delay" if r["delay"] in ("True", "true") else ""
+    return f"{_rate(r['control_dt']) if r['control_dt'] else '1 kHz'}, {enc}, {lim}{delay}"
+
+
+def implementation_markdown(table: pd.DataFrame) -> str:
+    head = ["Controller", "Configuration", "Runs", "Status", "L² pos [m]", "peak pos [m]", "sat. frac",
+            "RMS ‖D^{α+2}η‖", "peak \\|τ\\| [N·m]"]
+    lines = ["| " + " | ".join(head) + " |", "| " + " | ".join([":--", ":--", "--:", ":--"] + ["--:"] * 5) + " |"]
+    for r in table.to_dict("records"):
+        status = r["status"] + (" (broken)" if r["broken"] and r["status"] == "completed" else "")
+        lines.append("| " + " | ".join([controller_label(r["controller"]), _config_text(r), f"{r['n']}/{r['n_runs']}",
+                                        status, _fmt(r["l2.pos"]), _fmt(r["peak.pos"]), _fmt(r["sat_frac"]),
+                                        _fmt(r["rms.frac2"]), _fmt(r["peak_tau"])]) + " |")
+    lines += ["", f"Where each controller breaks (diverged, or L² pos > {BREAK_POS:g} m):", ""]
+    for ctrl, g in table.groupby("controller", sort=False):
+        bad = [_config_text(r) for r in g.to_dict("records") if r["broken"]]
+        lines.append(f"- {controller_label(ctrl)}: holds in {len(g) - len(bad)} of {len(g)} configurations"
+                     + (f"; breaks at: {'; '.join(bad)}" if bad else ""))
+    return "\n".join(lines) + "\n"
+
+
+def _paths(jobs: Iterable[Any]) -> dict[str, dict[str, dict]]:
+    """trajectory -> controller -> the first completed run's ``path`` (from metrics.json)."""
+    out: dict[str, dict[str, dict]] = {}
+    for job in jobs:
+        m = job.metrics
+        params = m.get("sweep_params") if isinstance(m.get("sweep_params"), Mapping) else {}
+        runs = job.runs or [m]
+        for run in runs:
+            if not isinstance(run, Mapping) or run.get("status") != "completed":
+                continue
+            path = run.get("path")
+            if isinstance(path, Mapping) and all(isinstance(path.get(k), list) for k in ("t", "x", "y", "x_ref", "y_ref")):
+                out.setdefault(str(params.get("trajectory", "")), {}).setdefault(job.controller, path)
+    return out
+
+
+def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Sequence[str]) -> list[Path]:
+    """``cartesian_xy.<fmt>``: per trajectory, the x-y paths over the position error."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    trajs = sorted(paths)
+    if not trajs:
+        return []
+    fig, axes = plt.subplots(2, len(trajs), figsize=(4.2 * len(trajs), 7.0), squeeze=False,
+                             gridspec_kw={"height_ratios": [2.2, 1.0]})
+    for col, traj in enumerate(trajs):
+        ax, ax_e = axes[0, col], axes[1, col]
+        ref = None
+        for ctrl in sorted(paths[traj], key=controller_sort_key):
+            p = paths[traj][ctrl]
+            x, y = np.asarray(p["x"]), np.asarray(p["y"])
+            xr, yr, t = np.asarray(p["x_ref"]), np.asarray(p["y_ref"]), np.asarray(p["t"])
+            ref = ref or (xr, yr)
+            ax.plot(x, y, lw=1.0, label=controller_label(ctrl))
+            ax_e.semilogy(t, np.maximum(np.hypot(xr - x, yr - y), 1e-6), lw=0.9, label=controller_label(ctrl))
+        if ref is not None:
+            ax.plot(ref[0], ref[1], "k--", lw=0.9, label="reference")
+            ax.plot(ref[0][0], ref[1][0], "ko", ms=6, mfc="none", label="start")
+        ax.set_title(f"trajectory={traj}")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax_e.set_xlabel("t [s]")
+        ax_e.set_ylabel("|p_d - p| [m]")
+        ax_e.grid(True, which="both", lw=0.3)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    files = []
+    for fmt in formats:
+        path = out / f"cartesian_xy.{fmt}"
+        atomic_write(path, lambda fh, fmt=fmt: fig.savefig(fh, format=fmt, dpi=130), binary=True)
+        files.append(path)
+    plt.close(fig)
+    return files
+
+
+def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats: Sequence[str] = ("png",)) -> str:
+    """Write the tables (and the x-y figure) of a planar sweep into ``out``; the Markdown section
+    for report.md, or "" if no run has planar metrics."""
+    if frame is None or not len(frame) or not is_planar(frame):
+        return ""
+    out = Path(out)
+    text = ["", "## Cartesian tracking (planar references)", ""]
+    if is_implementation(frame):
+        table = implementation_table(frame)
+        md = implementation_markdown(table)
+        write_text(out / "implementation.csv", table.to_csv(index=False, lineterminator="\n"))
+        write_text(out / "implementation.md", "# Implementation limits\n\n" + md)
+        text += ["Implementation limits (control rate × encoder quantization × torque saturation), "
+                 "[implementation.md](implementation.md):", "", md]
+        return "\n".join(text) + "\n"
+    table = cartesian_table(frame)
+    md = cartesian_markdown(table)
+    write_text(out / "cartesian.csv", table.to_csv(index=False, lineterminator="\n"))
+    write_text(out / "cartesian.md", "# Cartesian tracking\n\n" + md)
+    text += ["[cartesian.md](cartesian.md):", "", md]
+    files = xy_figure(_paths(jobs), out, [f for f in formats if f in ("png", "pdf", "svg")] or ["png"])
+    if files:
+        text += ["", f"![x-y paths and position error]({files[0].name})", ""]
+    return "\n".join(text) + "\n"
