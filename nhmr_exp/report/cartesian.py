@@ -127,7 +127,7 @@ def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
 def _config_text(r: Mapping) -> str:
     cpr = r["encoder_cpr"]
     enc = "ideal sensors" if cpr in ("", "0", "None", "null") else f"{cpr} cpr"
-    lim = "no limit" if r["tau_limit"] in ("", "None", "null") else f"|τ| ≤ {r['tau_limit']} N·m"
+    lim = "no limit" if r["tau_limit"] in ("", "None", "null") else f"\\|τ\\| ≤ {r['tau_limit']} N·m"
     delay = " + delay" if r["delay"] in ("True", "true") else ""
     return f"{_rate(r['control_dt']) if r['control_dt'] else '1 kHz'}, {enc}, {lim}{delay}"
 
@@ -194,7 +194,10 @@ def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Se
         ax.set_title(f"trajectory={traj}")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.set_aspect("equal", adjustable="datalim")
+        if ref is not None:
+            span_x, span_y = np.ptp(ref[0]), np.ptp(ref[1])
+            if span_y > 0.2 * span_x and span_x > 0.2 * span_y:   # true shape where it fits the panel
+                ax.set_aspect("equal", adjustable="datalim")
         ax_e.set_xlabel("t [s]")
         ax_e.set_ylabel("|p_d - p| [m]")
         ax_e.grid(True, which="both", lw=0.3)
