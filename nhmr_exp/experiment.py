@@ -36,7 +36,7 @@ from nhmr_exp.files import STATUSES, atomic_write_text
 from nhmr_exp.model.disturbances import Disturbance, MeasurementNoise
 from nhmr_exp.model.robot import Robot
 from nhmr_exp.model.simulate import InitialCondition, SimSettings, simulate
-from nhmr_exp.model.trajectories import Trajectory
+from nhmr_exp.model.trajectories import PlanarTrajectory, Trajectory
 
 log = logging.getLogger("nhmr_exp")
 
@@ -825,7 +825,10 @@ def _log_metadata(resolved_yaml: str, chash: str, exp: Experiment, controller: s
                   params: Mapping | None = None) -> dict:
     run = {"seed": str(exp.seed), "controller": controller,
            "controller_class": type(exp.controller).__name__,
-           "reduction": exp.robot.reduction, "overrides": json.dumps(list(overrides))}
+           "reduction": exp.robot.reduction, "overrides": json.dumps(list(overrides)),
+           # a planar reference (x_d, y_d, theta_d logged as x_ref, y_ref, theta_ref): the log's
+           # Foxglove reference pose and path come from it, not from the reduced v_d
+           "planar": "true" if isinstance(exp.trajectory, PlanarTrajectory) else "false"}
     if params is not None:
         run["batch_params"] = json.dumps(_json_safe(dict(params)))
     return {"config": {"yaml": resolved_yaml, "config_hash": chash}, "provenance": provenance(), "run": run}

@@ -302,6 +302,9 @@ class RunWriter:
       in y and theta only);
     * ``v_omega`` (v = [s, theta]): ``theta_d = vd2`` and ``(x_d, y_d) = (x, y)(0) +
       int_0^t sdot_d (cos theta_d, sin theta_d) dt`` (starting at the robot's start point).
+    * a planar reference (``metadata["run"]["planar"] == "true"``, Cartesian tracking with a
+      kinematic outer loop): ``(x_d, y_d, theta_d) = (x_ref, y_ref, theta_ref)`` as logged; with
+      guidance ``vd1``/``vd2`` are the integrated velocity commands, not the path.
 
     Within a block, messages are written sample by sample in the order of ``channels``,
     then the block's Foxglove messages.
@@ -373,8 +376,11 @@ class RunWriter:
         where = {name: (i, j) for i, (_t, fs) in enumerate(specs) for j, name in enumerate(fs)}
         self._where = where
         self._viz = viz_rate_hz > 0 and all(k in where for k in ("x", "y", "theta"))
-        self._ref = self._viz and reduction in ("y_theta", "v_omega") and all(
-            k in where for k in ("vd1", "vd2", "vd_dot1"))
+        # a planar reference logs its pose itself (x_ref, y_ref, theta_ref; metadata run.planar)
+        self._planar = (metadata or {}).get("run", {}).get("planar") == "true" and all(
+            k in where for k in ("x_ref", "y_ref", "theta_ref"))
+        self._ref = self._viz and (self._planar or (reduction in ("y_theta", "v_omega") and all(
+            k in where for k in ("vd1", "vd2", "vd_dot1"))))
         self._reduction = reduction
         self._viz_rate = float(viz_rate_hz)
         self._viz_bucket = -1  # last time bucket floor(t * rate) a viz sample was written for
@@ -576,6 +582,8 @@ class RunWriter:
 
     def _reference(self, t, x, y, mats) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference pose (x_d, y_d, theta_d) [m, m, rad] at every sample of the block (class Notes)."""
+        if self._planar:
+            return tuple(np.asarray(self._col(mats, k), dtype=float) for k in ("x_ref", "y_ref", "theta_ref"))
         vd1, thd, vdot1 = (self._col(mats, k) for k in ("vd1", "vd2", "vd_dot1"))
         if self._reduction == "y_theta":
             with np.errstate(divide="ignore", invalid="ignore"):

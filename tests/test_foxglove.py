@@ -205,3 +205,28 @@ def test_export_runs_prefixes_topics_and_keeps_every_message(tmp_path):
 def test_export_runs_rejects_bad_prefixes(tmp_path, prefixes, match):
     with pytest.raises(ValueError, match=match):
         export_runs([tmp_path / "x.mcap", tmp_path / "y.mcap"], tmp_path / "o.mcap", prefixes)
+
+
+def test_a_guided_planar_run_shows_its_planar_reference(cli, tmp_path):
+    """With a planar reference and the kinematic outer loop, vd1/vd2 are integrated velocity
+    commands: the Foxglove reference pose must be the logged (x_ref, y_ref, theta_ref) instead."""
+    import json as _json
+
+    from mcap.reader import make_reader as _reader
+
+    from nhmr_exp.recording import read_run as _read
+
+    res = cli("run", "experiment=cartesian", "trajectory=circle_xy", "controller=smc", "sim.duration=1",
+              "log=default", "hydra.run.dir=out")
+    assert res.exit_code == 0, res.output
+    path = tmp_path / "out" / "run.mcap"
+    sig = _read(path).signals()
+    with open(path, "rb") as fh:
+        poses = [(m.log_time, _json.loads(m.data)) for _s, _c, m in _reader(fh).iter_messages(topics=["/reference_pose"])]
+    assert len(poses) >= 40
+    index = {int(round(t * 1e9)): k for k, t in enumerate(sig["time"])}
+    for log_time, pose in poses:
+        k = index[log_time]
+        assert pose["pose"]["position"]["x"] == pytest.approx(sig["x_ref"][k], abs=1e-12)
+        assert pose["pose"]["position"]["y"] == pytest.approx(sig["y_ref"][k], abs=1e-12)
+    assert max(abs(p["pose"]["position"]["y"]) for _t, p in poses) > 0.1  # the circle leaves the x axis
