@@ -197,3 +197,71 @@ def test_reference_path_follows_the_constraint_closed_form():
     np.testing.assert_allclose(xd, 0.05 + t, atol=1e-12)
     np.testing.assert_allclose(yd, 1.0)
     assert plots.reference_path(frame.drop(columns="vd2"), "y_theta") is None
+
+
+# --------------------------------------------------------------------------
+# decimation for drawing: min/max envelope per time bucket
+# --------------------------------------------------------------------------
+
+
+def test_envelope_keeps_the_exact_min_and_max_of_every_bucket_closed_form():
+    # a chattering signal: y_k = t_k + 0.5 (-1)^k, t_k = k dt.  In a bucket holding samples a..b the
+    # maximum is 0.5 + t of the last even k, the minimum -0.5 + t of the first odd k (closed form)
+    n, buckets, dt = 100_000, 100, 1e-3
+    k = np.arange(n)
+    t = k * dt
+    y = t + 0.5 * (-1.0) ** k
+    idx = plots.envelope_indices(t, y, buckets=buckets)
+    assert idx.size <= 2 * buckets + 2 and np.all(np.diff(idx) > 0)
+    assert idx[0] == 0 and idx[-1] == n - 1  # the curve starts and ends where the data does
+    span = t[-1] - t[0]
+    bucket_of = np.minimum((t / span * buckets).astype(int), buckets - 1)
+    for j in range(buckets):
+        members = k[bucket_of == j]
+        a, b = members[0], members[-1]
+        last_even = b if b % 2 == 0 else b - 1
+        first_odd = a if a % 2 == 1 else a + 1
+        kept = idx[bucket_of[idx] == j]
+        assert y[kept].max() == pytest.approx(last_even * dt + 0.5, abs=1e-12)
+        assert y[kept].min() == pytest.approx(first_odd * dt - 0.5, abs=1e-12)
+    # a smooth signal: sin(2 pi t) over one period in 4 buckets reaches exactly +-1 in buckets 1 and 3
+    t = np.linspace(0.0, 1.0, 40_001)
+    idx = plots.envelope_indices(t, np.sin(2 * np.pi * t), buckets=4)
+    assert np.sin(2 * np.pi * t[idx]).max() == pytest.approx(1.0, abs=1e-12)
+    assert np.sin(2 * np.pi * t[idx]).min() == pytest.approx(-1.0, abs=1e-12)
+
+
+def test_envelope_keeps_gaps_and_parametric_extremes_and_small_series():
+    t = np.linspace(0.0, 10.0, 10_001)
+    y = np.sin(t)
+    y[4000:4010] = np.nan  # a gap must stay a gap (the line breaks), not be bridged
+    idx = plots.envelope_indices(t, y, buckets=50)
+    assert idx.size < 300
+    assert np.isnan(y[idx]).sum() == 1 and 4000 in idx  # one NaN breaks the line
+    assert {3999, 4010} <= set(idx)  # the stretches end and start where the data does
+    # x-y path: the extremes of both coordinates are kept
+    x, yy = np.cos(3 * t), np.sin(5 * t)
+    idx = plots.envelope_indices(t, x, yy, buckets=20)
+    assert x[idx].max() == x.max() and x[idx].min() == x.min()
+    assert yy[idx].max() == yy.max() and yy[idx].min() == yy.min()
+    # short series, unsorted time: every sample
+    assert np.array_equal(plots.envelope_indices(t[:100], y[:100], buckets=50), np.arange(100))
+    assert plots.envelope_indices(t[::-1], y, buckets=50).size == t.size
+    with pytest.raises(ValueError, match="buckets"):
+        plots.envelope_indices(t, y, buckets=0)
+
+
+def test_drawn_curves_are_decimated_to_the_envelope(runs):
+    from matplotlib.figure import Figure
+
+    long = {name: synthetic_run(s, n=40_001) for name, s in (("fosmc_rbf", 0.1), ("smc_rbf", 1.0))}
+    long["smc_rbf"]["tau_right"] += 3.0 * (-1.0) ** np.arange(40_001)  # chattering torque
+    ctx = plots._Ctx(long, ())
+    fig = Figure()
+    plots._torque_panels(fig, ctx)
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            assert len(line.get_xdata()) <= 2 * plots.ENVELOPE_BUCKETS + 2
+    chatter = fig.axes[ctx.order.index("smc_rbf")].get_lines()[0].get_ydata()
+    assert chatter.max() == long["smc_rbf"]["tau_right"].max()  # the true extremes are drawn
+    assert chatter.min() == long["smc_rbf"]["tau_right"].min()

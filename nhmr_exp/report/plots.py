@@ -27,8 +27,9 @@ from matplotlib.figure import Figure
 
 from nhmr_exp.report.common import ReportIOError, atomic_write, controller_label, controller_sort_key
 
-__all__ = ["FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "controller_styles", "long_horizon_figures",
-           "make_figures", "param_figure", "reference_path", "tradeoff_figure"]
+__all__ = ["ENVELOPE_BUCKETS", "FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "controller_styles",
+           "envelope_indices", "long_horizon_figures", "make_figures", "param_figure", "reference_path",
+           "tradeoff_figure"]
 
 #: File stem → one-line caption, in figure order.
 FIGURES: dict[str, str] = {
@@ -183,6 +184,79 @@ def _specs(reduction: str) -> dict[str, list[_Panel]]:
 # --------------------------------------------------------------------------
 
 
+#: Time buckets per drawn curve (:func:`envelope_indices`): about two per pixel of a panel
+#: (3.5 in at 200 dpi = 700 px), so a curve of any length is drawn from at most ~3000 samples.
+ENVELOPE_BUCKETS = 1500
+
+
+def envelope_indices(t: np.ndarray, *ys: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> np.ndarray:
+    """Indices of the samples that draw ``ys`` against ``t`` as they look at the figure's resolution.
+
+    The time range is cut into ``buckets`` equal buckets; in each bucket the samples where each
+    of ``ys`` takes its minimum and its maximum are kept (so a chattering torque still reaches
+    its true extremes and fills its band), with the first and last finite sample of every
+    finite stretch.  A non-finite sample (in ``t`` or any of ``ys``) after a finite one is kept
+    too, so the drawn line breaks where the data has a gap and never bridges it.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Non-decreasing sample times [s] (any other order: every index is returned).
+    *ys : ndarray, shape (n,) each
+        The signals drawn (both coordinates for an x–y path); none means ``t`` itself.
+    buckets : int
+        Number of time buckets (>= 1).
+
+    Returns
+    -------
+    ndarray of int, shape (m,)
+        Increasing indices into the samples, m <= n; every index when n is already small
+        (n <= 2 · buckets · len(ys)).
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    ys = tuple(np.asarray(y, dtype=float).reshape(-1) for y in ys) or (t,)
+    n = t.size
+    if buckets < 1:
+        raise ValueError(f"envelope_indices: buckets={buckets}: must be >= 1")
+    if any(y.size != n for y in ys):
+        raise ValueError("envelope_indices: every signal needs the length of t")
+    everything = np.arange(n)
+    if n <= 2 * buckets * len(ys):
+        return everything
+    finite = np.isfinite(t)
+    for y in ys:
+        finite &= np.isfinite(y)
+    f = np.flatnonzero(finite)
+    if f.size < 2 or np.any(np.diff(t[f]) < 0):
+        return everything
+    t0, t1 = t[f[0]], t[f[-1]]
+    if not t1 > t0:
+        return everything
+    bucket = np.minimum(((t[f] - t0) * (buckets / (t1 - t0))).astype(np.int64), buckets - 1)
+    stretch = np.cumsum(~finite)[f]  # +1 after every non-finite sample: buckets never cross a gap
+    group = stretch * buckets + bucket  # non-decreasing along f
+    new = np.empty(f.size, dtype=bool)
+    new[0] = True
+    np.not_equal(group[1:], group[:-1], out=new[1:])
+    gid = np.cumsum(new) - 1
+    first = np.flatnonzero(new)
+    last = np.append(first[1:] - 1, f.size - 1)
+    keep = [f[first[np.r_[True, stretch[first[1:]] != stretch[first[:-1]]]]],  # starts of stretches
+            f[last[np.r_[stretch[last[1:]] != stretch[last[:-1]], True]]]]  # ends of stretches
+    for y in ys:
+        order = np.lexsort((y[f], gid))  # by bucket, then by value (stable: first of equal values)
+        keep += [f[order[first]], f[order[last]]]  # the bucket's min and max
+    gaps = np.flatnonzero(~finite[1:] & finite[:-1]) + 1  # the first sample of each gap
+    return np.unique(np.concatenate([*keep, gaps]))
+
+
+def _plot(ax, x: np.ndarray, y: np.ndarray, *, t: np.ndarray | None = None, **style):
+    """``ax.plot(x, y, **style)`` from the samples :func:`envelope_indices` keeps; ``t`` is the
+    time of a parametric curve (x–y path), else x is the time."""
+    idx = envelope_indices(x, y) if t is None else envelope_indices(t, x, y)
+    return ax.plot(x[idx], y[idx], **style)
+
+
 def _series(frame: pd.DataFrame, column: str) -> np.ndarray | None:
     if column not in frame.columns:
         return None
@@ -265,7 +339,7 @@ def _inset(ax, curves: Sequence[tuple[np.ndarray, np.ndarray, dict]]) -> None:
     for t, y, style in curves:
         keep = (t >= t0) & np.isfinite(y)
         if keep.sum() >= 2:
-            ins.plot(t[keep], y[keep], **{**style, "markevery": (0.05, 0.25)})
+            _plot(ins, t[keep], y[keep], **{**style, "markevery": (0.05, 0.25)})
             shown.append(y[keep])
     if not shown:
         ins.remove()
@@ -293,7 +367,7 @@ def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
             continue
         style = ctx.styles[name]
         # an error panel carries no legend entries (the tracking panel above has them)
-        ax.plot(t, y, label=ctx.labels[name] if panel.minus is None else "_", **style)
+        _plot(ax, t, y, label=ctx.labels[name] if panel.minus is None else "_", **style)
         t_all.append(t)
         if name in ctx.diverged:
             wild.append(y)
@@ -309,7 +383,7 @@ def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
             frame = ctx.runs[name]
             t, r = _series(frame, "time"), _series(frame, panel.reference)
             if t is not None and r is not None:
-                ax.plot(t, r, label=panel.ref_label, zorder=3, **_REF_STYLE)
+                _plot(ax, t, r, label=panel.ref_label, zorder=3, **_REF_STYLE)
                 normal.append(r)
                 t_all.append(t)
                 break
@@ -343,7 +417,7 @@ def _torque_panels(fig: Figure, ctx: _Ctx) -> None:
             y = _series(frame, col)
             if t is None or y is None:
                 continue
-            ax.plot(t, y, color=color if ls == "-" else "0.35", linestyle=ls, linewidth=0.8, label=lab)
+            _plot(ax, t, y, color=color if ls == "-" else "0.35", linestyle=ls, linewidth=0.8, label=lab)
             drawn = True
             t_all.append(t)
         ax.set_title(ctx.labels[name], fontsize=FONT_SIZE, loc="left", pad=2)
@@ -405,7 +479,10 @@ def _xy_panel(ax, ctx: _Ctx) -> None:
             if first_out.size:
                 x, y = x[: first_out[0]], y[: first_out[0]]
                 cut = was_cut = True
-        ax.plot(x, y, label=ctx.labels[name], **ctx.styles[name])
+        t = _series(ctx.runs[name], "time")
+        # decimated along time (x and y extremes per time bucket); no time: every sample
+        _plot(ax, x, y, t=t[: x.size] if t is not None else np.arange(x.size, dtype=float),
+              label=ctx.labels[name], **ctx.styles[name])
         ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
         if ok.size:
             ax.plot(x[ok[0]], y[ok[0]], marker="o", color=color, markersize=3.5, linestyle="none")
@@ -415,7 +492,8 @@ def _xy_panel(ax, ctx: _Ctx) -> None:
     for name in ctx.order:  # the reference path, once (every run tracks the same reference)
         ref = reference_path(ctx.runs[name], ctx.reduction)
         if ref is not None:
-            ax.plot(*ref, label="reference path", zorder=3, **_REF_STYLE)
+            t = _series(ctx.runs[name], "time")
+            _plot(ax, *ref, t=t, label="reference path", zorder=3, **_REF_STYLE)
             break
     ax.set_xlabel("$x$ [m]")
     ax.set_ylabel("$y$ [m]")
@@ -438,7 +516,7 @@ def _path_error_panel(ax, ctx: _Ctx) -> None:
             continue
         d = np.hypot(x - ref[0], y - ref[1])
         d = np.where(d > 0, d, np.nan)
-        ax.plot(t, d, label="_", **ctx.styles[name])
+        _plot(ax, t, d, label="_", **ctx.styles[name])
         drawn.append(d)
     ax.set_xlabel("time $t$ [s]")
     ax.set_ylabel(r"$\|(x, y) - (x_d, y_d)\|$ [m]")
@@ -483,16 +561,22 @@ def _quiet_font_subsetting():
 
 def _save(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
     paths = []
-    for fmt in formats:
+    for k, fmt in enumerate(formats):
         path = out_dir / f"{stem}.{fmt}"
         kwargs: dict = {"format": fmt}
         if fmt in ("png", "jpg", "jpeg", "tif", "tiff", "webp"):
             kwargs["dpi"] = PNG_DPI
+        if fmt == "png":
+            kwargs["pil_kwargs"] = {"compress_level": 3}  # half the encoding time of 6, 3 % larger
         if fmt == "pdf":
             kwargs["metadata"] = {"CreationDate": None}  # reproducible bytes
         with _quiet_font_subsetting():
             atomic_write(path, lambda fh: fig.savefig(fh, **kwargs), binary=True)
         paths.append(path)
+        if k == 0 and len(formats) > 1:
+            # the constrained layout solved while drawing the first format (in figure units, so
+            # it holds at any dpi) stays for the others: freeze it rather than solve it again
+            fig.set_layout_engine("none")
     return paths
 
 
@@ -865,7 +949,7 @@ def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.Pat
                     st = {**st, "drawstyle": "steps-post", "markevery": 1}
                 if not np.isfinite(y).any():
                     continue
-                ax.plot(x, y, label=legend_label(lab), **st)
+                _plot(ax, x, y, label=legend_label(lab), **st)
                 drawn = True
                 if lab in diverged:
                     i = _last_finite(x, y)
