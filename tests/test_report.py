@@ -475,7 +475,10 @@ def test_build_report_rejects_non_sweep(tmp_path):
 
 
 def test_atomic_write_reports_one_line_error_naming_path(tmp_path):
-    target = tmp_path / "missing_dir" / "x.txt"
+    # the writer creates a missing folder (nhmr_exp.files.atomic_write); a folder that cannot be
+    # created, because a file holds its name, fails
+    (tmp_path / "a_file").write_text("not a folder", encoding="utf-8")
+    target = tmp_path / "a_file" / "x.txt"
     with pytest.raises(OSError) as info:
         report.atomic_write(target, lambda fh: fh.write("x"))
     assert str(target) in str(info.value) and "\n" not in str(info.value)
