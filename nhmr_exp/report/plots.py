@@ -27,8 +27,9 @@ from matplotlib.figure import Figure
 
 from nhmr_exp.report.common import ReportIOError, atomic_write, controller_label, controller_sort_key
 
-__all__ = ["FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "controller_styles", "long_horizon_figures",
-           "make_figures", "param_figure", "reference_path", "tradeoff_figure"]
+__all__ = ["ENVELOPE_BUCKETS", "FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "controller_styles",
+           "envelope_indices", "long_horizon_figures", "make_figures", "param_figure", "reference_path",
+           "tradeoff_figure"]
 
 #: File stem → one-line caption, in figure order.
 FIGURES: dict[str, str] = {
@@ -183,6 +184,79 @@ def _specs(reduction: str) -> dict[str, list[_Panel]]:
 # --------------------------------------------------------------------------
 
 
+#: Time buckets per drawn curve (:func:`envelope_indices`): about two per pixel of a panel
+#: (3.5 in at 200 dpi = 700 px), so a curve of any length is drawn from at most ~3000 samples.
+ENVELOPE_BUCKETS = 1500
+
+
+def envelope_indices(t: np.ndarray, *ys: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> np.ndarray:
+    """Indices of the samples that draw ``ys`` against ``t`` as they look at the figure's resolution.
+
+    The time range is cut into ``buckets`` equal buckets; in each bucket the samples where each
+    of ``ys`` takes its minimum and its maximum are kept (so a chattering torque still reaches
+    its true extremes and fills its band), with the first and last finite sample of every
+    finite stretch.  A non-finite sample (in ``t`` or any of ``ys``) after a finite one is kept
+    too, so the drawn line breaks where the data has a gap and never bridges it.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Non-decreasing sample times [s] (any other order: every index is returned).
+    *ys : ndarray, shape (n,) each
+        The signals drawn (both coordinates for an x–y path); none means ``t`` itself.
+    buckets : int
+        Number of time buckets (>= 1).
+
+    Returns
+    -------
+    ndarray of int, shape (m,)
+        Increasing indices into the samples, m <= n; every index when n is already small
+        (n <= 2 · buckets · len(ys)).
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    ys = tuple(np.asarray(y, dtype=float).reshape(-1) for y in ys) or (t,)
+    n = t.size
+    if buckets < 1:
+        raise ValueError(f"envelope_indices: buckets={buckets}: must be >= 1")
+    if any(y.size != n for y in ys):
+        raise ValueError("envelope_indices: every signal needs the length of t")
+    everything = np.arange(n)
+    if n <= 2 * buckets * len(ys):
+        return everything
+    finite = np.isfinite(t)
+    for y in ys:
+        finite &= np.isfinite(y)
+    f = np.flatnonzero(finite)
+    if f.size < 2 or np.any(np.diff(t[f]) < 0):
+        return everything
+    t0, t1 = t[f[0]], t[f[-1]]
+    if not t1 > t0:
+        return everything
+    bucket = np.minimum(((t[f] - t0) * (buckets / (t1 - t0))).astype(np.int64), buckets - 1)
+    stretch = np.cumsum(~finite)[f]  # +1 after every non-finite sample: buckets never cross a gap
+    group = stretch * buckets + bucket  # non-decreasing along f
+    new = np.empty(f.size, dtype=bool)
+    new[0] = True
+    np.not_equal(group[1:], group[:-1], out=new[1:])
+    gid = np.cumsum(new) - 1
+    first = np.flatnonzero(new)
+    last = np.append(first[1:] - 1, f.size - 1)
+    keep = [f[first[np.r_[True, stretch[first[1:]] != stretch[first[:-1]]]]],  # starts of stretches
+            f[last[np.r_[stretch[last[1:]] != stretch[last[:-1]], True]]]]  # ends of stretches
+    for y in ys:
+        order = np.lexsort((y[f], gid))  # by bucket, then by value (stable: first of equal values)
+        keep += [f[order[first]], f[order[last]]]  # the bucket's min and max
+    gaps = np.flatnonzero(~finite[1:] & finite[:-1]) + 1  # the first sample of each gap
+    return np.unique(np.concatenate([*keep, gaps]))
+
+
+def _plot(ax, x: np.ndarray, y: np.ndarray, *, t: np.ndarray | None = None, **style):
+    """``ax.plot(x, y, **style)`` from the samples :func:`envelope_indices` keeps; ``t`` is the
+    time of a parametric curve (x–y path), else x is the time."""
+    idx = envelope_indices(x, y) if t is None else envelope_indices(t, x, y)
+    return ax.plot(x[idx], y[idx], **style)
+
+
 def _series(frame: pd.DataFrame, column: str) -> np.ndarray | None:
     if column not in frame.columns:
         return None
@@ -265,7 +339,7 @@ def _inset(ax, curves: Sequence[tuple[np.ndarray, np.ndarray, dict]]) -> None:
     for t, y, style in curves:
         keep = (t >= t0) & np.isfinite(y)
         if keep.sum() >= 2:
-            ins.plot(t[keep], y[keep], **{**style, "markevery": (0.05, 0.25)})
+            _plot(ins, t[keep], y[keep], **{**style, "markevery": (0.05, 0.25)})
             shown.append(y[keep])
     if not shown:
         ins.remove()
@@ -293,7 +367,7 @@ def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
             continue
         style = ctx.styles[name]
         # an error panel carries no legend entries (the tracking panel above has them)
-        ax.plot(t, y, label=ctx.labels[name] if panel.minus is None else "_", **style)
+        _plot(ax, t, y, label=ctx.labels[name] if panel.minus is None else "_", **style)
         t_all.append(t)
         if name in ctx.diverged:
             wild.append(y)
@@ -309,7 +383,7 @@ def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
             frame = ctx.runs[name]
             t, r = _series(frame, "time"), _series(frame, panel.reference)
             if t is not None and r is not None:
-                ax.plot(t, r, label=panel.ref_label, zorder=3, **_REF_STYLE)
+                _plot(ax, t, r, label=panel.ref_label, zorder=3, **_REF_STYLE)
                 normal.append(r)
                 t_all.append(t)
                 break
@@ -343,7 +417,7 @@ def _torque_panels(fig: Figure, ctx: _Ctx) -> None:
             y = _series(frame, col)
             if t is None or y is None:
                 continue
-            ax.plot(t, y, color=color if ls == "-" else "0.35", linestyle=ls, linewidth=0.8, label=lab)
+            _plot(ax, t, y, color=color if ls == "-" else "0.35", linestyle=ls, linewidth=0.8, label=lab)
             drawn = True
             t_all.append(t)
         ax.set_title(ctx.labels[name], fontsize=FONT_SIZE, loc="left", pad=2)
@@ -405,7 +479,10 @@ def _xy_panel(ax, ctx: _Ctx) -> None:
             if first_out.size:
                 x, y = x[: first_out[0]], y[: first_out[0]]
                 cut = was_cut = True
-        ax.plot(x, y, label=ctx.labels[name], **ctx.styles[name])
+        t = _series(ctx.runs[name], "time")
+        # decimated along time (x and y extremes per time bucket); no time: every sample
+        _plot(ax, x, y, t=t[: x.size] if t is not None else np.arange(x.size, dtype=float),
+              label=ctx.labels[name], **ctx.styles[name])
         ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
         if ok.size:
             ax.plot(x[ok[0]], y[ok[0]], marker="o", color=color, markersize=3.5, linestyle="none")
@@ -415,7 +492,8 @@ def _xy_panel(ax, ctx: _Ctx) -> None:
     for name in ctx.order:  # the reference path, once (every run tracks the same reference)
         ref = reference_path(ctx.runs[name], ctx.reduction)
         if ref is not None:
-            ax.plot(*ref, label="reference path", zorder=3, **_REF_STYLE)
+            t = _series(ctx.runs[name], "time")
+            _plot(ax, *ref, t=t, label="reference path", zorder=3, **_REF_STYLE)
             break
     ax.set_xlabel("$x$ [m]")
     ax.set_ylabel("$y$ [m]")
@@ -438,7 +516,7 @@ def _path_error_panel(ax, ctx: _Ctx) -> None:
             continue
         d = np.hypot(x - ref[0], y - ref[1])
         d = np.where(d > 0, d, np.nan)
-        ax.plot(t, d, label="_", **ctx.styles[name])
+        _plot(ax, t, d, label="_", **ctx.styles[name])
         drawn.append(d)
     ax.set_xlabel("time $t$ [s]")
     ax.set_ylabel(r"$\|(x, y) - (x_d, y_d)\|$ [m]")
@@ -483,16 +561,22 @@ def _quiet_font_subsetting():
 
 def _save(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
     paths = []
-    for fmt in formats:
+    for k, fmt in enumerate(formats):
         path = out_dir / f"{stem}.{fmt}"
         kwargs: dict = {"format": fmt}
         if fmt in ("png", "jpg", "jpeg", "tif", "tiff", "webp"):
             kwargs["dpi"] = PNG_DPI
+        if fmt == "png":
+            kwargs["pil_kwargs"] = {"compress_level": 3}  # half the encoding time of 6, 3 % larger
         if fmt == "pdf":
             kwargs["metadata"] = {"CreationDate": None}  # reproducible bytes
         with _quiet_font_subsetting():
             atomic_write(path, lambda fh: fig.savefig(fh, **kwargs), binary=True)
         paths.append(path)
+        if k == 0 and len(formats) > 1:
+            # the constrained layout solved while drawing the first format (in figure units, so
+            # it holds at any dpi) stays for the others: freeze it rather than solve it again
+            fig.set_layout_engine("none")
     return paths
 
 
@@ -517,6 +601,136 @@ def _check_formats(formats: Sequence[str] | str) -> list[str]:
 # --------------------------------------------------------------------------
 
 
+#: Figures drawn by the helper process while this one draws the others (see :func:`make_figures`):
+#: about half the drawing time, less the helper's start-up (importing matplotlib, ~1 s).
+_HELPER_STEMS = ("fig2_velocity_errors", "fig5_nu1_tracking", "fig6_nu2_tracking", "fig8_wheel_torques")
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _draw_figure(stem: str, ctx: _Ctx, specs: Mapping[str, list[_Panel]]) -> Figure:
+    """The figure ``stem`` of :data:`FIGURES`, drawn (not saved); call under ``rc_context(_RC)``."""
+    if stem == "fig7_xy_path":
+        fig = _new_figure(1, len(ctx.order) + 1)
+        fig.set_size_inches(PANEL_SIZE[0], fig.get_size_inches()[1] + 0.7 * PANEL_SIZE[1])
+        ax_xy, ax_err = fig.subplots(2, 1, height_ratios=[1.0, 0.7])
+        _xy_panel(ax_xy, ctx)
+        _path_error_panel(ax_err, ctx)
+    elif stem == "fig8_wheel_torques":
+        fig = _new_figure(len(ctx.order), 2)
+        fig.set_size_inches(PANEL_SIZE[0], 0.55 * PANEL_SIZE[1] * len(ctx.order) + 2 * _LEGEND_ROW + 0.1)
+        _torque_panels(fig, ctx)
+    else:
+        panels = specs[stem]
+        n_entries = len(ctx.order) + sum(1 for p in panels if p.reference)
+        fig = _new_figure(len(panels), n_entries)
+        axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+        for ax, panel in zip(axes, panels):
+            _time_panel(ax, ctx, panel)
+        axes[-1].set_xlabel("time $t$ [s]")
+    _legend(fig)
+    return fig
+
+
+def _figure_files(stems: Sequence[str], runs: Mapping[str, pd.DataFrame], diverged: Collection[str],
+                  reduction: str, out: Path, fmts: Sequence[str]) -> dict[str, list[Path]]:
+    """Draw and save the figures ``stems``: stem -> written paths (also run in the helper process)."""
+    ctx = _Ctx(runs, diverged, reduction)
+    specs = _specs(reduction)
+    written: dict[str, list[Path]] = {}
+    with matplotlib.rc_context(_RC):
+        for stem in stems:
+            fig = _draw_figure(stem, ctx, specs)
+            try:
+                written[stem] = _save(fig, out, stem, fmts)
+            finally:
+                fig.clear()
+                del fig
+    return written
+
+
+class _Helper:
+    """A fresh ``python -m nhmr_exp.report.plots`` process drawing :data:`_HELPER_STEMS`.
+
+    The task goes in by pickle on its stdin, the written paths (or the exception raised) come
+    back by pickle on its stdout.  A plain subprocess rather than :mod:`multiprocessing`:
+    a spawned worker would re-import the caller's main script, which re-runs a script that
+    calls :func:`make_figures` without an ``if __name__ == "__main__"`` guard.
+    """
+
+    def __init__(self, task: tuple) -> None:
+        import pickle
+        import subprocess
+        import sys
+
+        # the folder holding this package first on the helper's path: it imports this very code
+        root = str(Path(__file__).resolve().parents[2])
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+        self.proc = subprocess.Popen([sys.executable, "-m", "nhmr_exp.report.plots"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, env=env)
+        try:
+            self.proc.stdin.write(pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL))
+            self.proc.stdin.close()
+        except OSError:  # it died at once (BrokenPipeError): result() says so
+            pass
+
+    def result(self) -> dict[str, list[Path]] | None:
+        """The written paths, None if the helper failed to answer; re-raises its exception."""
+        import pickle
+
+        data = self.proc.stdout.read()
+        self.proc.stdout.close()
+        if self.proc.wait() != 0 or not data:
+            return None
+        ok, value = pickle.loads(data)
+        if not ok:
+            raise value
+        return value
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def _helper_main() -> None:
+    """Entry point of :class:`_Helper`: unpickle the task from stdin, draw, pickle the result."""
+    import pickle
+    import sys
+
+    task = pickle.loads(sys.stdin.buffer.read())
+    try:
+        answer = (True, _figure_files(*task))
+    except Exception as err:  # noqa: BLE001 - handed back to the caller, which raises it
+        answer = (False, err)
+    sys.stdout.buffer.write(pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def _idle_cpu() -> bool:
+    """True if a second CPU is usable and idle: the 1-min load average (this process included)
+    leaves one free.  On a busy machine a helper process only adds its start-up."""
+    cpus = _usable_cpus()
+    if cpus < 2:
+        return False
+    try:
+        return os.getloadavg()[0] < cpus - 0.5
+    except (AttributeError, OSError):  # no load average on this system
+        return True
+
+
+def _start_helper(runs, diverged, reduction, out, fmts) -> _Helper | None:
+    """A :class:`_Helper` drawing :data:`_HELPER_STEMS`, None if it cannot be started."""
+    try:
+        return _Helper((_HELPER_STEMS, dict(runs), list(diverged), reduction, out, list(fmts)))
+    except OSError:
+        return None
+
+
 def make_figures(
     runs: Mapping[str, pd.DataFrame],
     out_dir: str | os.PathLike,
@@ -524,6 +738,7 @@ def make_figures(
     reduction: str = "y_theta",
     formats: Sequence[str] = ("png", "pdf"),
     diverged: Collection[str] = (),
+    processes: int | None = None,
 ) -> list[Path]:
     """Draw the 8 figures of :data:`FIGURES` and save each in every format.
 
@@ -533,6 +748,12 @@ def make_figures(
     runs that diverged: they are drawn up to their end (marked ×), and the
     axis range follows the other curves if a diverging one leaves it far
     behind.  Returns the written paths, figure by figure.
+
+    Matplotlib's cost per figure (text and tick layout, the Type 42 font subsets of each PDF)
+    does not depend on the length of the runs (curves are drawn from their envelope, see
+    :func:`envelope_indices`), so with ``processes=2`` a fresh helper process draws half of the
+    figures meanwhile; ``processes=1`` draws all of them here; None (default) uses the helper
+    when a second CPU is idle.  The files are the same either way.
     """
     if not runs:
         raise ValueError("make_figures: no runs to plot")
@@ -542,36 +763,22 @@ def make_figures(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ReportIOError(f"cannot create folder {out}: {err.strerror or err}") from err
-    ctx = _Ctx(runs, diverged, reduction)
-    specs = _specs(reduction)
-    written: list[Path] = []
-    with matplotlib.rc_context(_RC):
-        for stem in FIGURES:
-            if stem == "fig7_xy_path":
-                fig = _new_figure(1, len(ctx.order) + 1)
-                fig.set_size_inches(PANEL_SIZE[0], fig.get_size_inches()[1] + 0.7 * PANEL_SIZE[1])
-                ax_xy, ax_err = fig.subplots(2, 1, height_ratios=[1.0, 0.7])
-                _xy_panel(ax_xy, ctx)
-                _path_error_panel(ax_err, ctx)
-            elif stem == "fig8_wheel_torques":
-                fig = _new_figure(len(ctx.order), 2)
-                fig.set_size_inches(PANEL_SIZE[0], 0.55 * PANEL_SIZE[1] * len(ctx.order) + 2 * _LEGEND_ROW + 0.1)
-                _torque_panels(fig, ctx)
-            else:
-                panels = specs[stem]
-                n_entries = len(ctx.order) + sum(1 for p in panels if p.reference)
-                fig = _new_figure(len(panels), n_entries)
-                axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
-                for ax, panel in zip(axes, panels):
-                    _time_panel(ax, ctx, panel)
-                axes[-1].set_xlabel("time $t$ [s]")
-            _legend(fig)
-            try:
-                written += _save(fig, out, stem, fmts)
-            finally:
-                fig.clear()
-                del fig
-    return written
+    if processes is not None and processes < 1:
+        raise ValueError(f"make_figures: processes={processes}: must be >= 1")
+    use_helper = _idle_cpu() if processes is None else processes > 1
+    helper = _start_helper(runs, diverged, reduction, out, fmts) if use_helper else None
+    try:
+        here = [s for s in FIGURES if helper is None or s not in _HELPER_STEMS]
+        files = _figure_files(here, runs, diverged, reduction, out, fmts)
+        if helper is not None:
+            theirs = helper.result()
+            if theirs is None:  # the helper died (killed, out of memory): draw its share here
+                theirs = _figure_files(_HELPER_STEMS, runs, diverged, reduction, out, fmts)
+            files.update(theirs)
+    finally:
+        if helper is not None:
+            helper.close()
+    return [p for stem in FIGURES for p in files[stem]]
 
 
 # --------------------------------------------------------------------------
@@ -865,7 +1072,7 @@ def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.Pat
                     st = {**st, "drawstyle": "steps-post", "markevery": 1}
                 if not np.isfinite(y).any():
                     continue
-                ax.plot(x, y, label=legend_label(lab), **st)
+                _plot(ax, x, y, label=legend_label(lab), **st)
                 drawn = True
                 if lab in diverged:
                     i = _last_finite(x, y)
@@ -886,3 +1093,7 @@ def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.Pat
             finally:
                 fig.clear()
     return written
+
+
+if __name__ == "__main__":
+    _helper_main()
