@@ -265,25 +265,3 @@ def test_drawn_curves_are_decimated_to_the_envelope(runs):
     chatter = fig.axes[ctx.order.index("smc_rbf")].get_lines()[0].get_ydata()
     assert chatter.max() == long["smc_rbf"]["tau_right"].max()  # the true extremes are drawn
     assert chatter.min() == long["smc_rbf"]["tau_right"].min()
-
-
-def test_helper_process_writes_the_same_figures(runs, tmp_path, monkeypatch):
-    two = make_figures(runs, tmp_path / "two", formats=("png",), processes=2)
-    one = make_figures(runs, tmp_path / "one", formats=("png",), processes=1)
-    assert [p.name for p in two] == [p.name for p in one] == [f"{s}.png" for s in STEMS]
-    for a, b in zip(two, one):
-        assert a.read_bytes() == b.read_bytes(), a.name  # drawn elsewhere, same pixels
-    # a helper that dies (killed, out of memory) leaves its figures to this process
-    monkeypatch.setattr(plots._Helper, "result", lambda self: None)
-    again = make_figures(runs, tmp_path / "fallback", formats=("png",), processes=2)
-    assert [p.name for p in again] == [p.name for p in one] and all(p.is_file() for p in again)
-    with pytest.raises(ValueError, match="processes"):
-        make_figures(runs, tmp_path, processes=0)
-
-
-def test_helper_process_hands_back_its_error(runs, tmp_path):
-    blocker = tmp_path / "out"
-    blocker.mkdir()
-    (blocker / "fig2_velocity_errors.png").mkdir()  # a folder where the helper's file goes
-    with pytest.raises(OSError, match="fig2_velocity_errors"):  # the helper's one-line ReportIOError
-        make_figures(runs, blocker, formats=("png",), processes=2)

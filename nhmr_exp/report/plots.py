@@ -601,136 +601,6 @@ def _check_formats(formats: Sequence[str] | str) -> list[str]:
 # --------------------------------------------------------------------------
 
 
-#: Figures drawn by the helper process while this one draws the others (see :func:`make_figures`):
-#: about half the drawing time, less the helper's start-up (importing matplotlib, ~1 s).
-_HELPER_STEMS = ("fig2_velocity_errors", "fig5_nu1_tracking", "fig6_nu2_tracking", "fig8_wheel_torques")
-
-
-def _usable_cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
-def _draw_figure(stem: str, ctx: _Ctx, specs: Mapping[str, list[_Panel]]) -> Figure:
-    """The figure ``stem`` of :data:`FIGURES`, drawn (not saved); call under ``rc_context(_RC)``."""
-    if stem == "fig7_xy_path":
-        fig = _new_figure(1, len(ctx.order) + 1)
-        fig.set_size_inches(PANEL_SIZE[0], fig.get_size_inches()[1] + 0.7 * PANEL_SIZE[1])
-        ax_xy, ax_err = fig.subplots(2, 1, height_ratios=[1.0, 0.7])
-        _xy_panel(ax_xy, ctx)
-        _path_error_panel(ax_err, ctx)
-    elif stem == "fig8_wheel_torques":
-        fig = _new_figure(len(ctx.order), 2)
-        fig.set_size_inches(PANEL_SIZE[0], 0.55 * PANEL_SIZE[1] * len(ctx.order) + 2 * _LEGEND_ROW + 0.1)
-        _torque_panels(fig, ctx)
-    else:
-        panels = specs[stem]
-        n_entries = len(ctx.order) + sum(1 for p in panels if p.reference)
-        fig = _new_figure(len(panels), n_entries)
-        axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
-        for ax, panel in zip(axes, panels):
-            _time_panel(ax, ctx, panel)
-        axes[-1].set_xlabel("time $t$ [s]")
-    _legend(fig)
-    return fig
-
-
-def _figure_files(stems: Sequence[str], runs: Mapping[str, pd.DataFrame], diverged: Collection[str],
-                  reduction: str, out: Path, fmts: Sequence[str]) -> dict[str, list[Path]]:
-    """Draw and save the figures ``stems``: stem -> written paths (also run in the helper process)."""
-    ctx = _Ctx(runs, diverged, reduction)
-    specs = _specs(reduction)
-    written: dict[str, list[Path]] = {}
-    with matplotlib.rc_context(_RC):
-        for stem in stems:
-            fig = _draw_figure(stem, ctx, specs)
-            try:
-                written[stem] = _save(fig, out, stem, fmts)
-            finally:
-                fig.clear()
-                del fig
-    return written
-
-
-class _Helper:
-    """A fresh ``python -m nhmr_exp.report.plots`` process drawing :data:`_HELPER_STEMS`.
-
-    The task goes in by pickle on its stdin, the written paths (or the exception raised) come
-    back by pickle on its stdout.  A plain subprocess rather than :mod:`multiprocessing`:
-    a spawned worker would re-import the caller's main script, which re-runs a script that
-    calls :func:`make_figures` without an ``if __name__ == "__main__"`` guard.
-    """
-
-    def __init__(self, task: tuple) -> None:
-        import pickle
-        import subprocess
-        import sys
-
-        # the folder holding this package first on the helper's path: it imports this very code
-        root = str(Path(__file__).resolve().parents[2])
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
-        self.proc = subprocess.Popen([sys.executable, "-m", "nhmr_exp.report.plots"], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, env=env)
-        try:
-            self.proc.stdin.write(pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL))
-            self.proc.stdin.close()
-        except OSError:  # it died at once (BrokenPipeError): result() says so
-            pass
-
-    def result(self) -> dict[str, list[Path]] | None:
-        """The written paths, None if the helper failed to answer; re-raises its exception."""
-        import pickle
-
-        data = self.proc.stdout.read()
-        self.proc.stdout.close()
-        if self.proc.wait() != 0 or not data:
-            return None
-        ok, value = pickle.loads(data)
-        if not ok:
-            raise value
-        return value
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
-
-
-def _helper_main() -> None:
-    """Entry point of :class:`_Helper`: unpickle the task from stdin, draw, pickle the result."""
-    import pickle
-    import sys
-
-    task = pickle.loads(sys.stdin.buffer.read())
-    try:
-        answer = (True, _figure_files(*task))
-    except Exception as err:  # noqa: BLE001 - handed back to the caller, which raises it
-        answer = (False, err)
-    sys.stdout.buffer.write(pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL))
-
-
-def _idle_cpu() -> bool:
-    """True if a second CPU is usable and idle: the 1-min load average (this process included)
-    leaves one free.  On a busy machine a helper process only adds its start-up."""
-    cpus = _usable_cpus()
-    if cpus < 2:
-        return False
-    try:
-        return os.getloadavg()[0] < cpus - 0.5
-    except (AttributeError, OSError):  # no load average on this system
-        return True
-
-
-def _start_helper(runs, diverged, reduction, out, fmts) -> _Helper | None:
-    """A :class:`_Helper` drawing :data:`_HELPER_STEMS`, None if it cannot be started."""
-    try:
-        return _Helper((_HELPER_STEMS, dict(runs), list(diverged), reduction, out, list(fmts)))
-    except OSError:
-        return None
-
-
 def make_figures(
     runs: Mapping[str, pd.DataFrame],
     out_dir: str | os.PathLike,
@@ -738,7 +608,6 @@ def make_figures(
     reduction: str = "y_theta",
     formats: Sequence[str] = ("png", "pdf"),
     diverged: Collection[str] = (),
-    processes: int | None = None,
 ) -> list[Path]:
     """Draw the 8 figures of :data:`FIGURES` and save each in every format.
 
@@ -748,12 +617,6 @@ def make_figures(
     runs that diverged: they are drawn up to their end (marked ×), and the
     axis range follows the other curves if a diverging one leaves it far
     behind.  Returns the written paths, figure by figure.
-
-    Matplotlib's cost per figure (text and tick layout, the Type 42 font subsets of each PDF)
-    does not depend on the length of the runs (curves are drawn from their envelope, see
-    :func:`envelope_indices`), so with ``processes=2`` a fresh helper process draws half of the
-    figures meanwhile; ``processes=1`` draws all of them here; None (default) uses the helper
-    when a second CPU is idle.  The files are the same either way.
     """
     if not runs:
         raise ValueError("make_figures: no runs to plot")
@@ -763,22 +626,36 @@ def make_figures(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ReportIOError(f"cannot create folder {out}: {err.strerror or err}") from err
-    if processes is not None and processes < 1:
-        raise ValueError(f"make_figures: processes={processes}: must be >= 1")
-    use_helper = _idle_cpu() if processes is None else processes > 1
-    helper = _start_helper(runs, diverged, reduction, out, fmts) if use_helper else None
-    try:
-        here = [s for s in FIGURES if helper is None or s not in _HELPER_STEMS]
-        files = _figure_files(here, runs, diverged, reduction, out, fmts)
-        if helper is not None:
-            theirs = helper.result()
-            if theirs is None:  # the helper died (killed, out of memory): draw its share here
-                theirs = _figure_files(_HELPER_STEMS, runs, diverged, reduction, out, fmts)
-            files.update(theirs)
-    finally:
-        if helper is not None:
-            helper.close()
-    return [p for stem in FIGURES for p in files[stem]]
+    ctx = _Ctx(runs, diverged, reduction)
+    specs = _specs(reduction)
+    written: list[Path] = []
+    with matplotlib.rc_context(_RC):
+        for stem in FIGURES:
+            if stem == "fig7_xy_path":
+                fig = _new_figure(1, len(ctx.order) + 1)
+                fig.set_size_inches(PANEL_SIZE[0], fig.get_size_inches()[1] + 0.7 * PANEL_SIZE[1])
+                ax_xy, ax_err = fig.subplots(2, 1, height_ratios=[1.0, 0.7])
+                _xy_panel(ax_xy, ctx)
+                _path_error_panel(ax_err, ctx)
+            elif stem == "fig8_wheel_torques":
+                fig = _new_figure(len(ctx.order), 2)
+                fig.set_size_inches(PANEL_SIZE[0], 0.55 * PANEL_SIZE[1] * len(ctx.order) + 2 * _LEGEND_ROW + 0.1)
+                _torque_panels(fig, ctx)
+            else:
+                panels = specs[stem]
+                n_entries = len(ctx.order) + sum(1 for p in panels if p.reference)
+                fig = _new_figure(len(panels), n_entries)
+                axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+                for ax, panel in zip(axes, panels):
+                    _time_panel(ax, ctx, panel)
+                axes[-1].set_xlabel("time $t$ [s]")
+            _legend(fig)
+            try:
+                written += _save(fig, out, stem, fmts)
+            finally:
+                fig.clear()
+                del fig
+    return written
 
 
 # --------------------------------------------------------------------------
@@ -1093,7 +970,3 @@ def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.Pat
             finally:
                 fig.clear()
     return written
-
-
-if __name__ == "__main__":
-    _helper_main()
