@@ -18,11 +18,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from nhmr_exp.report.common import NotASweep, as_float, natural_key, one_line
 
-__all__ = ["KNOWN_REDUCTIONS", "BASE_COLUMNS", "Job", "find_jobs", "metrics_frame", "param_text"]
+__all__ = ["KNOWN_REDUCTIONS", "BASE_COLUMNS", "Job", "find_jobs", "metrics_frame", "param_text", "column", "per_run", "status_array"]
 
 #: Reductions the figures know how to label (see :mod:`nhmr_exp.model.robot`).
 KNOWN_REDUCTIONS: tuple[str, ...] = ("y_theta", "v_omega")
@@ -227,3 +228,32 @@ def metrics_frame(jobs: Iterable[Job]) -> pd.DataFrame:
             frame[c] = frame[c].where(frame[c].notna(), "")
     return frame
 
+
+# -- per-run quantities (shared by the tables and the studies) ------------------------------
+
+def column(sub: pd.DataFrame, name: str) -> np.ndarray:
+    if name not in sub.columns:
+        return np.full(len(sub), np.nan)
+    return pd.to_numeric(sub[name], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+
+
+def per_run(sub: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The Table-1 quantities of each run of ``sub``, shape (len(sub),) each; non-finite values
+    (NaN, ±inf, missing) are kept as they are: the callers count them (the tables' statistics)."""
+    right, left = column(sub, "peak_tau.right"), column(sub, "peak_tau.left")
+    with np.errstate(invalid="ignore"):
+        peak = np.maximum(np.abs(right), np.abs(left))  # NaN if either is NaN
+    if "peak_tau" in sub.columns:  # the combined metric, where the recorder writes one
+        peak = np.where(np.isnan(right) & np.isnan(left), column(sub, "peak_tau"), peak)
+    chat_r, chat_l = column(sub, "chattering.right"), column(sub, "chattering.left")
+    return {
+        "L2_eta1": column(sub, "l2.eta1"),
+        "L2_eta2": column(sub, "l2.eta2"),
+        "peak_tau": peak,
+        "energy": column(sub, "energy"),
+        "chattering": 0.5 * (chat_r + chat_l),
+    }
+
+
+def status_array(sub: pd.DataFrame) -> np.ndarray:
+    return sub["status"].astype(str).to_numpy() if "status" in sub else np.array(["unknown"] * len(sub))

@@ -41,7 +41,7 @@ def _order_key(value: str, order: Sequence[str]) -> tuple:
 
 def _summary(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     """Mean of each quantity over the completed runs with a finite value, per ``keys``."""
-    from nhmr_exp.report.tables import _per_run, _status_array  # the one definition of the quantities
+    from nhmr_exp.report.jobs import per_run as _per_run, status_array as _status_array  # one definition
 
     rows = []
     for key, sub in frame.groupby(keys, sort=False, dropna=False):

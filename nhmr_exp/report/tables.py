@@ -74,6 +74,7 @@ from nhmr_exp.report.common import (
     safe_name,
     write_text as _write_text,
 )
+from nhmr_exp.report.jobs import column as _column, per_run as _per_run, status_array as _status_array
 from nhmr_exp.report.jobs import Job, find_jobs, metrics_frame
 from nhmr_exp.report.studies import DEFAULT_DEFINITION
 
@@ -94,30 +95,6 @@ _QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "cha
 # --------------------------------------------------------------------------
 # Table 1
 # --------------------------------------------------------------------------
-
-
-def _column(sub: pd.DataFrame, name: str) -> np.ndarray:
-    if name not in sub.columns:
-        return np.full(len(sub), np.nan)
-    return pd.to_numeric(sub[name], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
-
-
-def _per_run(sub: pd.DataFrame) -> dict[str, np.ndarray]:
-    """The Table-1 quantities of each run of ``sub``, shape (len(sub),) each; non-finite values
-    (NaN, ±inf, missing) are kept as they are: the callers count them (:func:`_stats`)."""
-    right, left = _column(sub, "peak_tau.right"), _column(sub, "peak_tau.left")
-    with np.errstate(invalid="ignore"):
-        peak = np.maximum(np.abs(right), np.abs(left))  # NaN if either is NaN
-    if "peak_tau" in sub.columns:  # the combined metric, where the recorder writes one
-        peak = np.where(np.isnan(right) & np.isnan(left), _column(sub, "peak_tau"), peak)
-    chat_r, chat_l = _column(sub, "chattering.right"), _column(sub, "chattering.left")
-    return {
-        "L2_eta1": _column(sub, "l2.eta1"),
-        "L2_eta2": _column(sub, "l2.eta2"),
-        "peak_tau": peak,
-        "energy": _column(sub, "energy"),
-        "chattering": 0.5 * (chat_r + chat_l),
-    }
 
 
 def _stats(v: np.ndarray, row: dict[str, Any], q: str, *, median: bool = False,
@@ -515,10 +492,6 @@ def _sorted_groups(frame: pd.DataFrame, keys: Sequence[str]):
         groups.append((dict(zip(keys, key)), sub))
     groups.sort(key=lambda g: tuple(_num_key(g[0][k]) for k in keys))
     yield from groups
-
-
-def _status_array(sub: pd.DataFrame) -> np.ndarray:
-    return sub["status"].astype(str).to_numpy() if "status" in sub else np.array(["unknown"] * len(sub))
 
 
 def robustness_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = None,
