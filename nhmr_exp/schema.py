@@ -3,8 +3,8 @@
 The groups whose options name a class by ``_target_`` (robot, trajectory,
 disturbance, controller) are checked by :func:`nhmr_exp.experiment.build`
 (targets, value types, sizes) and validated by the classes' keyword-only
-constructors; ``sim``, ``log``, ``initial``, ``measurement``, ``batch`` and
-``limits`` are typed here, so a misspelt key or a wrong type fails when the
+constructors; ``sim``, ``log``, ``initial``, ``measurement``, ``batch``,
+``limits`` and ``objective`` are typed here, so a misspelt key or a wrong type fails when the
 config is composed.
 """
 
@@ -91,6 +91,18 @@ class LimitsConf:
 
 
 @dataclass
+class ObjectiveConf:
+    """``objective.*``: the cost a sweeper minimises (:func:`nhmr_exp.experiment.objective`).
+
+    ``energy_weight``: w >= 0 [cost per N^2 m^2 s] of the control energy in
+    ``L2[eta1] + L2[eta2] + w * energy``; 0 (default) = the L2 sum alone. The objective reads it
+    from the job's overrides, so set it on the command line (or in the sweeper's overrides).
+    """
+
+    energy_weight: float = 0.0
+
+
+@dataclass
 class Config:
     robot: Any = None
     trajectory: Any = None
@@ -103,6 +115,7 @@ class Config:
     measurement: MeasurementConf = field(default_factory=MeasurementConf)
     batch: BatchConf = field(default_factory=BatchConf)
     limits: LimitsConf = field(default_factory=LimitsConf)
+    objective: ObjectiveConf = field(default_factory=ObjectiveConf)
     seed: int = 0
 
 
