@@ -1,0 +1,322 @@
+"""Tables and figure of the fair comparison (:mod:`nhmr_exp.fair`).
+
+Reads a flow's folder (``tune/<controller>/`` Optuna studies, ``eval/{tuned,paper}/<controller>/``
+held-out batches) and writes into it:
+
+* ``fair.md`` — the budget as read back from the study folders, the tuned gains beside the
+  paper's shared ones, the held-out means with 95 % t intervals, and how often the paper's
+  ranking holds on the held-out conditions with each gain set;
+* ``fair.csv`` (held-out means and intervals), ``fair_gains.csv``, ``fair_ranking.csv``;
+* ``fair_heldout.png`` / ``.pdf`` — held-out means and intervals, tuned beside paper gains.
+
+The cost of a simulation is ``J = L2[eta1] + L2[eta2] + w * energy``
+(:func:`nhmr_exp.experiment.objective`, the L2 norms of eq. (29)), with the flow's ``w``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
+from nhmr_exp.report.plots import controller_colors
+from nhmr_exp.report.tables import CI_LEVEL, PAPER_RANKING, t_interval
+
+__all__ = ["QUANTITIES", "gains_table", "heldout_frame", "heldout_table", "mean_ci", "ranking_frequency",
+           "write_report"]
+
+#: quantities of the held-out table: column -> (label, unit)
+QUANTITIES: dict[str, tuple[str, str]] = {
+    "L2_eta1": ("L²[η1]", "m"),
+    "L2_eta2": ("L²[η2]", "rad"),
+    "energy": ("energy ∫‖τ‖² dt", "N² m² s"),
+    "J": ("J = L²η1 + L²η2 + w·energy", ""),
+}
+GAIN_SETS = ("tuned", "paper")
+
+
+def mean_ci(values: Sequence[float] | np.ndarray, level: float = CI_LEVEL) -> tuple[float, float, float, int]:
+    """Mean and Student-t interval of ``values`` (non-finite values dropped).
+
+    Returns
+    -------
+    (mean, lo, hi, n)
+        ``mean ± t_{(1+level)/2, n-1} s / sqrt(n)`` (``s`` with ddof = 1); NaN bounds for n < 2.
+    """
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return (math.nan, math.nan, math.nan, 0)
+    lo, hi = t_interval(v, level)
+    return (float(v.mean()), lo, hi, int(v.size))
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def heldout_frame(out: Path, *, energy_weight: float) -> pd.DataFrame:
+    """One row per held-out simulation: ``gains`` (tuned | paper), ``controller``, ``seed``,
+    ``scale`` (disturbance amplitude), ``status``, ``L2_eta1`` [m], ``L2_eta2`` [rad],
+    ``energy`` [N² m² s], ``peak_tau`` [N m] and ``J`` (``inf`` unless completed)."""
+    from nhmr_exp.experiment import objective  # the one formula of the cost
+
+    rows = []
+    for g in GAIN_SETS:
+        base = Path(out) / "eval" / g
+        for cdir in sorted(base.iterdir()) if base.is_dir() else ():
+            rec = _read_json(cdir / "metrics.json")
+            if not rec:
+                continue
+            for run in rec.get("runs") or []:
+                m = run.get("metrics") or {}
+                ok = run.get("status") == "completed"
+                rows.append({
+                    "gains": g, "controller": cdir.name, "seed": run.get("seed"),
+                    "scale": float((run.get("params") or {}).get("disturbance.scale", math.nan)),
+                    "status": run.get("status"),
+                    "L2_eta1": float(m.get("l2.eta1", math.nan)) if ok else math.inf,
+                    "L2_eta2": float(m.get("l2.eta2", math.nan)) if ok else math.inf,
+                    "energy": float(m.get("energy", math.nan)) if ok else math.inf,
+                    "peak_tau": float(m.get("peak_tau", math.nan)) if ok else math.inf,
+                    "J": objective(run, energy_weight=energy_weight),
+                })
+    return pd.DataFrame(rows, columns=["gains", "controller", "seed", "scale", "status", "L2_eta1", "L2_eta2",
+                                       "energy", "peak_tau", "J"])
+
+
+def heldout_table(frame: pd.DataFrame, *, level: float = CI_LEVEL) -> pd.DataFrame:
+    """Per gain set and controller: ``n`` simulations, ``completed``, and for each of
+    :data:`QUANTITIES` its mean over the completed ones with the ``level`` t interval
+    (``<q>_mean``, ``<q>_lo``, ``<q>_hi``)."""
+    rows = []
+    for (g, c), sub in frame.groupby(["gains", "controller"], sort=False):
+        row = {"gains": g, "controller": c, "n": len(sub), "completed": int((sub["status"] == "completed").sum())}
+        for q in QUANTITIES:
+            mean, lo, hi, _ = mean_ci(sub[q].to_numpy())
+            row.update({f"{q}_mean": mean, f"{q}_lo": lo, f"{q}_hi": hi})
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    if table.empty:
+        return table
+    table["_g"] = table["gains"].map(lambda g: GAIN_SETS.index(g) if g in GAIN_SETS else len(GAIN_SETS))
+    table["_c"] = table["controller"].map(controller_sort_key)
+    return table.sort_values(["_g", "_c"]).drop(columns=["_g", "_c"]).reset_index(drop=True)
+
+
+def ranking_frequency(frame: pd.DataFrame, *, order: Sequence[str] = PAPER_RANKING,
+                      quantities: Sequence[str] = ("L2_eta1", "L2_eta2", "J")) -> pd.DataFrame:
+    """How often ``order`` (best first; default the paper's: proposed < Δ = 0 < stand-in) holds.
+
+    A condition is one (seed, amplitude) pair of a gain set where every controller of ``order``
+    has a simulation; it holds for a quantity when the values are strictly increasing along
+    ``order`` (a run that did not complete counts as ``inf``, the worst). One row per gain set
+    and amplitude, and an ``all`` row per gain set: ``conditions`` and, per quantity,
+    ``holds.<q>`` (count) and ``freq.<q>`` (fraction).
+    """
+    order = list(order)
+    rows = []
+    sub = frame[frame["controller"].isin(order)]
+    for g, gsub in sub.groupby("gains", sort=False):
+        wide = {q: gsub.pivot_table(index=["seed", "scale"], columns="controller", values=q, aggfunc="first")
+                for q in quantities}
+        idx = wide[quantities[0]].dropna(subset=order).index if all(
+            c in wide[quantities[0]].columns for c in order) else pd.MultiIndex.from_tuples([], names=["seed", "scale"])
+        holds = {}
+        for q in quantities:
+            w = wide[q].reindex(idx)
+            ok = np.ones(len(w), dtype=bool)
+            for a, b in zip(order, order[1:]):
+                ok &= (w[a] < w[b]).to_numpy()
+            holds[q] = pd.Series(ok, index=idx)
+        scales = sorted({s for _, s in idx})
+        for label, mask in [("all", None)] + [(s, s) for s in scales]:
+            sel = np.ones(len(idx), dtype=bool) if mask is None else np.array([s == mask for _, s in idx])
+            row = {"gains": g, "scale": label, "conditions": int(sel.sum())}
+            for q in quantities:
+                k = int(holds[q].to_numpy()[sel].sum())
+                row[f"holds.{q}"] = k
+                row[f"freq.{q}"] = k / sel.sum() if sel.sum() else math.nan
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _paper_value(cfg_path: Path, key: str):
+    from omegaconf import Container, OmegaConf
+
+    try:
+        v = OmegaConf.select(OmegaConf.load(cfg_path), key, default=None)
+    except Exception:  # no such file or key: shown as "–"
+        return None
+    return OmegaConf.to_container(v) if isinstance(v, Container) else v
+
+
+def gains_table(out: Path, controllers: Sequence[str]) -> pd.DataFrame:
+    """One row per controller and tuned key: ``controller``, ``key``, ``tuned`` (Optuna's best),
+    ``paper`` (the shared value, read from the paper-gains evaluation's ``.hydra/config.yaml``),
+    ``best_J`` (the study's best training cost)."""
+    from omegaconf import OmegaConf
+
+    rows = []
+    for c in controllers:
+        res_path = Path(out) / "tune" / c / "optimization_results.yaml"
+        if not res_path.is_file():
+            continue
+        res = OmegaConf.to_container(OmegaConf.load(res_path))
+        for key, val in (res.get("best_params") or {}).items():
+            paper = _paper_value(Path(out) / "eval" / "paper" / c / ".hydra" / "config.yaml", str(key))
+            if isinstance(paper, list):
+                paper = paper[0] if len(set(paper)) == 1 else json.dumps(paper)
+            rows.append({"controller": c, "key": str(key), "tuned": float(val), "paper": paper,
+                         "best_J": float(res["best_value"])})
+    return pd.DataFrame(rows, columns=["controller", "key", "tuned", "paper", "best_J"])
+
+
+# ---------------------------------------------------------------------------
+# markdown, csv, figure
+# ---------------------------------------------------------------------------
+
+def _f(x) -> str:
+    if isinstance(x, str):
+        return x
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if isinstance(x, float) and math.isinf(x):
+        return "inf"
+    return f"{x:.4g}"
+
+
+def _ci(row: Mapping, q: str) -> str:
+    return f"{_f(row[q + '_mean'])} [{_f(row[q + '_lo'])}, {_f(row[q + '_hi'])}]"
+
+
+def _budget_lines(budgets: Mapping[str, Mapping]) -> list[str]:
+    lines = ["| controller | trials run | n_trials | sampler seed | start-up trials | simulations | "
+             "training axes | w |", "|---|---|---|---|---|---|---|---|"]
+    for c, b in budgets.items():
+        axes = "; ".join(b.get("axes") or [])
+        lines.append(f"| {c} | {b['trials']} | {_show(b['n_trials'])} | {_show(b['sampler_seed'])} | "
+                     f"{_show(b['startup_trials'])} | {b['simulations']} | `{axes}` | {_show(b['energy_weight'])} |")
+    same = len({json.dumps({k: v for k, v in b.items()}, sort_keys=True, default=str) for b in budgets.values()}) <= 1
+    lines.append("")
+    lines.append("Every controller had the same budget (read back from the trial folders)." if same else
+                 "**The budgets differ** between the studies (see the table): the comparison is not fair as run.")
+    return lines
+
+
+def _show(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return ", ".join(str(x) for x in v) if v else "–"
+    return str(v)
+
+
+def heldout_figure(table: pd.DataFrame, out_dir: Path, *, formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+    """``fair_heldout``: per quantity a panel of the held-out means (bars: the 95 % t interval),
+    one position per controller, tuned gains (filled) beside the paper's gains (hollow)."""
+    controllers = sorted(table["controller"].unique(), key=controller_sort_key)
+    colors = controller_colors(controllers)
+    qs = list(QUANTITIES)
+    paths = []
+    with matplotlib.rc_context({"font.size": 8, "axes.grid": True, "grid.alpha": 0.4}):
+        fig = Figure(figsize=(3.2 * len(qs), 2.8), layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(1, len(qs))
+        for ax, q in zip(np.atleast_1d(axes), qs):
+            for i, c in enumerate(controllers):
+                for j, g in enumerate(GAIN_SETS):
+                    r = table[(table["controller"] == c) & (table["gains"] == g)]
+                    if r.empty:
+                        continue
+                    r = r.iloc[0]
+                    m, lo, hi = r[f"{q}_mean"], r[f"{q}_lo"], r[f"{q}_hi"]
+                    err = [[m - lo], [hi - m]] if np.isfinite([lo, hi]).all() else None
+                    ax.errorbar([i + (j - 0.5) * 0.3], [m], yerr=err, fmt="o", color=colors[c], capsize=2,
+                                markerfacecolor=colors[c] if g == "tuned" else "white",
+                                label=g if i == 0 else None)
+            label, unit = QUANTITIES[q]
+            ax.set_title(label + (f" [{unit}]" if unit else ""))
+            ax.set_xticks(range(len(controllers)), controllers, rotation=30, ha="right")
+        np.atleast_1d(axes)[0].legend(title="gains (filled: tuned)", loc="best")
+        for fmt in formats:
+            path = Path(out_dir) / f"fair_heldout.{fmt}"
+            atomic_write(path, lambda fh, fmt=fmt: fig.savefig(fh, format=fmt, dpi=200), binary=True)
+            paths.append(path)
+    return paths
+
+
+def write_report(out: Path) -> Path:
+    """Write ``fair.md``, the CSVs and the figure into the flow's folder ``out``; return ``fair.md``."""
+    from nhmr_exp.fair import study_budget
+
+    out = Path(out)
+    manifest = _read_json(out / "fair.json") or {}
+    settings = manifest.get("settings") or {}
+    w = float(settings.get("energy_weight", 0.0))
+    controllers = sorted(settings.get("controllers") or [p.name for p in (out / "tune").iterdir()],
+                         key=controller_sort_key)
+    budgets = {c: study_budget(out / "tune" / c) for c in controllers}
+    frame = heldout_frame(out, energy_weight=w)
+    table = heldout_table(frame)
+    ranking = ranking_frequency(frame)
+    gains = gains_table(out, controllers)
+    table.to_csv(out / "fair.csv", index=False) if not table.empty else write_text(out / "fair.csv", "")
+    gains.to_csv(out / "fair_gains.csv", index=False)
+    ranking.to_csv(out / "fair_ranking.csv", index=False)
+    figs = heldout_figure(table, out) if not table.empty else []
+
+    L = ["# A fair comparison: the same tuning budget for every controller", ""]
+    L.append(f"Cost of one simulation: J = L²[η1] + L²[η2] + w·energy with w = {w:g} per N² m² s "
+             "(`nhmr_exp.experiment.objective`; energy = ∫‖τ‖² dt). Every trial is the mean of J over the "
+             f"training seeds {settings.get('train_seeds')} × disturbance amplitudes "
+             f"{settings.get('train_scales')}, horizon {settings.get('duration')} s; held out: seeds "
+             f"{settings.get('eval_seeds')} × amplitudes {settings.get('eval_scales')}.")
+    L += ["", "## Budget (read back from the study folders)", ""] + _budget_lines(budgets)
+    L += ["", "## Tuned gains (Optuna's best) beside the paper's shared gains", "",
+          "| controller | gain | tuned | paper | best training J |", "|---|---|---|---|---|"]
+    for _, r in gains.iterrows():
+        L.append(f"| {r['controller']} | `{r['key']}` | {_f(r['tuned'])} | {_f(r['paper'])} | {_f(r['best_J'])} |")
+    L += ["", f"## Held-out means, {int(CI_LEVEL * 100)} % t intervals", "",
+          "| gains | controller | completed | " + " | ".join(
+              f"{lab}" + (f" [{u}]" if u else "") for lab, u in QUANTITIES.values()) + " |",
+          "|---|---|---|" + "---|" * len(QUANTITIES)]
+    for _, r in table.iterrows():
+        L.append(f"| {r['gains']} | {controller_label(r['controller'])} | {r['completed']}/{r['n']} | "
+                 + " | ".join(_ci(r, q) for q in QUANTITIES) + " |")
+    L += ["", "## How often the paper's ranking holds (proposed < Δ = 0 < stand-in), per held-out condition", ""]
+    if ranking.empty:
+        L.append("Not computed: the held-out runs of fosmc_rbf, fosmc_rbf_nochi and smc_rbf are not all there.")
+    else:
+        L += ["| gains | amplitude | conditions | on L²[η1] | on L²[η2] | on J |", "|---|---|---|---|---|---|"]
+        for _, r in ranking.iterrows():
+            cells = [f"{r[f'holds.{q}']}/{r['conditions']} ({_f(r[f'freq.{q}'])})" for q in ("L2_eta1", "L2_eta2", "J")]
+            L.append(f"| {r['gains']} | {r['scale']} | {r['conditions']} | " + " | ".join(cells) + " |")
+        L += ["", _verdict(ranking)]
+    if figs:
+        L += ["", f"![held-out means]({figs[0].name})", "",
+              "Figure: held-out means with 95 % t intervals; filled: tuned gains, hollow: the paper's gains."]
+    L += ["", "Files: `fair.csv` (held-out table), `fair_gains.csv`, `fair_ranking.csv`, `tune/<controller>/` "
+          "(Optuna studies), `eval/{tuned,paper}/<controller>/` (held-out batches)."]
+    md = out / "fair.md"
+    write_text(md, "\n".join(L) + "\n")
+    return md
+
+
+def _verdict(ranking: pd.DataFrame) -> str:
+    """One sentence comparing the ranking frequency on J with tuned and with paper gains."""
+    allrows = ranking[ranking["scale"] == "all"].set_index("gains")
+    if not {"tuned", "paper"} <= set(allrows.index):
+        return ""
+    t, p = allrows.loc["tuned", "freq.J"], allrows.loc["paper", "freq.J"]
+    return (f"On J the paper's ranking holds in {_f(100 * t)} % of the held-out conditions with tuned gains and "
+            f"in {_f(100 * p)} % with the paper's shared gains.")
