@@ -328,25 +328,35 @@ def run_logged(cmd: list, log_path: Path, env: Mapping) -> int:
             _RUNNING.add(proc)
         try:
             return proc.wait()
+        except BaseException:  # SIGINT/SIGTERM of this process while waiting here: stop the child
+            _stop(proc)
+            raise
         finally:
             with _RUNNING_LOCK:
                 _RUNNING.discard(proc)
 
 
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGTERM (the app records its jobs as interrupted and exits), SIGKILL after 30 s."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def _stop_children() -> None:
-    """SIGTERM to each child of :func:`run_logged` still running (the app records its jobs as
-    interrupted and exits), then wait for them; SIGKILL after 30 s."""
+    """:func:`_stop` each child of :func:`run_logged` still running (those waited for by worker
+    threads: the interrupt reaches the main thread only)."""
     with _RUNNING_LOCK:
         procs = list(_RUNNING)
     for proc in procs:
         if proc.poll() is None:
             proc.terminate()
     for proc in procs:
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        _stop(proc)
 
 
 def _check_compose(s: FairSettings) -> None:
@@ -356,7 +366,7 @@ def _check_compose(s: FairSettings) -> None:
     from hydra.core.global_hydra import GlobalHydra
 
     from nhmr_exp import schema
-    from nhmr_exp.experiment import ConfigError, batch_plan
+    from nhmr_exp.experiment import ConfigError, batch_plan, build
     from nhmr_exp.hydra_errors import describe_compose_error
     from nhmr_exp.paths import CONF_DIR
 
@@ -378,8 +388,9 @@ def _check_compose(s: FairSettings) -> None:
                         raise FairError(msg) from None
             finally:
                 GlobalHydra.instance().clear()
-            try:
-                batch_plan(cfg, overrides=[])
+            try:  # as run_job does: the axes' values, then the first simulation built
+                plan = batch_plan(cfg, overrides=[])
+                build(plan.config_of(plan.runs[0]) if plan is not None else cfg)
             except ConfigError as exc:
                 raise FairError(str(exc)) from None
 
@@ -596,15 +607,17 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[Path, dict, bool]:
     p.add_argument("--controllers", type=_names, metavar="smc_rbf,..")
     p.add_argument("-j", "--jobs", type=int, default=1, help="steps run at once (default 1)")
     p.add_argument("--debug", action="store_true", help="tracebacks instead of one-line errors")
-    p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every step (after --)")
-    a = p.parse_args(argv)
+    p.epilog = "Extra Hydra overrides for every step go after --, e.g. -- robot.mass_scale=1.2"
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    a = p.parse_args(argv[:argv.index("--")] if "--" in argv else argv)
     base = REDUCED if a.reduced else FULL
     kw = {}
     for name in ("trials", "train_seeds", "train_scales", "eval_seeds", "eval_scales", "duration",
                  "energy_weight", "sampler_seed", "startup_trials", "controllers"):
         v = getattr(a, name)
         kw[name] = getattr(base, name) if v is None else v
-    kw["overrides"] = tuple(a.overrides)
+    kw["overrides"] = tuple(extra)
     kw["jobs"] = a.jobs
     return a.out, kw, a.debug
 
