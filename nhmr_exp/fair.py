@@ -453,7 +453,6 @@ sampler_seed, startup_trials, controllers, overrides
         cpus = os.cpu_count() or 1
     threads = max(1, cpus // jobs)
     (out / "tune").mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "fair.json", json.dumps({"settings": s.to_json(), "spaces": SPACES}, indent=2) + "\n")
     env = {k: v for k, v in os.environ.items() if k != "NHMR_RESUME"}
     t0 = time.perf_counter()
 
@@ -473,6 +472,7 @@ sampler_seed, startup_trials, controllers, overrides
             say(f"tune {c}: unfinished study found, running it again from its start")
             shutil.rmtree(sdir)
         todo.append(c)
+    atomic_write_text(out / "fair.json", json.dumps({"settings": s.to_json(), "spaces": SPACES}, indent=2) + "\n")
 
     def tune(c: str) -> None:
         sdir = out / "tune" / c

@@ -182,6 +182,7 @@ def test_a_rerun_skips_finished_studies_and_reruns_unfinished_ones(tmp_path):
     assert not (out / "tune" / "smc" / "7").exists()
     with pytest.raises(fair.FairError, match=r"tune/smc_rbf holds a finished study with other settings"):
         fair.main(out, **dict(_reduced(), trials=4), check=False, runner=FakeApp(), say=lambda m: None)
+    assert json.loads((out / "fair.json").read_text())["settings"]["trials"] == 3  # left as it was
 
 
 @pytest.mark.parametrize("kwargs, message", [
