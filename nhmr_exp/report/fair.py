@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
 from nhmr_exp.report.plots import controller_colors
@@ -242,12 +243,13 @@ def heldout_figure(table: pd.DataFrame, out_dir: Path, *, formats: Sequence[str]
                     m, lo, hi = r[f"{q}_mean"], r[f"{q}_lo"], r[f"{q}_hi"]
                     err = [[m - lo], [hi - m]] if np.isfinite([lo, hi]).all() else None
                     ax.errorbar([i + (j - 0.5) * 0.3], [m], yerr=err, fmt="o", color=colors[c], capsize=2,
-                                markerfacecolor=colors[c] if g == "tuned" else "white",
-                                label=g if i == 0 else None)
+                                markerfacecolor=colors[c] if g == "tuned" else "white")
             label, unit = QUANTITIES[q]
             ax.set_title(label + (f" [{unit}]" if unit else ""))
             ax.set_xticks(range(len(controllers)), controllers, rotation=30, ha="right")
-        np.atleast_1d(axes)[0].legend(title="gains (filled: tuned)", loc="best")
+        handles = [Line2D([], [], marker="o", linestyle="none", color="0.3", markerfacecolor=face, label=g)
+                   for g, face in (("tuned gains", "0.3"), ("paper's gains", "white"))]
+        np.atleast_1d(axes)[0].legend(handles=handles, loc="best")
         for fmt in formats:
             path = Path(out_dir) / f"fair_heldout.{fmt}"
             atomic_write(path, lambda fh, fmt=fmt: fig.savefig(fh, format=fmt, dpi=200), binary=True)
