@@ -256,3 +256,15 @@ def test_the_entry_point_passes_overrides_after_the_double_dash(tmp_path):
     assert out == tmp_path and not debug
     assert kw["overrides"] == ("robot.mass_scale=1.2", "gains.ramp_s=0.2")
     assert (kw["trials"], kw["jobs"], kw["duration"]) == (5, 2, fair.REDUCED.duration)
+
+
+def test_tuned_gains_at_an_end_of_their_range_are_marked():
+    from nhmr_exp.report.fair import at_bound, search_range
+
+    assert search_range("tag(log, interval(5.0, 200.0))") == (5.0, 200.0, True)
+    assert search_range("interval(0.5, 6.0)") == (0.5, 6.0, False)
+    assert search_range("choice(1, 2)") is None
+    assert at_bound(5.95, (0.5, 6.0, False)) == "high" and at_bound(0.55, (0.5, 6.0, False)) == "low"
+    assert at_bound(3.0, (0.5, 6.0, False)) == ""
+    # log range: 190 is 1.4 % of the log width below 200, 150 is not near
+    assert at_bound(197.0, (5.0, 200.0, True)) == "high" and at_bound(150.0, (5.0, 200.0, True)) == ""

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -163,8 +164,37 @@ def _paper_value(cfg_path: Path, key: str):
     return OmegaConf.to_container(v) if isinstance(v, Container) else v
 
 
-def gains_table(out: Path, controllers: Sequence[str]) -> pd.DataFrame:
+def search_range(expr: str) -> tuple[float, float, bool] | None:
+    """``(low, high, log)`` of an Optuna sweeper expression ``interval(a, b)`` or
+    ``tag(log, interval(a, b))``; None for anything else."""
+    m = re.search(r"interval\(\s*([^,\s]+)\s*,\s*([^)\s]+)\s*\)", str(expr))
+    if not m:
+        return None
+    return float(m.group(1)), float(m.group(2)), "log" in str(expr).split("interval")[0]
+
+
+def at_bound(value: float, rng: tuple[float, float, bool] | None, tol: float = 0.02) -> str:
+    """``low``/``high`` when ``value`` lies within ``tol`` of the range's width from that end
+    (measured in log space for a log range), else ``""``."""
+    if rng is None or not math.isfinite(value):
+        return ""
+    lo, hi, log = rng
+    f = (lambda x: math.log(x)) if log and lo > 0 else (lambda x: x)
+    width = f(hi) - f(lo)
+    if width <= 0:
+        return ""
+    if f(value) - f(lo) <= tol * width:
+        return "low"
+    if f(hi) - f(value) <= tol * width:
+        return "high"
+    return ""
+
+
+def gains_table(out: Path, controllers: Sequence[str],
+                spaces: Mapping[str, Mapping[str, str]] | None = None) -> pd.DataFrame:
     """One row per controller and tuned key: ``controller``, ``key``, ``tuned`` (Optuna's best),
+    ``range`` (the search space, from ``spaces``), ``at_bound`` (``low``/``high`` if the tuned
+    value is within 2 % of an end of its range: the range, not the budget, may be binding),
     ``paper`` (the shared value, read from the paper-gains evaluation's ``.hydra/config.yaml``),
     ``best_J`` (the study's best training cost)."""
     from omegaconf import OmegaConf
@@ -179,9 +209,11 @@ def gains_table(out: Path, controllers: Sequence[str]) -> pd.DataFrame:
             paper = _paper_value(Path(out) / "eval" / "paper" / c / ".hydra" / "config.yaml", str(key))
             if isinstance(paper, list):
                 paper = paper[0] if len(set(paper)) == 1 else json.dumps(paper)
-            rows.append({"controller": c, "key": str(key), "tuned": float(val), "paper": paper,
+            expr = ((spaces or {}).get(c) or {}).get(str(key), "")
+            rows.append({"controller": c, "key": str(key), "tuned": float(val), "range": expr,
+                         "at_bound": at_bound(float(val), search_range(expr)), "paper": paper,
                          "best_J": float(res["best_value"])})
-    return pd.DataFrame(rows, columns=["controller", "key", "tuned", "paper", "best_J"])
+    return pd.DataFrame(rows, columns=["controller", "key", "tuned", "range", "at_bound", "paper", "best_J"])
 
 
 # ---------------------------------------------------------------------------
@@ -271,7 +303,7 @@ def write_report(out: Path) -> Path:
     frame = heldout_frame(out, energy_weight=w)
     table = heldout_table(frame)
     ranking = ranking_frequency(frame)
-    gains = gains_table(out, controllers)
+    gains = gains_table(out, controllers, manifest.get("spaces"))
     table.to_csv(out / "fair.csv", index=False) if not table.empty else write_text(out / "fair.csv", "")
     gains.to_csv(out / "fair_gains.csv", index=False)
     ranking.to_csv(out / "fair_ranking.csv", index=False)
@@ -285,9 +317,15 @@ def write_report(out: Path) -> Path:
              f"{settings.get('eval_seeds')} × amplitudes {settings.get('eval_scales')}.")
     L += ["", "## Budget (read back from the study folders)", ""] + _budget_lines(budgets)
     L += ["", "## Tuned gains (Optuna's best) beside the paper's shared gains", "",
-          "| controller | gain | tuned | paper | best training J |", "|---|---|---|---|---|"]
+          "| controller | gain | search range | tuned | paper | best training J |", "|---|---|---|---|---|---|"]
     for _, r in gains.iterrows():
-        L.append(f"| {r['controller']} | `{r['key']}` | {_f(r['tuned'])} | {_f(r['paper'])} | {_f(r['best_J'])} |")
+        mark = f" (at the {r['at_bound']} end)" if r["at_bound"] else ""
+        L.append(f"| {r['controller']} | `{r['key']}` | `{r['range']}` | {_f(r['tuned'])}{mark} | {_f(r['paper'])} | "
+                 f"{_f(r['best_J'])} |")
+    n_bound = int((gains["at_bound"] != "").sum()) if not gains.empty else 0
+    if n_bound:
+        L += ["", f"{n_bound} of {len(gains)} tuned gains lie within 2 % of an end of their search range: there "
+              "the range, not the budget, limits the tuning."]
     L += ["", f"## Held-out means, {int(CI_LEVEL * 100)} % t intervals", "",
           "| gains | controller | completed | " + " | ".join(
               f"{lab}" + (f" [{u}]" if u else "") for lab, u in QUANTITIES.values()) + " |",
