@@ -199,7 +199,7 @@ class FairSettings:
 
 
 #: the full budget: 5 controllers x 150 trials x 8 training simulations (20 s), then 2 x 5 x 40
-#: held-out simulations; ~10-20 min on this 2-core machine (docs/fair-comparison.md).
+#: held-out simulations; 28 min measured on this 2-core machine under load (docs/fair-comparison.md).
 FULL = FairSettings()
 #: a reduced budget that runs end to end in about a minute (tests, smoke runs).
 REDUCED = FairSettings(trials=3, train_seeds=(0, 1), train_scales=(1.0,), eval_seeds=(1000, 1001),
