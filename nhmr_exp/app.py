@@ -142,7 +142,7 @@ def task(cfg: DictConfig) -> float:
         done = completed_record(out_dir, cfg)
         if done is not None:
             _say(logging.INFO, f"[{tag} {label}] skipped: already completed with the same config ({out_dir})")
-            return objective(done)
+            return objective(done, energy_weight=_energy_weight(cfg))
     try:
         record = run_job(cfg, out_dir, choices=choices, overrides=overrides,
                          progress=lambda msg: _say(logging.INFO, f"[{tag} {label}] {msg}"))
@@ -175,7 +175,14 @@ def task(cfg: DictConfig) -> float:
         _say(logging.INFO, f"[{tag} {label}] {status}{extra} -> {out_dir}")
     if status == "interrupted":
         raise SystemExit(130)
-    return objective(record)
+    return objective(record, energy_weight=_energy_weight(cfg))
+
+
+def _energy_weight(cfg: DictConfig) -> float | None:
+    """``objective.energy_weight`` of the job's config (a YAML or an override), if it has one."""
+    node = cfg.get("objective")
+    value = node.get("energy_weight") if node is not None else None
+    return None if value is None else float(value)
 
 
 #: Hydra's entry point for the task (reads ``sys.argv``)

@@ -774,6 +774,18 @@ def inspect(
         typer.echo(md["config"].get("yaml", ""))
 
 
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": []})
+def fair(ctx: typer.Context) -> None:
+    """A fair comparison: every controller tuned with the same Optuna budget, then all compared on
+    held-out seeds and disturbance scales (docs/fair-comparison.md). `nhmr-exp fair OUT [--reduced]
+    [-j N] [-- OVERRIDES]`; `nhmr-exp fair --help` lists the options. Needs the `tune` extra."""
+    from nhmr_exp import fair as fair_flow
+
+    code = fair_flow.cli(list(ctx.args))
+    if code:
+        raise typer.Exit(code)
+
+
 @app.command()
 def export(
     files: List[Path] = typer.Argument(..., help="run.mcap files to merge (e.g. the jobs of a sweep)."),

@@ -268,3 +268,12 @@ def test_tuned_gains_at_an_end_of_their_range_are_marked():
     assert at_bound(3.0, (0.5, 6.0, False)) == ""
     # log range: 190 is 1.4 % of the log width below 200, 150 is not near
     assert at_bound(197.0, (5.0, 200.0, True)) == "high" and at_bound(150.0, (5.0, 200.0, True)) == ""
+
+
+def test_the_cli_command_runs_the_flow_and_keeps_its_errors(cli, tmp_path):
+    """`nhmr-exp fair` is the flow's own command line: its one-line errors and exit codes."""
+    res = cli("fair", "flow", "--trials", "0")
+    assert res.exit_code == 2 and "trials=0: must be an integer >= 1" in res.output
+    assert not (tmp_path / "flow").exists()
+    res = cli("fair", "--help")
+    assert res.exit_code == 0 and "--reduced" in res.output
