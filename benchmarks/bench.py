@@ -21,8 +21,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -64,9 +64,16 @@ def simulate_cfg(cfg):
     from nhmr_exp.model.simulate import simulate
 
     exp = build(cfg)
-    return simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                    disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                    measurement=exp.measurement, rng=np.random.default_rng(exp.seed))
+    return simulate(
+        robot=exp.robot,
+        controller=exp.controller,
+        trajectory=exp.trajectory,
+        disturbance=exp.disturbance,
+        sim=exp.sim,
+        initial=exp.initial,
+        measurement=exp.measurement,
+        rng=np.random.default_rng(exp.seed),
+    )
 
 
 def write_log(path: Path, result, log_cfg, reduction: str) -> None:
@@ -78,8 +85,14 @@ def write_log(path: Path, result, log_cfg, reduction: str) -> None:
     sig = result.signals
     n = len(sig["time"])
     block = max(1, int(round(float(log_cfg.block_s) / result.dt)))
-    with RunWriter(path, channels=channels, decimation=int(log_cfg.decimation), encoding=str(log_cfg.encoding),
-                   compression=str(log_cfg.compression), metadata={"run": {"reduction": reduction}}) as w:
+    with RunWriter(
+        path,
+        channels=channels,
+        decimation=int(log_cfg.decimation),
+        encoding=str(log_cfg.encoding),
+        compression=str(log_cfg.compression),
+        metadata={"run": {"reduction": reduction}},
+    ) as w:
         for k0 in range(0, n, block):
             k1 = min(n, k0 + block)
             w.write_block(sig["time"][k0:k1], {tp: {f: sig[f][k0:k1] for f in fs} for tp, fs in channels.items()})
@@ -115,8 +128,10 @@ def main(argv: list[str] | None = None) -> int:
     quick = args.quick
     rep = 3 if quick else 7
     figures: dict = {"quick": quick, "cpus": os.cpu_count()}
-    print(f"nhmr-exp benchmarks ({'quick' if quick else 'full'}; medians of {rep}, min-max in brackets; "
-          f"{os.cpu_count()} CPUs)")
+    print(
+        f"nhmr-exp benchmarks ({'quick' if quick else 'full'}; medians of {rep}, min-max in brackets; "
+        f"{os.cpu_count()} CPUs)"
+    )
 
     with tempfile.TemporaryDirectory(prefix="nhmr-bench-") as tmp_name:
         tmp = Path(tmp_name)
@@ -135,12 +150,18 @@ def main(argv: list[str] | None = None) -> int:
         # ---------------------------------------------------------------- MCAP
         from nhmr_exp.recording import read_run
 
-        print(f"MCAP write of the 20 s run ({len(res20.signals['time'])} steps, "
-              f"{len(res20.signals) - 1} signals) through mcap's public Writer; read back with read_run")
+        print(
+            f"MCAP write of the 20 s run ({len(res20.signals['time'])} steps, "
+            f"{len(res20.signals) - 1} signals) through mcap's public Writer; read back with read_run"
+        )
         red = res20.reduction
         base = None
-        for label, log in (("default (cdr, step, zstd)", "default"), ("log=fast (cdr, step, none)", "fast"),
-                           ("log=json (json, families)", "json"), ("log=decimated (1 in 10)", "decimated")):
+        for label, log in (
+            ("default (cdr, step, zstd)", "default"),
+            ("log=fast (cdr, step, none)", "fast"),
+            ("log=json (json, families)", "json"),
+            ("log=decimated (1 in 10)", "decimated"),
+        ):
             log_cfg = compose([f"log={log}"]).log
             path = tmp / f"{log}.mcap"
             tw = median_of(lambda: write_log(path, res20, log_cfg, red), rep)
@@ -156,9 +177,15 @@ def main(argv: list[str] | None = None) -> int:
         durations = (2.0, 10.0) if quick else (5.0, 40.0)
         times = {}
         for d in durations:
-            out = [cli(["run", f"sim.duration={d:g}", "sim.steady_state_from=1", f"hydra.run.dir=run_{d:g}", *QUIET],
-                       tmp, figures,
-                        f"run {d:g} s") for _ in range(max(1, rep // 2))]
+            out = [
+                cli(
+                    ["run", f"sim.duration={d:g}", "sim.steady_state_from=1", f"hydra.run.dir=run_{d:g}", *QUIET],
+                    tmp,
+                    figures,
+                    f"run {d:g} s",
+                )
+                for _ in range(max(1, rep // 2))
+            ]
             ok = [x for x in out if x is not None]
             if ok:
                 times[d] = statistics.median(ok)
@@ -184,8 +211,12 @@ def main(argv: list[str] | None = None) -> int:
         # ---------------------------------------------------------------- robustness
         if not quick:
             print("`nhmr-exp sweep -j 2 experiment=robustness` (2,430 simulations, report included)")
-            ts = cli(["sweep", "-j", "2", "experiment=robustness", "hydra.sweep.dir=robustness", *QUIET], tmp,
-                     figures, "robustness")
+            ts = cli(
+                ["sweep", "-j", "2", "experiment=robustness", "hydra.sweep.dir=robustness", *QUIET],
+                tmp,
+                figures,
+                "robustness",
+            )
             shutil.rmtree(tmp / "robustness", ignore_errors=True)
             if ts is not None:
                 figures.update(robustness_s=ts, robustness_per_sim_s=ts / 2430)

@@ -114,8 +114,9 @@ def start_parent_watchdog(period_s: float = WATCHDOG_PERIOD_S) -> bool:
         return False  # not a worker of the launcher (e.g. a Ray worker): nothing to watch
     with _watchdog_lock:
         if not _watchdog_started:
-            threading.Thread(target=_watch_parent, args=(parent, period_s), name="nhmr-parent-watchdog",
-                             daemon=True).start()
+            threading.Thread(
+                target=_watch_parent, args=(parent, period_s), name="nhmr-parent-watchdog", daemon=True
+            ).start()
             _watchdog_started = True
     return True
 
@@ -144,33 +145,40 @@ def task(cfg: DictConfig) -> float:
             _say(logging.INFO, f"[{tag} {label}] skipped: already completed with the same config ({out_dir})")
             return objective(done, energy_weight=_energy_weight(cfg))
     try:
-        record = run_job(cfg, out_dir, choices=choices, overrides=overrides,
-                         progress=lambda msg: _say(logging.INFO, f"[{tag} {label}] {msg}"))
+        record = run_job(
+            cfg,
+            out_dir,
+            choices=choices,
+            overrides=overrides,
+            progress=lambda msg: _say(logging.INFO, f"[{tag} {label}] {msg}"),
+        )
     except ConfigError as exc:
         _say(logging.ERROR, f"error: {exc}")
         if debug_enabled():
             raise
         if multirun:
             return math.inf
-        raise SystemExit(2)
+        raise SystemExit(2) from None
     except KeyboardInterrupt:
         _say(logging.WARNING, f"[{tag} {label}] interrupted; partial log kept in {out_dir}")
-        raise SystemExit(130)
+        raise SystemExit(130) from None
     except Exception as exc:
-        _say(logging.ERROR, f"error: {tag} ({label}) failed: {type(exc).__name__}: {exc}  "
-             "(details: set NHMR_DEBUG=1)")
+        _say(logging.ERROR, f"error: {tag} ({label}) failed: {type(exc).__name__}: {exc}  (details: set NHMR_DEBUG=1)")
         if debug_enabled():
             raise
         if multirun:
             return math.inf
-        raise SystemExit(1)
+        raise SystemExit(1) from None
     m = record["metrics"]
     status = record["status"]
     extra = f" ({record['reason']})" if record["reason"] else ""
     if m:
-        _say(logging.INFO, f"[{tag} {label}] {status}{extra}: L2[eta1]={m['l2.eta1']:.4g} "
-             f"L2[eta2]={m['l2.eta2']:.4g} peak|tau|={m['peak_tau']:.3g} N m  "
-             f"wall {record['wall_time_s']:.1f} s -> {out_dir}")
+        _say(
+            logging.INFO,
+            f"[{tag} {label}] {status}{extra}: L2[eta1]={m['l2.eta1']:.4g} "
+            f"L2[eta2]={m['l2.eta2']:.4g} peak|tau|={m['peak_tau']:.3g} N m  "
+            f"wall {record['wall_time_s']:.1f} s -> {out_dir}",
+        )
     else:
         _say(logging.INFO, f"[{tag} {label}] {status}{extra} -> {out_dir}")
     if status == "interrupted":

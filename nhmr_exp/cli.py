@@ -24,7 +24,6 @@ import threading
 import time
 from importlib import metadata
 from pathlib import Path
-from typing import List, Optional
 
 import typer
 
@@ -64,20 +63,33 @@ app = typer.Typer(
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="Print the version of nhmr-exp and exit.")) -> None:
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version of nhmr-exp and exit."
+    ),
+) -> None:
     """nhmr-exp: trajectory-tracking experiments for nonholonomic mobile robots."""
 
 
 EXTRA = {"allow_extra_args": True, "ignore_unknown_options": True}
-HYDRA_FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp",
-                          "--config-name", "-cn", "--config-dir", "-cd", "--experimental-rerun"}
+HYDRA_FLAGS_WITH_VALUE = {
+    "--cfg",
+    "-c",
+    "--package",
+    "-p",
+    "--config-path",
+    "-cp",
+    "--config-name",
+    "-cn",
+    "--config-dir",
+    "-cd",
+    "--experimental-rerun",
+}
 #: flags whose value is optional (Hydra's --info [all|config|...])
 INFO_VALUES = {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}
 HYDRA_FLAGS_OPTIONAL_VALUE = {"--info": INFO_VALUES, "-i": INFO_VALUES}
 #: flags that only print something: nothing is checked or run
-INFO_FLAGS = {"--cfg", "-c", "--info", "-i", "--help", "-h", "--hydra-help", "--version", "--shell-completion",
-              "-sc"}
+INFO_FLAGS = {"--cfg", "-c", "--info", "-i", "--help", "-h", "--hydra-help", "--version", "--shell-completion", "-sc"}
 #: keys whose values must stay inside the folder the user named
 PATH_KEYS = ("hydra.sweep.subdir", "hydra.job.name", "hydra.run.dir")
 #: launcher parameters that must be positive when set (submitit, slurm, ray)
@@ -101,7 +113,8 @@ def _stamp() -> str:
 # arguments
 # ---------------------------------------------------------------------------
 
-def _split(args: List[str]) -> tuple[list[str], list[str]]:
+
+def _split(args: list[str]) -> tuple[list[str], list[str]]:
     """Separate Hydra flags (with their values) from overrides."""
     flags, overrides = [], []
     i = 0
@@ -126,7 +139,7 @@ def _split(args: List[str]) -> tuple[list[str], list[str]]:
     return flags, overrides
 
 
-def _flag(flags: List[str], *names: str) -> Optional[str]:
+def _flag(flags: list[str], *names: str) -> str | None:
     """The value of a Hydra flag (``--config-dir D`` or ``--config-dir=D``), or None."""
     for i, f in enumerate(flags):
         key, eq, val = f.partition("=")
@@ -141,7 +154,7 @@ def _key(override: str) -> str:
     return override.split("=", 1)[0].lstrip("+~")
 
 
-def _has(overrides: List[str], key: str) -> bool:
+def _has(overrides: list[str], key: str) -> bool:
     return any(_key(o) == key for o in overrides)
 
 
@@ -150,17 +163,17 @@ def _is_group(key: str) -> bool:
     return key.startswith("hydra/") or (CONF_DIR / key).is_dir()
 
 
-def _parse(overrides: List[str]):
+def _parse(overrides: list[str]):
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     return OverridesParser.create().parse_overrides(list(overrides))
 
 
-def _axes(overrides: List[str]):
+def _axes(overrides: list[str]):
     """First value of every override, the group axes (index, other values), the value axes
     (key, every value) and whether every sweep axis could be enumerated (interval()/tag() and
     glob() sweeps cannot be here)."""
-    first: list[Optional[str]] = []
+    first: list[str | None] = []
     group_axes: list[tuple[int, list[str]]] = []
     value_axes: list[tuple[str, list[str]]] = []
     enumerable = True
@@ -183,7 +196,7 @@ def _axes(overrides: List[str]):
     return first, group_axes, value_axes, enumerable
 
 
-def _n_jobs(overrides: List[str]) -> int:
+def _n_jobs(overrides: list[str]) -> int:
     """Number of jobs of a basic sweep over ``overrides`` (-1 if it cannot be enumerated)."""
     n = 1
     for ov in _parse(overrides):
@@ -195,12 +208,14 @@ def _n_jobs(overrides: List[str]) -> int:
     return n
 
 
-def _check_sweep_syntax(overrides: List[str]) -> None:
+def _check_sweep_syntax(overrides: list[str]) -> None:
     """interval()/tag() sweeps need an optimising sweeper: one line instead of Hydra's error."""
     for o in overrides:
         if any(f"{fn}(" in o.split("=", 1)[-1] for fn in ("interval", "tag")):
-            _err(f"{o}: interval()/tag() sweeps need an optimising sweeper "
-                 "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()")
+            _err(
+                f"{o}: interval()/tag() sweeps need an optimising sweeper "
+                "(e.g. hydra/sweeper=optuna); the basic sweeper takes lists, range() and choice()"
+            )
 
 
 def _check_paths(hydra_node) -> None:
@@ -208,8 +223,11 @@ def _check_paths(hydra_node) -> None:
     from omegaconf import OmegaConf
 
     raw = OmegaConf.to_container(hydra_node, resolve=False)
-    values = {"hydra.sweep.subdir": str(raw["sweep"]["subdir"]), "hydra.job.name": str(raw["job"]["name"]),
-              "hydra.run.dir": str(raw["run"]["dir"])}
+    values = {
+        "hydra.sweep.subdir": str(raw["sweep"]["subdir"]),
+        "hydra.job.name": str(raw["job"]["name"]),
+        "hydra.run.dir": str(raw["run"]["dir"]),
+    }
     sub = values["hydra.sweep.subdir"]
     if Path(sub).is_absolute() or ".." in Path(sub).parts:
         _err(f"hydra.sweep.subdir={sub}: must stay inside hydra.sweep.dir (a relative path without '..')")
@@ -217,10 +235,12 @@ def _check_paths(hydra_node) -> None:
     if "/" in name or "\\" in name or name in ("", ".", ".."):
         _err(f"hydra.job.name={name}: must be a plain name (no '/', not '..'); it names files in the job folder")
     parts = Path(values["hydra.run.dir"]).parts
-    inner = parts[next((i for i, p in enumerate(parts) if p != ".."), len(parts)):]
+    inner = parts[next((i for i, p in enumerate(parts) if p != ".."), len(parts)) :]
     if ".." in inner:
-        _err(f"hydra.run.dir={values['hydra.run.dir']}: '..' after the start of the path leaves the folder it "
-             "names; write the folder without '..' (leading '../' is fine)")
+        _err(
+            f"hydra.run.dir={values['hydra.run.dir']}: '..' after the start of the path leaves the folder it "
+            "names; write the folder without '..' (leading '../' is fine)"
+        )
 
 
 def _check_launcher(hydra_node) -> None:
@@ -256,7 +276,7 @@ def _check_value_axes(cfg, value_axes: list[tuple[str, list[str]]]) -> None:
                 _err(f"{ov.input_line}: {compose_error_line(exc)}")
 
 
-def _validate(flags: List[str], overrides: List[str], *, multirun: bool):
+def _validate(flags: list[str], overrides: list[str], *, multirun: bool):
     """Compose and build the job configs before Hydra starts (Compose API, public).
 
     A single run: its config.  A sweep: the first value of every axis, plus one combination per
@@ -290,7 +310,8 @@ def _validate(flags: List[str], overrides: List[str], *, multirun: bool):
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            def composed(combo: List[str], label: str = "", hydra_node: bool = False):
+
+            def composed(combo: list[str], label: str = "", hydra_node: bool = False):
                 try:
                     return compose(config_name=config_name, overrides=combo + extra, return_hydra_config=hydra_node)
                 except Exception as exc:  # noqa: BLE001 - Hydra's and OmegaConf's errors: one line
@@ -338,7 +359,7 @@ def _validate(flags: List[str], overrides: List[str], *, multirun: bool):
                 except ConfigError as exc:
                     errors.append(f"{label}{exc}")
                 except Exception:  # noqa: BLE001 - not checkable before Hydra runs (e.g. ${hydra:...});
-                    pass           # the job builds again and reports it
+                    pass  # the job builds again and reports it
     finally:
         GlobalHydra.instance().clear()
     if errors and (not multirun or (complete and len(errors) == len(combos))):
@@ -356,8 +377,9 @@ def _prepare_folder(out: Path, *, key: str, multirun: bool, resume: bool) -> Non
     """Refuse a sweep folder that already holds jobs (unless resuming), create the folder and
     check that it can be written, before Hydra starts."""
     if multirun and not resume and out.is_dir() and ((out / "multirun.yaml").exists() or _job_folders(out)):
-        _err(f"{key}={out}: it exists and holds job folders; use --resume {out} to finish that sweep, "
-             "or another folder")
+        _err(
+            f"{key}={out}: it exists and holds job folders; use --resume {out} to finish that sweep, or another folder"
+        )
     try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=out):
@@ -369,6 +391,7 @@ def _prepare_folder(out: Path, *, key: str, multirun: bool, resume: bool) -> Non
 # ---------------------------------------------------------------------------
 # progress of a sweep
 # ---------------------------------------------------------------------------
+
 
 def _statuses(sweep_dir: Path) -> dict[str, int]:
     """Statuses of the job records (``*/metrics.json``) under a sweep folder."""
@@ -397,8 +420,9 @@ class SweepProgress(threading.Thread):
     it is a terminal (every ``tty_period_s``), plain lines otherwise (at most every ``period_s``,
     only when something changed).  Works with every launcher (it only reads files)."""
 
-    def __init__(self, sweep_dir: Path, total: int, *, stream=None, period_s: float = 10.0,
-                 tty_period_s: float = 1.0) -> None:
+    def __init__(
+        self, sweep_dir: Path, total: int, *, stream=None, period_s: float = 10.0, tty_period_s: float = 1.0
+    ) -> None:
         super().__init__(name="nhmr-sweep-progress", daemon=True)
         self.sweep_dir, self.total = Path(sweep_dir), total
         self.stream = stream if stream is not None else sys.stderr
@@ -415,8 +439,10 @@ class SweepProgress(threading.Thread):
         done = sum(counts.get(s, 0) for s in STATUSES_FINAL)
         elapsed = time.monotonic() - self._t0
         total = f"/{self.total}" if self.total > 0 else ""
-        text = (f"progress: {done}{total} done, {counts.get('failed', 0)} failed, "
-                f"{counts.get('diverged', 0)} diverged, elapsed {_fmt_s(elapsed)}")
+        text = (
+            f"progress: {done}{total} done, {counts.get('failed', 0)} failed, "
+            f"{counts.get('diverged', 0)} diverged, elapsed {_fmt_s(elapsed)}"
+        )
         new = done - self._done0
         if self.total > 0 and 0 < new and done < self.total:
             text += f", ETA {_fmt_s(elapsed / new * (self.total - done))}"
@@ -455,6 +481,7 @@ class SweepProgress(threading.Thread):
 # running Hydra
 # ---------------------------------------------------------------------------
 
+
 def _worker_lifetime(hydra_node):
     """A context for the launcher's run: for Hydra's joblib launcher on its default (loky)
     backend, idle workers exit after :data:`LOKY_IDLE_S` instead of joblib's 300 s, through
@@ -471,7 +498,7 @@ def _worker_lifetime(hydra_node):
     return joblib.parallel_config(backend="loky", idle_worker_timeout=LOKY_IDLE_S)
 
 
-def _call_hydra(argv: List[str], *, debug: bool, env: dict[str, str]) -> None:
+def _call_hydra(argv: list[str], *, debug: bool, env: dict[str, str]) -> None:
     """Call :func:`nhmr_exp.app.main` (``@hydra.main``) with ``sys.argv = ["nhmr-exp", *argv]``.
 
     ``HYDRA_FULL_ERROR=1`` makes Hydra raise instead of printing its multi-line report; the
@@ -492,10 +519,10 @@ def _call_hydra(argv: List[str], *, debug: bool, env: dict[str, str]) -> None:
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
         if code:
-            raise typer.Exit(code)
+            raise typer.Exit(code) from None
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
-        raise typer.Exit(130)
+        raise typer.Exit(130) from None
     except Exception as exc:
         if debug:
             raise
@@ -512,8 +539,9 @@ def _call_hydra(argv: List[str], *, debug: bool, env: dict[str, str]) -> None:
                 os.environ[k] = v
 
 
-def _launch(args: List[str], *, multirun: bool, debug: bool, default_dir: str,
-            resume: Optional[Path] = None) -> Optional[Path]:
+def _launch(
+    args: list[str], *, multirun: bool, debug: bool, default_dir: str, resume: Path | None = None
+) -> Path | None:
     """Check, then run Hydra. Returns the run or sweep folder (None for --cfg/--info/--help)."""
     flags, overrides = _split(list(args))
     if debug:
@@ -567,6 +595,7 @@ def _progress_enabled() -> bool:
 # shell completion of overrides
 # ---------------------------------------------------------------------------
 
+
 def complete_override(incomplete: str) -> list[str]:
     """Shell completion for Hydra overrides: ``group=option`` for config groups, dotted keys of
     the default config otherwise (``sim.d`` -> ``sim.dt=``, ``sim.duration=``)."""
@@ -618,24 +647,28 @@ def _config_keys() -> list[str]:
     return keys
 
 
-OVERRIDES_ARG = typer.Argument(None, autocompletion=complete_override, show_default=False,
-                               help="Hydra overrides (key=value, group=option) and Hydra flags.")
+OVERRIDES_ARG = typer.Argument(
+    None,
+    autocompletion=complete_override,
+    show_default=False,
+    help="Hydra overrides (key=value, group=option) and Hydra flags.",
+)
 
 
 # ---------------------------------------------------------------------------
 # commands
 # ---------------------------------------------------------------------------
 
+
 @app.command(context_settings=EXTRA, epilog=_groups_help())
 def run(
-    overrides: Optional[List[str]] = OVERRIDES_ARG,
+    overrides: list[str] | None = OVERRIDES_ARG,
     multirun: bool = typer.Option(False, "--multirun", "-m", help="Hydra multirun: sweep comma-separated values."),
     debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
 ) -> None:
     """One run (or a sweep with -m). Extra arguments are Hydra overrides and flags, e.g.
     `nhmr-exp run controller=smc_rbf sim.duration=5` or `nhmr-exp run --cfg job`."""
-    out = _launch(list(overrides or []), multirun=multirun, debug=debug,
-                  default_dir="sweeps" if multirun else "single")
+    out = _launch(list(overrides or []), multirun=multirun, debug=debug, default_dir="sweeps" if multirun else "single")
     if multirun and out is not None:
         _finish_sweep(out)
     elif out is not None:
@@ -644,15 +677,23 @@ def run(
 
 @app.command(context_settings=EXTRA, epilog=_groups_help())
 def sweep(
-    overrides: Optional[List[str]] = OVERRIDES_ARG,
+    overrides: list[str] | None = OVERRIDES_ARG,
     debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
     report: bool = typer.Option(True, "--report/--no-report", help="Build the report when the sweep ends."),
-    resume: Optional[Path] = typer.Option(
-        None, "--resume", help="Re-run a sweep into its folder DIR: jobs already completed with the same "
-        "resolved config are skipped, the others run again. Pass the same overrides as the first time."),
-    jobs: Optional[int] = typer.Option(
-        None, "--jobs", "-j", min=1, help="Run N jobs at a time on this machine (Hydra's joblib launcher: "
-        "same as hydra/launcher=joblib hydra.launcher.n_jobs=N)."),
+    resume: Path | None = typer.Option(
+        None,
+        "--resume",
+        help="Re-run a sweep into its folder DIR: jobs already completed with the same "
+        "resolved config are skipped, the others run again. Pass the same overrides as the first time.",
+    ),
+    jobs: int | None = typer.Option(
+        None,
+        "--jobs",
+        "-j",
+        min=1,
+        help="Run N jobs at a time on this machine (Hydra's joblib launcher: "
+        "same as hydra/launcher=joblib hydra.launcher.n_jobs=N).",
+    ),
 ) -> None:
     """A Hydra multirun (same as `run -m`), e.g. `nhmr-exp sweep -j 2 controller=smc_rbf,fosmc_rbf seed=0,1,2`."""
     args = list(overrides or [])
@@ -676,7 +717,7 @@ def _finish_sweep(out: Path, *, build: bool = True) -> None:
         raise typer.Exit(1)
 
 
-def _build_report(sweep_dir: Path, out: Optional[Path]) -> Path:
+def _build_report(sweep_dir: Path, out: Path | None) -> Path:
     from nhmr_exp.report.tables import NotASweep, build_report
 
     try:
@@ -690,10 +731,11 @@ def _build_report(sweep_dir: Path, out: Optional[Path]) -> Path:
 
 @app.command()
 def paper(
-    out: Optional[Path] = typer.Option(None, "--out", help="Sweep folder (default runs/paper/<timestamp>)."),
+    out: Path | None = typer.Option(None, "--out", help="Sweep folder (default runs/paper/<timestamp>)."),
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Parallel jobs (Hydra's joblib launcher when > 1)."),
-    overrides: Optional[List[str]] = typer.Argument(None, autocompletion=complete_override,
-                                                    help="Extra Hydra overrides for every job."),
+    overrides: list[str] | None = typer.Argument(
+        None, autocompletion=complete_override, help="Extra Hydra overrides for every job."
+    ),
 ) -> None:
     """The main job: Table 1 and Figures 1-6 of the paper (three controller variants), the same variants under
     each GL start-up treatment (report/definitions.md), then the report."""
@@ -702,8 +744,11 @@ def paper(
     if jobs > 1:
         args += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
     t0 = time.perf_counter()
-    typer.echo(f"nhmr-exp paper: 9 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf x gains.definition=ramped, caputo, gl; "
-               f"Table 1 and its figures from the ramped runs) into {out}", err=True)
+    typer.echo(
+        f"nhmr-exp paper: 9 runs (smc_rbf, fosmc_rbf_nochi, fosmc_rbf x gains.definition=ramped, caputo, gl; "
+        f"Table 1 and its figures from the ramped runs) into {out}",
+        err=True,
+    )
     _launch(args, multirun=True, debug=False, default_dir="paper")
     counts = _statuses(out)
     report_md = _build_report(out, None)
@@ -723,7 +768,7 @@ def paper(
 @app.command()
 def report(
     sweep_dir: Path = typer.Argument(..., help="A sweep folder (holds one sub-folder per job)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Report folder (default SWEEP_DIR/report)."),
+    out: Path | None = typer.Option(None, "--out", help="Report folder (default SWEEP_DIR/report)."),
 ) -> None:
     """(Re)build the report of a sweep from its job folders alone."""
     if not sweep_dir.exists():
@@ -753,8 +798,10 @@ def inspect(
         typer.echo(json.dumps(info, indent=2, default=str))
         return
     state = "complete" if info["complete"] else "INCOMPLETE"
-    typer.echo(f"{info['path']}: {state} (chunk CRCs {'verified' if info.get('crc_checked') else 'not checked'}, "
-               f"{info.get('chunks_ok', '?')} chunk(s) readable)")
+    typer.echo(
+        f"{info['path']}: {state} (chunk CRCs {'verified' if info.get('crc_checked') else 'not checked'}, "
+        f"{info.get('chunks_ok', '?')} chunk(s) readable)"
+    )
     for part in info.get("damaged", []):
         typer.echo(f"  damaged: {part}")
     if not info["complete"] and info.get("note"):
@@ -788,10 +835,11 @@ def fair(ctx: typer.Context) -> None:
 
 @app.command()
 def export(
-    files: List[Path] = typer.Argument(..., help="run.mcap files to merge (e.g. the jobs of a sweep)."),
+    files: list[Path] = typer.Argument(..., help="run.mcap files to merge (e.g. the jobs of a sweep)."),
     out: Path = typer.Option(..., "--out", "-o", help="The merged .mcap file to write."),
-    prefix: Optional[List[str]] = typer.Option(
-        None, "--prefix", "-p", help="Topic prefix of each input, in order (default /run0, /run1, ...)."),
+    prefix: list[str] | None = typer.Option(
+        None, "--prefix", "-p", help="Topic prefix of each input, in order (default /run0, /run1, ...)."
+    ),
     force: bool = typer.Option(False, "--force", help="Overwrite OUT if it exists."),
 ) -> None:
     """Merge several runs into one MCAP, each under its own topic prefix, to compare them in one

@@ -24,10 +24,11 @@ import subprocess
 import threading
 import time
 import typing
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -83,20 +84,39 @@ LOG_BYTES_PER_SAMPLE = {"json": 1200, "cdr": 400}
 #: ``num`` a finite number, ``num?`` a finite number or null, ``int`` a whole number,
 #: ``vecN`` a finite number or a list of N finite numbers, ``widths`` a number or a list
 _GAIN_SPECS = {
-    "alpha": "num", "ramp_s": "num", "memory_s": "num?", "lam": "vec2", "k1": "vec2", "k2": "vec2",
-    "boundary_layer": "num", "rbf.n_nodes": "int", "rbf.low": "num", "rbf.high": "num",
-    "rbf.width": "widths", "rbf.gain": "num", "rbf.input_scale.eta": "num",
-    "rbf.input_scale.eta_dot": "num", "rbf.input_scale.frac1": "num", "rbf.input_scale.frac2": "num",
-    "compensator.gamma_phi": "vec4", "compensator.phi0": "vec4", "compensator.delta0": "num",
+    "alpha": "num",
+    "ramp_s": "num",
+    "memory_s": "num?",
+    "lam": "vec2",
+    "k1": "vec2",
+    "k2": "vec2",
+    "boundary_layer": "num",
+    "rbf.n_nodes": "int",
+    "rbf.low": "num",
+    "rbf.high": "num",
+    "rbf.width": "widths",
+    "rbf.gain": "num",
+    "rbf.input_scale.eta": "num",
+    "rbf.input_scale.eta_dot": "num",
+    "rbf.input_scale.frac1": "num",
+    "rbf.input_scale.frac2": "num",
+    "compensator.gamma_phi": "vec4",
+    "compensator.phi0": "vec4",
+    "compensator.delta0": "num",
     "compensator.beta": "num",
 }
 #: the same for the controller node of the built-in RBF sliding mode controllers
 _CONTROLLER_SPECS = {
     **{k: v for k, v in _GAIN_SPECS.items() if not k.startswith("compensator.")},
-    "gamma_phi": "vec4", "phi0": "vec4", "delta0": "num", "beta": "num",
+    "gamma_phi": "vec4",
+    "phi0": "vec4",
+    "delta0": "num",
+    "beta": "num",
 }
 _ALLOWED = {
-    "num": "a finite number", "num?": "a finite number or null", "int": "a whole number",
+    "num": "a finite number",
+    "num?": "a finite number or null",
+    "int": "a whole number",
     "vec2": "a finite number or a list of 2 finite numbers",
     "vec4": "a finite number or a list of 4 finite numbers",
     "widths": "a finite number or a list of finite numbers",
@@ -183,6 +203,7 @@ def _is_number(v) -> bool:
 # ---------------------------------------------------------------------------
 # checks before anything is called or allocated (issue 14 items 2-4)
 # ---------------------------------------------------------------------------
+
 
 def resolve(cfg) -> dict:
     """The config as plain, resolved containers (no ``hydra`` node); interpolation errors are
@@ -317,8 +338,7 @@ def _check_shape(key: str, value, spec: str) -> None:
         if _is_number(value):
             ok = math.isfinite(value)
         elif isinstance(value, list):
-            ok = (len(value) == n if n else len(value) >= 1) and all(
-                _is_number(v) and math.isfinite(v) for v in value)
+            ok = (len(value) == n if n else len(value) >= 1) and all(_is_number(v) and math.isfinite(v) for v in value)
     if not ok:
         raise ConfigError(f"{key}={_show(value)}: must be {_ALLOWED[spec]}")
 
@@ -373,12 +393,15 @@ def check_values(resolved: Mapping, located: Mapping[str, Any] | None = None) ->
     meas = resolved.get("measurement", {})
     cpr = meas.get("encoder_cpr", 0)
     if not (_is_number(cpr) and math.isfinite(cpr) and cpr == int(cpr) and cpr >= 0):
-        raise ConfigError(f"measurement.encoder_cpr={_show(cpr)}: must be a whole number >= 0 "
-                          "(counts per wheel revolution; 0 = ideal sensors)")
+        raise ConfigError(
+            f"measurement.encoder_cpr={_show(cpr)}: must be a whole number >= 0 "
+            "(counts per wheel revolution; 0 = ideal sensors)"
+        )
     for name in ("std_v", "std_nu"):
         val = meas.get(name)
-        if not (isinstance(val, list) and len(val) == 2
-                and all(_is_number(v) and math.isfinite(v) and v >= 0 for v in val)):
+        if not (
+            isinstance(val, list) and len(val) == 2 and all(_is_number(v) and math.isfinite(v) and v >= 0 for v in val)
+        ):
             raise ConfigError(f"measurement.{name}={_show(val)}: must be 2 finite numbers >= 0")
 
 
@@ -433,7 +456,8 @@ def check_sizes(resolved: Mapping, sim: SimSettings, *, concurrent: int = 1, n_s
         key, val = ("sim.substeps", sim.substeps) if sim.n_steps <= max_steps else ("sim.duration", sim.duration)
         raise ConfigError(
             f"{key}={_show(val)}: {steps:.3g} steps (sim.duration / sim.dt x sim.substeps) exceed "
-            f"limits.max_steps={max_steps:.3g}; shorten the run, raise sim.dt, or raise limits.max_steps")
+            f"limits.max_steps={max_steps:.3g}; shorten the run, raise sim.dt, or raise limits.max_steps"
+        )
     max_nodes = float(lim.get("max_rbf_nodes", 1e4))
     for key in ("gains.rbf", "controller.rbf"):
         n = _rbf_nodes(_get(resolved, key))
@@ -449,7 +473,8 @@ def check_sizes(resolved: Mapping, sim: SimSettings, *, concurrent: int = 1, n_s
         extra = f" x {concurrent} at once (batch.threads)" if concurrent > 1 else ""
         raise ConfigError(
             f"sim.duration={_show(sim.duration)}: about {mem / 2**30:.3g} GiB of arrays ({n_rec} samples at "
-            f"sim.dt={sim.dt:g}{extra}) exceed limits.max_memory_bytes={max_mem:.3g}")
+            f"sim.dt={sim.dt:g}{extra}) exceed limits.max_memory_bytes={max_mem:.3g}"
+        )
     lg = resolved.get("log", {})
     if lg.get("mcap"):
         dec = lg.get("decimation", 1)
@@ -461,7 +486,8 @@ def check_sizes(resolved: Mapping, sim: SimSettings, *, concurrent: int = 1, n_s
             raise ConfigError(
                 f"log.decimation={dec}: about {logged / 2**30:.3g} GiB of MCAP log ({n_sims} simulation(s) of "
                 f"{n_rec} samples) exceed limits.max_log_bytes={max_log:.3g}; use log=off, a larger "
-                "log.decimation, or raise limits.max_log_bytes")
+                "log.decimation, or raise limits.max_log_bytes"
+            )
 
 
 def check_config(resolved: Mapping, *, concurrent: int = 1, n_sims: int = 1) -> tuple[dict, SimSettings]:
@@ -540,9 +566,16 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
     objects = dict(objects or {})
     built = {g: objects[g] if g in objects else _instantiate(g, resolved[g]) for g in GROUPS}
     robot, trajectory, disturbance, controller = (built[g] for g in GROUPS)
-    _check(isinstance(robot, Robot), f"robot: _target_ must build a nhmr_exp.model.robot.Robot, got {type(robot).__name__}")
-    _check(isinstance(trajectory, Trajectory), "trajectory: _target_ must build a nhmr_exp.model.trajectories.Trajectory")
-    _check(isinstance(disturbance, Disturbance), "disturbance: _target_ must build a nhmr_exp.model.disturbances.Disturbance")
+    _check(
+        isinstance(robot, Robot), f"robot: _target_ must build a nhmr_exp.model.robot.Robot, got {type(robot).__name__}"
+    )
+    _check(
+        isinstance(trajectory, Trajectory), "trajectory: _target_ must build a nhmr_exp.model.trajectories.Trajectory"
+    )
+    _check(
+        isinstance(disturbance, Disturbance),
+        "disturbance: _target_ must build a nhmr_exp.model.disturbances.Disturbance",
+    )
     for meth in ("reset", "step"):
         _check(callable(getattr(controller, meth, None)), f"controller: {type(controller).__name__} has no {meth}()")
     raw_ssf = resolved["sim"].get("steady_state_from")
@@ -550,18 +583,24 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
         ssf = 0.5 * sim.duration
     else:
         ssf = float(raw_ssf)
-        _check(math.isfinite(ssf) and 0 <= ssf < sim.duration,
-               f"sim.steady_state_from={ssf!r}: must lie in [0, sim.duration={sim.duration}) "
-               "(or null: the last half of the horizon)")
-    _check(trajectory.reduction == robot.reduction,
-           f"trajectory: {type(trajectory).__name__} is defined for reduction {trajectory.reduction!r} "
-           f"but robot.reduction={robot.reduction!r} (use robot=vomega for circle/figure_eight)")
+        _check(
+            math.isfinite(ssf) and 0 <= ssf < sim.duration,
+            f"sim.steady_state_from={ssf!r}: must lie in [0, sim.duration={sim.duration}) "
+            "(or null: the last half of the horizon)",
+        )
+    _check(
+        trajectory.reduction == robot.reduction,
+        f"trajectory: {type(trajectory).__name__} is defined for reduction {trajectory.reduction!r} "
+        f"but robot.reduction={robot.reduction!r} (use robot=vomega for circle/figure_eight)",
+    )
     if robot.reduction == "y_theta":
         # after the size check: this evaluates the reference on the grid
         smin = trajectory.min_abs_sin_theta(sim.duration, sim.dt)
-        _check(smin > sim.sin_min,
-               f"trajectory: min |sin theta_d| = {smin:.3g} on [0, {sim.duration:g}] s comes within the "
-               f"y_theta singularity margin sim.sin_min={sim.sin_min:g}; keep theta_d away from 0 and pi")
+        _check(
+            smin > sim.sin_min,
+            f"trajectory: min |sin theta_d| = {smin:.3g} on [0, {sim.duration:g}] s comes within the "
+            f"y_theta singularity margin sim.sin_min={sim.sin_min:g}; keep theta_d away from 0 and pi",
+        )
     if sim.engine == "fast":
         from nhmr_exp.model.simulate import resolve_engine
 
@@ -580,43 +619,72 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
     except ValueError as exc:
         raise ConfigError(_first_line(exc)) from None
     ini = resolved["initial"]
-    initial = InitialCondition(offset=tuple(map(float, ini["offset"])), nu0=tuple(map(float, ini["nu0"])),
-                               offset_std=tuple(map(float, ini["offset_std"])), x0=float(ini["x0"]),
-                               y0=float(ini["y0"]))
+    initial = InitialCondition(
+        offset=tuple(map(float, ini["offset"])),
+        nu0=tuple(map(float, ini["nu0"])),
+        offset_std=tuple(map(float, ini["offset_std"])),
+        x0=float(ini["x0"]),
+        y0=float(ini["y0"]),
+    )
     if robot.reduction == "y_theta":
         from nhmr_exp.model.simulate import initial_state
 
         th0 = float(initial_state(trajectory, robot.reduction, initial)[2])
-        _check(abs(math.sin(th0)) > sim.sin_min,
-               f"initial.offset={list(initial.offset)!r}: puts theta(0) = {th0:.4g} rad within the y_theta "
-               f"singularity margin sim.sin_min={sim.sin_min:g}")
+        _check(
+            abs(math.sin(th0)) > sim.sin_min,
+            f"initial.offset={list(initial.offset)!r}: puts theta(0) = {th0:.4g} rad within the y_theta "
+            f"singularity margin sim.sin_min={sim.sin_min:g}",
+        )
     try:
-        measurement = MeasurementNoise(std_v=list(resolved["measurement"]["std_v"]),
-                                       std_nu=list(resolved["measurement"]["std_nu"]),
-                                       encoder_cpr=int(resolved["measurement"].get("encoder_cpr", 0)))
+        measurement = MeasurementNoise(
+            std_v=list(resolved["measurement"]["std_v"]),
+            std_nu=list(resolved["measurement"]["std_nu"]),
+            encoder_cpr=int(resolved["measurement"].get("encoder_cpr", 0)),
+        )
     except ValueError as exc:
         raise ConfigError(_first_line(exc)) from None
     guidance = _build_guidance(resolved, robot, trajectory)
     lg = resolved["log"]
-    _check(_is_number(lg["decimation"]) and int(lg["decimation"]) >= 1,
-           f"log.decimation={lg['decimation']!r}: must be an integer >= 1")
+    _check(
+        _is_number(lg["decimation"]) and int(lg["decimation"]) >= 1,
+        f"log.decimation={lg['decimation']!r}: must be an integer >= 1",
+    )
     _check(_is_number(lg["block_s"]) and float(lg["block_s"]) > 0, f"log.block_s={lg['block_s']!r}: must be > 0 [s]")
     from nhmr_exp.recording import COMPRESSIONS, ENCODINGS
 
-    _check(str(lg["encoding"]) in ENCODINGS, f"log.encoding={str(lg['encoding'])!r}: must be one of {', '.join(ENCODINGS)}")
+    _check(
+        str(lg["encoding"]) in ENCODINGS, f"log.encoding={str(lg['encoding'])!r}: must be one of {', '.join(ENCODINGS)}"
+    )
     _check(str(lg["layout"]) in LAYOUTS, f"log.layout={str(lg['layout'])!r}: must be one of {', '.join(LAYOUTS)}")
-    _check(_is_number(lg["viz_rate_hz"]) and math.isfinite(float(lg["viz_rate_hz"])) and float(lg["viz_rate_hz"]) >= 0,
-           f"log.viz_rate_hz={lg['viz_rate_hz']!r}: must be a finite number >= 0 [Hz] (0 = no 3D channels)")
-    _check(str(lg["compression"]) in COMPRESSIONS,
-           f"log.compression={str(lg['compression'])!r}: must be one of {', '.join(COMPRESSIONS)}")
+    _check(
+        _is_number(lg["viz_rate_hz"]) and math.isfinite(float(lg["viz_rate_hz"])) and float(lg["viz_rate_hz"]) >= 0,
+        f"log.viz_rate_hz={lg['viz_rate_hz']!r}: must be a finite number >= 0 [Hz] (0 = no 3D channels)",
+    )
+    _check(
+        str(lg["compression"]) in COMPRESSIONS,
+        f"log.compression={str(lg['compression'])!r}: must be one of {', '.join(COMPRESSIONS)}",
+    )
     seed = resolved.get("seed", 0)
     _check(_is_number(seed) and int(seed) == seed and seed >= 0, f"seed={_show(seed)}: must be an integer >= 0")
-    return Experiment(robot=robot, trajectory=trajectory, disturbance=disturbance, controller=controller,
-                      sim=sim, initial=initial, measurement=measurement, seed=int(seed),
-                      steady_state_from=ssf, log_mcap=bool(lg["mcap"]), log_decimation=int(lg["decimation"]),
-                      log_block_s=float(lg["block_s"]), log_encoding=str(lg["encoding"]),
-                      log_layout=str(lg["layout"]), log_compression=str(lg["compression"]),
-                      log_viz_rate_hz=float(lg["viz_rate_hz"]), guidance=guidance)
+    return Experiment(
+        robot=robot,
+        trajectory=trajectory,
+        disturbance=disturbance,
+        controller=controller,
+        sim=sim,
+        initial=initial,
+        measurement=measurement,
+        seed=int(seed),
+        steady_state_from=ssf,
+        log_mcap=bool(lg["mcap"]),
+        log_decimation=int(lg["decimation"]),
+        log_block_s=float(lg["block_s"]),
+        log_encoding=str(lg["encoding"]),
+        log_layout=str(lg["layout"]),
+        log_compression=str(lg["compression"]),
+        log_viz_rate_hz=float(lg["viz_rate_hz"]),
+        guidance=guidance,
+    )
 
 
 def _build_guidance(resolved: Mapping, robot: Robot, trajectory: Trajectory):
@@ -631,15 +699,21 @@ def _build_guidance(resolved: Mapping, robot: Robot, trajectory: Trajectory):
         raise ConfigError("guidance: missing `_target_` (choose an option of conf/guidance/)")
     cls = _locate("guidance", node["_target_"])
     if not (inspect.isclass(cls) and issubclass(cls, Guidance)):
-        raise ConfigError(f"guidance._target_={node['_target_']}: must be a subclass of nhmr_exp.model.guidance.Guidance")
+        raise ConfigError(
+            f"guidance._target_={node['_target_']}: must be a subclass of nhmr_exp.model.guidance.Guidance"
+        )
     _check_annotated("guidance", node, cls)
     guidance = _instantiate("guidance", node)
     if guidance.active:
-        _check(isinstance(trajectory, PlanarTrajectory),
-               f"guidance._target_={node['_target_']}: needs a planar trajectory (trajectory=circle_xy, eight_xy, "
-               f"lane_change or line_step), got {type(trajectory).__name__}")
-        _check(robot.reduction == "v_omega",
-               f"robot.reduction={robot.reduction}: guidance {type(guidance).__name__} needs v_omega (robot=vomega)")
+        _check(
+            isinstance(trajectory, PlanarTrajectory),
+            f"guidance._target_={node['_target_']}: needs a planar trajectory (trajectory=circle_xy, eight_xy, "
+            f"lane_change or line_step), got {type(trajectory).__name__}",
+        )
+        _check(
+            robot.reduction == "v_omega",
+            f"robot.reduction={robot.reduction}: guidance {type(guidance).__name__} needs v_omega (robot=vomega)",
+        )
     return guidance
 
 
@@ -649,8 +723,21 @@ def _build_guidance(resolved: Mapping, robot: Robot, trajectory: Trajectory):
 
 #: the distributions whose versions shape the numbers or the files (MCAP/metrics provenance):
 #: the numerical stack, the config stack, the MCAP writer and its compressors/encoders, the report
-PROVENANCE_PACKAGES = ("nhmr-exp", "numpy", "scipy", "numba", "llvmlite", "hydra-core", "omegaconf",
-                       "mcap", "zstandard", "lz4", "orjson", "pandas", "matplotlib")
+PROVENANCE_PACKAGES = (
+    "nhmr-exp",
+    "numpy",
+    "scipy",
+    "numba",
+    "llvmlite",
+    "hydra-core",
+    "omegaconf",
+    "mcap",
+    "zstandard",
+    "lz4",
+    "orjson",
+    "pandas",
+    "matplotlib",
+)
 
 
 @functools.lru_cache(maxsize=1)
@@ -670,12 +757,15 @@ def _provenance() -> dict[str, str]:
     out: dict[str, str] = {"python": platform.python_version(), "platform": platform.platform()}
     src = Path(__file__).resolve().parent.parent
     try:
-        commit = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True,
-                                text=True, timeout=5)
+        commit = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
         if commit.returncode == 0:
             out["git_commit"] = commit.stdout.strip()
-            dirty = subprocess.run(["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
-                                   capture_output=True, text=True, timeout=5)
+            dirty = subprocess.run(
+                ["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True,
+                text=True,
+                timeout=5,
+            )
             out["git_dirty"] = "true" if dirty.stdout.strip() else "false"
         else:
             out["git_commit"], out["git_dirty"] = "unknown", "unknown"
@@ -765,8 +855,16 @@ class _StopFlag:
         return self.signum is not None
 
 
-def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: Mapping | None,
-              stop: Callable[[], bool], on_progress: Callable[[float], None] | None, into: dict) -> None:
+def _simulate(
+    exp: Experiment,
+    *,
+    writer_path: Path | None,
+    channels,
+    metadata: Mapping | None,
+    stop: Callable[[], bool],
+    on_progress: Callable[[float], None] | None,
+    into: dict,
+) -> None:
     """One simulation of ``exp``: (optionally) stream its log to ``writer_path``, compute its
     metrics; fills ``into`` with ``status, reason, t_end, engine, metrics`` (and ``log_error``).
     Exceptions propagate after the log is closed."""
@@ -778,8 +876,9 @@ def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: 
 
     def on_block(sig, k0, k1):
         if writer is not None:
-            writer.write_block(sig["time"][k0:k1],
-                               {topic: {f: sig[f][k0:k1] for f in fields} for topic, fields in channels.items()})
+            writer.write_block(
+                sig["time"][k0:k1], {topic: {f: sig[f][k0:k1] for f in fields} for topic, fields in channels.items()}
+            )
         if on_progress is not None:
             on_progress(float(sig["time"][k1 - 1]))
 
@@ -787,13 +886,30 @@ def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: 
         if writer_path is not None:
             from nhmr_exp.recording import RunWriter
 
-            writer = RunWriter(writer_path, channels=channels, decimation=exp.log_decimation, profile="nhmr-exp",
-                               encoding=exp.log_encoding, compression=exp.log_compression, viz_rate_hz=exp.log_viz_rate_hz,
-                               metadata=dict(metadata or {}))
-        result = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                          disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                          measurement=exp.measurement, guidance=exp.guidance, rng=rng, on_block=on_block,
-                          block_steps=block_steps, should_stop=stop)
+            writer = RunWriter(
+                writer_path,
+                channels=channels,
+                decimation=exp.log_decimation,
+                profile="nhmr-exp",
+                encoding=exp.log_encoding,
+                compression=exp.log_compression,
+                viz_rate_hz=exp.log_viz_rate_hz,
+                metadata=dict(metadata or {}),
+            )
+        result = simulate(
+            robot=exp.robot,
+            controller=exp.controller,
+            trajectory=exp.trajectory,
+            disturbance=exp.disturbance,
+            sim=exp.sim,
+            initial=exp.initial,
+            measurement=exp.measurement,
+            guidance=exp.guidance,
+            rng=rng,
+            on_block=on_block,
+            block_steps=block_steps,
+            should_stop=stop,
+        )
         t0 = time.perf_counter()
         metrics = compute_metrics(result, steady_state_from=exp.steady_state_from)
         into["wall_metrics_s"] = time.perf_counter() - t0
@@ -801,8 +917,13 @@ def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: 
         signum = getattr(stop, "signum", None)
         if signum is not None and result.status == "interrupted":
             reason = f"{signal.Signals(signum).name} received; " + reason
-        into.update(status=result.status, reason=reason, t_end=result.t_end,
-                    engine=result.info.get("engine", ""), metrics=metrics)
+        into.update(
+            status=result.status,
+            reason=reason,
+            t_end=result.t_end,
+            engine=result.info.get("engine", ""),
+            metrics=metrics,
+        )
         if result.info.get("planar"):
             from nhmr_exp.model.metrics import planar_path
 
@@ -811,24 +932,34 @@ def _simulate(exp: Experiment, *, writer_path: Path | None, channels, metadata: 
         if writer is not None:
             try:
                 try:
-                    writer.add_metadata("status", {"status": into.get("status", "failed"),
-                                                   "reason": into.get("reason", ""),
-                                                   "t_end": repr(into.get("t_end", 0.0)),
-                                                   "engine": str(into.get("engine", ""))})
+                    writer.add_metadata(
+                        "status",
+                        {
+                            "status": into.get("status", "failed"),
+                            "reason": into.get("reason", ""),
+                            "t_end": repr(into.get("t_end", 0.0)),
+                            "engine": str(into.get("engine", "")),
+                        },
+                    )
                 finally:
                     writer.close()
             except Exception as exc:  # the log is damaged, the record must still be written
                 into["log_error"] = f"{type(exc).__name__}: {_first_line(exc)}"
 
 
-def _log_metadata(resolved_yaml: str, chash: str, exp: Experiment, controller: str, overrides,
-                  params: Mapping | None = None) -> dict:
-    run = {"seed": str(exp.seed), "controller": controller,
-           "controller_class": type(exp.controller).__name__,
-           "reduction": exp.robot.reduction, "overrides": json.dumps(list(overrides)),
-           # a planar reference (x_d, y_d, theta_d logged as x_ref, y_ref, theta_ref): the log's
-           # Foxglove reference pose and path come from it, not from the reduced v_d
-           "planar": "true" if isinstance(exp.trajectory, PlanarTrajectory) else "false"}
+def _log_metadata(
+    resolved_yaml: str, chash: str, exp: Experiment, controller: str, overrides, params: Mapping | None = None
+) -> dict:
+    run = {
+        "seed": str(exp.seed),
+        "controller": controller,
+        "controller_class": type(exp.controller).__name__,
+        "reduction": exp.robot.reduction,
+        "overrides": json.dumps(list(overrides)),
+        # a planar reference (x_d, y_d, theta_d logged as x_ref, y_ref, theta_ref): the log's
+        # Foxglove reference pose and path come from it, not from the reduced v_d
+        "planar": "true" if isinstance(exp.trajectory, PlanarTrajectory) else "false",
+    }
     if params is not None:
         run["batch_params"] = json.dumps(_json_safe(dict(params)))
     return {"config": {"yaml": resolved_yaml, "config_hash": chash}, "provenance": provenance(), "run": run}
@@ -856,13 +987,19 @@ def run_job(
     choices = dict(choices or {})
     resolved_yaml = OmegaConf.to_yaml(cfg, resolve=True)
     record: dict[str, Any] = {
-        "status": "failed", "reason": "", "t_end": 0.0,
+        "status": "failed",
+        "reason": "",
+        "t_end": 0.0,
         "duration": float(cfg.sim.duration) if "sim" in cfg else None,
         "controller": choices.get("controller", ""),
-        "reduction": None, "seed": int(cfg.get("seed", 0)),
+        "reduction": None,
+        "seed": int(cfg.get("seed", 0)),
         "overrides": list(overrides),
-        "sweep_params": {o.split("=", 1)[0]: o.split("=", 1)[1] for o in overrides
-                         if "=" in o and not o.startswith(("controller=", "hydra", "+hydra", "experiment="))},
+        "sweep_params": {
+            o.split("=", 1)[0]: o.split("=", 1)[1]
+            for o in overrides
+            if "=" in o and not o.startswith(("controller=", "hydra", "+hydra", "experiment="))
+        },
         "choices": choices,
         "config_hash": config_hash(resolved_yaml),
         "metrics": {},
@@ -903,16 +1040,22 @@ def run_job(
             writer_path = out_dir / "run.mcap"
             record["mcap"] = "run.mcap"
         with _StopFlag() as stop:
-            _simulate(exp, writer_path=writer_path, channels=LAYOUTS[exp.log_layout],
-                      metadata=_log_metadata(resolved_yaml, record["config_hash"], exp, record["controller"],
-                                             overrides) if writer_path else None,
-                      stop=stop, on_progress=on_progress, into=out)
+            _simulate(
+                exp,
+                writer_path=writer_path,
+                channels=LAYOUTS[exp.log_layout],
+                metadata=_log_metadata(resolved_yaml, record["config_hash"], exp, record["controller"], overrides)
+                if writer_path
+                else None,
+                stop=stop,
+                on_progress=on_progress,
+                into=out,
+            )
         out.pop("wall_metrics_s", None)
         record.update(out)
     except KeyboardInterrupt:
         # a second SIGINT/SIGTERM, or one outside the simulation loop
-        record.update(status="interrupted", reason="interrupted by a signal before the run could finish",
-                      metrics={})
+        record.update(status="interrupted", reason="interrupted by a signal before the run could finish", metrics={})
         raise
     except Exception as exc:  # a bug or a numerical failure: record it, keep the log
         record.update(status="failed", reason=f"{type(exc).__name__}: {_first_line(exc)}", metrics={})
@@ -933,8 +1076,21 @@ def run_job(
 CHECKPOINT_S = 5.0
 #: top-level nodes a batch axis may not change: the config groups (their choice changes what is
 #: composed, use a Hydra sweep) and the batch node itself
-_NOT_AXES = ("robot", "trajectory", "disturbance", "gains", "controller", "sim", "log", "experiment",
-             "batch", "hydra", "limits", "initial", "measurement")
+_NOT_AXES = (
+    "robot",
+    "trajectory",
+    "disturbance",
+    "gains",
+    "controller",
+    "sim",
+    "log",
+    "experiment",
+    "batch",
+    "hydra",
+    "limits",
+    "initial",
+    "measurement",
+)
 
 
 @dataclass
@@ -1074,8 +1230,9 @@ def batch_threads(requested: int, n_sims: int) -> int:
     return max(1, min(n_sims, cpus // max(1, share)))
 
 
-def run_batch(cfg: DictConfig, plan: BatchPlan, out_dir: Path, *, record: dict,
-              progress: Callable[[str], None] | None = None) -> dict:
+def run_batch(
+    cfg: DictConfig, plan: BatchPlan, out_dir: Path, *, record: dict, progress: Callable[[str], None] | None = None
+) -> dict:
     """Run the simulations of ``plan`` on a thread pool and write the batch's ``metrics.json``.
 
     Each simulation's config is the job's config with its axis values applied; each distinct
@@ -1108,8 +1265,12 @@ def run_batch(cfg: DictConfig, plan: BatchPlan, out_dir: Path, *, record: dict,
 
     first_resolved = plan.resolved_of(plan.runs[0])
     first = build(first_resolved, objects=objects_for(plan.runs[0], first_resolved), concurrent=threads, n_sims=n)
-    record.update(reduction=first.robot.reduction, metrics={},
-                  batch={"axes": plan.axes, "n": n, "threads": threads, "counts": {}}, runs=[])
+    record.update(
+        reduction=first.robot.reduction,
+        metrics={},
+        batch={"axes": plan.axes, "n": n, "threads": threads, "counts": {}},
+        runs=[],
+    )
     record.pop("t_end", None)
     _write_record(metrics_path, dict(record, status="running"))
     clear_logs(out_dir)
@@ -1119,8 +1280,15 @@ def run_batch(cfg: DictConfig, plan: BatchPlan, out_dir: Path, *, record: dict,
     def one(index: int, params: dict, stop) -> dict | None:
         if stop():
             return None
-        run: dict[str, Any] = {"index": index, "params": params, "seed": None, "status": "failed",
-                               "reason": "", "t_end": 0.0, "metrics": {}}
+        run: dict[str, Any] = {
+            "index": index,
+            "params": params,
+            "seed": None,
+            "status": "failed",
+            "reason": "",
+            "t_end": 0.0,
+            "metrics": {},
+        }
         t0 = time.perf_counter()
         try:
             with lock:
@@ -1132,17 +1300,29 @@ def run_batch(cfg: DictConfig, plan: BatchPlan, out_dir: Path, *, record: dict,
             if exp.log_mcap:
                 writer_path = out_dir / f"run-{index}.mcap"
                 run["mcap"] = writer_path.name
-                metadata = _log_metadata(OmegaConf.to_yaml(OmegaConf.create(resolved)), record["config_hash"],
-                                         exp, record["controller"], record["overrides"], params)
+                metadata = _log_metadata(
+                    OmegaConf.to_yaml(OmegaConf.create(resolved)),
+                    record["config_hash"],
+                    exp,
+                    record["controller"],
+                    record["overrides"],
+                    params,
+                )
             out: dict[str, Any] = {}
             try:
-                _simulate(exp, writer_path=writer_path, channels=LAYOUTS[exp.log_layout], metadata=metadata,
-                          stop=stop, on_progress=None, into=out)
+                _simulate(
+                    exp,
+                    writer_path=writer_path,
+                    channels=LAYOUTS[exp.log_layout],
+                    metadata=metadata,
+                    stop=stop,
+                    on_progress=None,
+                    into=out,
+                )
             finally:
                 run.update(out)
             t_metrics = run.pop("wall_metrics_s", 0.0)
-            run["wall_s"] = {"build": t1 - t0, "simulate": time.perf_counter() - t1 - t_metrics,
-                             "metrics": t_metrics}
+            run["wall_s"] = {"build": t1 - t0, "simulate": time.perf_counter() - t1 - t_metrics, "metrics": t_metrics}
         except ConfigError as exc:
             run.update(status="failed", reason=str(exc), metrics={})
         except Exception as exc:  # a bug or a numerical failure of this simulation: keep the others

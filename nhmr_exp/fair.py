@@ -143,8 +143,9 @@ class FairSettings:
     controllers: tuple[str, ...] = CONTROLLERS
     overrides: tuple[str, ...] = field(default_factory=tuple)
 
-    def check(self) -> "FairSettings":
+    def check(self) -> FairSettings:
         """Validate every field; raise :class:`FairError` (one line) on the first bad one."""
+
         def bad(key, value, allowed):
             raise FairError(f"{key}={_show(value)}: {allowed}")
 
@@ -179,10 +180,15 @@ class FairSettings:
                 bad("controllers", c, f"must be one of {', '.join(SPACES)}")
         for o in self.overrides:
             key = str(o).split("=", 1)[0].lstrip("+~")
-            if "=" not in str(o) or key.startswith(("hydra", "controller", "experiment", "batch", "sim.duration",
-                                                     "objective")):
-                bad("override", o, "must be key=value, not of hydra.*, controller, experiment, batch.*, "
-                                   "sim.duration or objective.* (the flow sets those)")
+            if "=" not in str(o) or key.startswith(
+                ("hydra", "controller", "experiment", "batch", "sim.duration", "objective")
+            ):
+                bad(
+                    "override",
+                    o,
+                    "must be key=value, not of hydra.*, controller, experiment, batch.*, "
+                    "sim.duration or objective.* (the flow sets those)",
+                )
         return self
 
     def to_json(self) -> dict:
@@ -191,19 +197,33 @@ class FairSettings:
 
     def study(self, controller: str) -> dict:
         """What a tuning study of ``controller`` depends on (``tune/<controller>/study.json``)."""
-        return {"controller": controller, "space": SPACES[controller], "trials": self.trials,
-                "sampler_seed": self.sampler_seed, "startup_trials": min(self.startup_trials, self.trials),
-                "train_seeds": list(self.train_seeds), "train_scales": [float(s) for s in self.train_scales],
-                "duration": float(self.duration), "energy_weight": float(self.energy_weight),
-                "overrides": list(self.overrides)}
+        return {
+            "controller": controller,
+            "space": SPACES[controller],
+            "trials": self.trials,
+            "sampler_seed": self.sampler_seed,
+            "startup_trials": min(self.startup_trials, self.trials),
+            "train_seeds": list(self.train_seeds),
+            "train_scales": [float(s) for s in self.train_scales],
+            "duration": float(self.duration),
+            "energy_weight": float(self.energy_weight),
+            "overrides": list(self.overrides),
+        }
 
 
 #: the full budget: 5 controllers x 150 trials x 8 training simulations (20 s), then 2 x 5 x 40
 #: held-out simulations; 28 min measured on this 2-core machine under load (docs/fair-comparison.md).
 FULL = FairSettings()
 #: a reduced budget that runs end to end in about a minute (tests, smoke runs).
-REDUCED = FairSettings(trials=3, train_seeds=(0, 1), train_scales=(1.0,), eval_seeds=(1000, 1001),
-                       eval_scales=(0.5, 1.5), duration=2.0, startup_trials=2)
+REDUCED = FairSettings(
+    trials=3,
+    train_seeds=(0, 1),
+    train_scales=(1.0,),
+    eval_seeds=(1000, 1001),
+    eval_scales=(0.5, 1.5),
+    duration=2.0,
+    startup_trials=2,
+)
 
 
 def _show(value) -> str:
@@ -220,35 +240,60 @@ def _list(values) -> str:
 # commands
 # ---------------------------------------------------------------------------
 
+
 def _common(s: FairSettings, *, threads: int) -> list[str]:
-    return [f"sim.duration={float(s.duration)!r}", f"objective.energy_weight={float(s.energy_weight)!r}",
-            f"batch.threads={threads}", *s.overrides]
+    return [
+        f"sim.duration={float(s.duration)!r}",
+        f"objective.energy_weight={float(s.energy_weight)!r}",
+        f"batch.threads={threads}",
+        *s.overrides,
+    ]
 
 
 def tune_command(s: FairSettings, controller: str, study_dir: Path, *, threads: int = 0) -> list[str]:
     """The ``python -m nhmr_exp.app -m`` command of one tuning study (list of arguments)."""
     space = [f"{k}={v}" for k, v in SPACES[controller].items()]
-    return [sys.executable, "-m", "nhmr_exp.app", "-m", "experiment=fair_tune", f"controller={controller}",
-            f"hydra.sweep.dir={study_dir}", f"hydra.sweeper.study_name=fair_{controller}",
-            f"hydra.sweeper.n_trials={s.trials}", f"hydra.sweeper.sampler.seed={s.sampler_seed}",
-            f"hydra.sweeper.sampler.n_startup_trials={min(s.startup_trials, s.trials)}",
-            f"batch.axes.seed={_list(s.train_seeds)}",
-            f"batch.axes.disturbance.scale={_list([float(x) for x in s.train_scales])}",
-            *_common(s, threads=threads), *space]
+    return [
+        sys.executable,
+        "-m",
+        "nhmr_exp.app",
+        "-m",
+        "experiment=fair_tune",
+        f"controller={controller}",
+        f"hydra.sweep.dir={study_dir}",
+        f"hydra.sweeper.study_name=fair_{controller}",
+        f"hydra.sweeper.n_trials={s.trials}",
+        f"hydra.sweeper.sampler.seed={s.sampler_seed}",
+        f"hydra.sweeper.sampler.n_startup_trials={min(s.startup_trials, s.trials)}",
+        f"batch.axes.seed={_list(s.train_seeds)}",
+        f"batch.axes.disturbance.scale={_list([float(x) for x in s.train_scales])}",
+        *_common(s, threads=threads),
+        *space,
+    ]
 
 
-def eval_command(s: FairSettings, controller: str, run_dir: Path, gains: Mapping[str, float], *,
-                 threads: int = 0) -> list[str]:
+def eval_command(
+    s: FairSettings, controller: str, run_dir: Path, gains: Mapping[str, float], *, threads: int = 0
+) -> list[str]:
     """The ``python -m nhmr_exp.app`` command of one held-out evaluation (one batched run)."""
-    return [sys.executable, "-m", "nhmr_exp.app", "experiment=fair_eval", f"controller={controller}",
-            f"hydra.run.dir={run_dir}", f"batch.axes.seed={_list(s.eval_seeds)}",
-            f"batch.axes.disturbance.scale={_list([float(x) for x in s.eval_scales])}",
-            *_common(s, threads=threads), *(f"{k}={float(v)!r}" for k, v in gains.items())]
+    return [
+        sys.executable,
+        "-m",
+        "nhmr_exp.app",
+        "experiment=fair_eval",
+        f"controller={controller}",
+        f"hydra.run.dir={run_dir}",
+        f"batch.axes.seed={_list(s.eval_seeds)}",
+        f"batch.axes.disturbance.scale={_list([float(x) for x in s.eval_scales])}",
+        *_common(s, threads=threads),
+        *(f"{k}={float(v)!r}" for k, v in gains.items()),
+    ]
 
 
 # ---------------------------------------------------------------------------
 # reading the folders back
 # ---------------------------------------------------------------------------
+
 
 def _read_json(path: Path):
     try:
@@ -282,8 +327,16 @@ def study_budget(study_dir: Path) -> dict:
     """
     from omegaconf import OmegaConf
 
-    out = {"trials": 0, "n_trials": set(), "sampler_seed": set(), "startup_trials": set(), "axes": set(),
-           "energy_weight": set(), "durations": set(), "simulations": 0}
+    out = {
+        "trials": 0,
+        "n_trials": set(),
+        "sampler_seed": set(),
+        "startup_trials": set(),
+        "axes": set(),
+        "energy_weight": set(),
+        "durations": set(),
+        "simulations": 0,
+    }
     for job in sorted(Path(study_dir).iterdir()) if Path(study_dir).is_dir() else ():
         rec = _read_json(job / "metrics.json") if job.name.isdigit() else None
         if rec is None:
@@ -374,8 +427,13 @@ def _check_compose(s: FairSettings) -> None:
     for step in ("fair_tune", "fair_eval"):
         for c in s.controllers:
             seeds, scales = (s.train_seeds, s.train_scales) if step == "fair_tune" else (s.eval_seeds, s.eval_scales)
-            ov = [f"experiment={step}", f"controller={c}", f"batch.axes.seed={_list(seeds)}",
-                  f"batch.axes.disturbance.scale={_list([float(x) for x in scales])}", *_common(s, threads=0)]
+            ov = [
+                f"experiment={step}",
+                f"controller={c}",
+                f"batch.axes.seed={_list(seeds)}",
+                f"batch.axes.disturbance.scale={_list([float(x) for x in scales])}",
+                *_common(s, threads=0),
+            ]
             GlobalHydra.instance().clear()
             try:
                 with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
@@ -399,13 +457,25 @@ def _say(msg: str) -> None:
     print(f"[fair] {msg}", file=sys.stderr, flush=True)
 
 
-def main(out: Path, *, trials: int = FULL.trials, train_seeds: Sequence[int] = FULL.train_seeds,
-         train_scales: Sequence[float] = FULL.train_scales, eval_seeds: Sequence[int] = FULL.eval_seeds,
-         eval_scales: Sequence[float] = FULL.eval_scales, duration: float = FULL.duration,
-         energy_weight: float = FULL.energy_weight, sampler_seed: int = FULL.sampler_seed,
-         startup_trials: int = FULL.startup_trials, controllers: Sequence[str] = FULL.controllers,
-         overrides: Sequence[str] = (), jobs: int = 1, check: bool = True,
-         runner: Runner = run_logged, say: Callable[[str], None] = _say) -> Path:
+def main(
+    out: Path,
+    *,
+    trials: int = FULL.trials,
+    train_seeds: Sequence[int] = FULL.train_seeds,
+    train_scales: Sequence[float] = FULL.train_scales,
+    eval_seeds: Sequence[int] = FULL.eval_seeds,
+    eval_scales: Sequence[float] = FULL.eval_scales,
+    duration: float = FULL.duration,
+    energy_weight: float = FULL.energy_weight,
+    sampler_seed: int = FULL.sampler_seed,
+    startup_trials: int = FULL.startup_trials,
+    controllers: Sequence[str] = FULL.controllers,
+    overrides: Sequence[str] = (),
+    jobs: int = 1,
+    check: bool = True,
+    runner: Runner = run_logged,
+    say: Callable[[str], None] = _say,
+) -> Path:
     """Run the fair comparison into ``out`` (or resume it there) and write its report.
 
     Parameters
@@ -436,10 +506,19 @@ sampler_seed, startup_trials, controllers, overrides
         A bad setting (one line, before anything runs), a finished study in ``out`` with other
         settings, or a step that failed (naming its log).
     """
-    s = FairSettings(trials=trials, train_seeds=tuple(train_seeds), train_scales=tuple(train_scales),
-                     eval_seeds=tuple(eval_seeds), eval_scales=tuple(eval_scales), duration=duration,
-                     energy_weight=energy_weight, sampler_seed=sampler_seed, startup_trials=startup_trials,
-                     controllers=tuple(controllers), overrides=tuple(overrides)).check()
+    s = FairSettings(
+        trials=trials,
+        train_seeds=tuple(train_seeds),
+        train_scales=tuple(train_scales),
+        eval_seeds=tuple(eval_seeds),
+        eval_scales=tuple(eval_scales),
+        duration=duration,
+        energy_weight=energy_weight,
+        sampler_seed=sampler_seed,
+        startup_trials=startup_trials,
+        controllers=tuple(controllers),
+        overrides=tuple(overrides),
+    ).check()
     if not (isinstance(jobs, int) and jobs >= 1):
         raise FairError(f"jobs={_show(jobs)}: must be an integer >= 1")
     out = Path(out)
@@ -466,8 +545,10 @@ sampler_seed, startup_trials, controllers, overrides
             if have == spec:
                 say(f"tune {c}: done before, kept ({sdir})")
                 continue
-            raise FairError(f"out={out}: tune/{c} holds a finished study with other settings "
-                            f"(see its study.json); use another folder or delete tune/{c}")
+            raise FairError(
+                f"out={out}: tune/{c} holds a finished study with other settings "
+                f"(see its study.json); use another folder or delete tune/{c}"
+            )
         if sdir.exists():
             say(f"tune {c}: unfinished study found, running it again from its start")
             shutil.rmtree(sdir)
@@ -478,8 +559,10 @@ sampler_seed, startup_trials, controllers, overrides
         sdir = out / "tune" / c
         sdir.mkdir(parents=True)
         atomic_write_text(sdir / "study.json", json.dumps(s.study(c), indent=2) + "\n")
-        say(f"tune {c}: {s.trials} trials x {len(s.train_seeds) * len(s.train_scales)} simulations "
-            f"(log: {sdir / 'tune.log'})")
+        say(
+            f"tune {c}: {s.trials} trials x {len(s.train_seeds) * len(s.train_scales)} simulations "
+            f"(log: {sdir / 'tune.log'})"
+        )
         t = time.perf_counter()
         rc = runner(tune_command(s, c, sdir, threads=threads), sdir / "tune.log", env)
         res = tuned_gains(sdir)
@@ -564,6 +647,7 @@ def _in_pool(fn, items, jobs: int) -> None:
 # python -m nhmr_exp.fair
 # ---------------------------------------------------------------------------
 
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line and exit 2, like every other entry point
         print(f"error: {message}", file=sys.stderr)
@@ -590,9 +674,11 @@ def _names(text: str) -> tuple[str, ...]:
 
 def parse_args(argv: Sequence[str] | None = None) -> tuple[Path, dict, bool]:
     """``(out, keyword arguments of main, debug)`` from the command line."""
-    p = _Parser(prog="python -m nhmr_exp.fair",
-                description="Tune every controller with the same Optuna budget, then compare them on held-out "
-                            "conditions (docs/fair-comparison.md).")
+    p = _Parser(
+        prog="python -m nhmr_exp.fair",
+        description="Tune every controller with the same Optuna budget, then compare them on held-out "
+        "conditions (docs/fair-comparison.md).",
+    )
     p.add_argument("out", type=Path, help="the flow's folder (a rerun resumes)")
     p.add_argument("--reduced", action="store_true", help="the reduced budget (REDUCED: ~1 min) as the defaults")
     p.add_argument("--trials", type=int)
@@ -609,12 +695,22 @@ def parse_args(argv: Sequence[str] | None = None) -> tuple[Path, dict, bool]:
     p.add_argument("--debug", action="store_true", help="tracebacks instead of one-line errors")
     p.epilog = "Extra Hydra overrides for every step go after --, e.g. -- robot.mass_scale=1.2"
     argv = list(sys.argv[1:] if argv is None else argv)
-    extra = argv[argv.index("--") + 1:] if "--" in argv else []
-    a = p.parse_args(argv[:argv.index("--")] if "--" in argv else argv)
+    extra = argv[argv.index("--") + 1 :] if "--" in argv else []
+    a = p.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
     base = REDUCED if a.reduced else FULL
     kw = {}
-    for name in ("trials", "train_seeds", "train_scales", "eval_seeds", "eval_scales", "duration",
-                 "energy_weight", "sampler_seed", "startup_trials", "controllers"):
+    for name in (
+        "trials",
+        "train_seeds",
+        "train_scales",
+        "eval_seeds",
+        "eval_scales",
+        "duration",
+        "energy_weight",
+        "sampler_seed",
+        "startup_trials",
+        "controllers",
+    ):
         v = getattr(a, name)
         kw[name] = getattr(base, name) if v is None else v
     kw["overrides"] = tuple(extra)
@@ -635,8 +731,7 @@ def cli(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"interrupted; finished steps are kept in {out} (run the same command again to resume)",
-              file=sys.stderr)
+        print(f"interrupted; finished steps are kept in {out} (run the same command again to resume)", file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)

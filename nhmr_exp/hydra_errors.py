@@ -7,8 +7,6 @@ the value and what is allowed.
 
 from __future__ import annotations
 
-from typing import List
-
 __all__ = ["compose_error_line", "describe_compose_error"]
 
 
@@ -21,7 +19,7 @@ def compose_error_line(exc: BaseException) -> str:
     if "Available options" in str(exc):
         idx = next(i for i, ln in enumerate(lines) if ln.startswith("Available options"))
         opts = []
-        for ln in lines[idx + 1:]:
+        for ln in lines[idx + 1 :]:
             if ln.startswith(("Set the environment", "Full key", "Config search path", "provider=")):
                 break
             opts.append(ln)
@@ -32,7 +30,7 @@ def compose_error_line(exc: BaseException) -> str:
     return text
 
 
-def _unknown_key_hint(text: str, base_overrides: List[str]) -> str:
+def _unknown_key_hint(text: str, base_overrides: list[str]) -> str:
     """Append the allowed keys to Hydra's "Could not override 'a.b'" message."""
     import re
 
@@ -55,7 +53,7 @@ def _unknown_key_hint(text: str, base_overrides: List[str]) -> str:
     return text
 
 
-def describe_compose_error(exc: BaseException, combo: List[str]) -> str:
+def describe_compose_error(exc: BaseException, combo: list[str]) -> str:
     """One line for a failure to compose the overrides ``combo``. An unknown key gets the keys
     allowed there, found by composing ``combo``'s group choices with Hydra's ``compose`` API (so
     Hydra must be initialised: ``GlobalHydra``)."""

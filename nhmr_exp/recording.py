@@ -51,9 +51,10 @@ import math
 import os
 import re
 import stat
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
@@ -122,13 +123,19 @@ def json_schema(topic: str, fields: Sequence[str]) -> bytes:
     properties: dict[str, Any] = {"t": {"type": "number", "description": "[s] simulation time"}}
     for name in fields:
         doc = _signal_doc(name)
-        properties[name] = {"type": ["number", "null"],
-                            "description": (doc + "; " if doc else "") + "float64; null where NaN or infinite"}
-    return json.dumps({
-        "title": schema_name(topic),
-        "description": f"Signal channel {topic} of an nhmr_exp simulation run, one message per sample.",
-        "type": "object", "properties": properties, "required": ["t", *fields],
-    }).encode("utf-8")
+        properties[name] = {
+            "type": ["number", "null"],
+            "description": (doc + "; " if doc else "") + "float64; null where NaN or infinite",
+        }
+    return json.dumps(
+        {
+            "title": schema_name(topic),
+            "description": f"Signal channel {topic} of an nhmr_exp simulation run, one message per sample.",
+            "type": "object",
+            "properties": properties,
+            "required": ["t", *fields],
+        }
+    ).encode("utf-8")
 
 
 def ros2_type_name(topic: str) -> str:
@@ -143,8 +150,10 @@ def ros2_type_name(topic: str) -> str:
 def ros2msg_schema(topic: str, fields: Sequence[str]) -> bytes:
     """ROS 2 ``.msg`` definition: ``float64 t`` then one ``float64`` per field, units as comments."""
     # the topic quoted as JSON: a line break in it cannot end the comment
-    lines = [f"# Signal channel {json.dumps(topic)} of an nhmr_exp simulation run, one message per sample.",
-             "float64 t  # [s] simulation time"]
+    lines = [
+        f"# Signal channel {json.dumps(topic)} of an nhmr_exp simulation run, one message per sample.",
+        "float64 t  # [s] simulation time",
+    ]
     for name in fields:
         doc = _signal_doc(name)
         lines.append(f"float64 {name}" + (f"  # {doc}" if doc else ""))
@@ -173,49 +182,89 @@ def ros2msg_fields(text: bytes) -> list[str] | None:
 
 
 def _obj(props: dict, description: str, title: str) -> dict:
-    return {"title": title, "description": description, "type": "object",
-            "properties": props, "required": list(props)}
+    return {"title": title, "description": description, "type": "object", "properties": props, "required": list(props)}
 
 
-_TIMESTAMP = _obj({"sec": {"type": "integer", "minimum": 0, "description": "[s] whole seconds"},
-                   "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999,
-                            "description": "[ns] nanoseconds within the second"}},
-                  "Timestamp (simulation time)", "time")
-_VECTOR3 = _obj({k: {"type": "number", "description": f"[m] {k} coordinate"} for k in "xyz"},
-                "A vector in 3D space [m]", "foxglove.Vector3")
-_QUATERNION = _obj({k: {"type": "number", "description": f"{k} value [-]"} for k in "xyzw"},
-                   "Orientation as a unit quaternion; here a rotation about z by the heading "
-                   "theta [rad]: (0, 0, sin(theta/2), cos(theta/2))", "foxglove.Quaternion")
-_POSE = _obj({"position": dict(_VECTOR3, description="Point denoting position in 3D space [m]"),
-              "orientation": dict(_QUATERNION, description="Quaternion denoting orientation in 3D space")},
-             "A position and orientation for an object or reference frame in 3D space", "foxglove.Pose")
+_TIMESTAMP = _obj(
+    {
+        "sec": {"type": "integer", "minimum": 0, "description": "[s] whole seconds"},
+        "nsec": {
+            "type": "integer",
+            "minimum": 0,
+            "maximum": 999999999,
+            "description": "[ns] nanoseconds within the second",
+        },
+    },
+    "Timestamp (simulation time)",
+    "time",
+)
+_VECTOR3 = _obj(
+    {k: {"type": "number", "description": f"[m] {k} coordinate"} for k in "xyz"},
+    "A vector in 3D space [m]",
+    "foxglove.Vector3",
+)
+_QUATERNION = _obj(
+    {k: {"type": "number", "description": f"{k} value [-]"} for k in "xyzw"},
+    "Orientation as a unit quaternion; here a rotation about z by the heading "
+    "theta [rad]: (0, 0, sin(theta/2), cos(theta/2))",
+    "foxglove.Quaternion",
+)
+_POSE = _obj(
+    {
+        "position": dict(_VECTOR3, description="Point denoting position in 3D space [m]"),
+        "orientation": dict(_QUATERNION, description="Quaternion denoting orientation in 3D space"),
+    },
+    "A position and orientation for an object or reference frame in 3D space",
+    "foxglove.Pose",
+)
 
 #: Foxglove's well-known schemas used here (field names and types from Foxglove's schema
 #: reference, docs.foxglove.dev "Message schemas"), with this project's units in the descriptions.
 FOXGLOVE_SCHEMAS: dict[str, dict] = {
-    "foxglove.FrameTransform": _obj({
-        "timestamp": dict(_TIMESTAMP, description="Timestamp of transform (simulation time)"),
-        "parent_frame_id": {"type": "string", "description": "Name of the parent frame (world)"},
-        "child_frame_id": {"type": "string", "description": "Name of the child frame (base_link)"},
-        "translation": dict(_VECTOR3, description="Translation component of the transform [m]: (x, y, 0)"),
-        "rotation": dict(_QUATERNION, description="Rotation component of the transform: heading theta [rad] about z"),
-    }, "A transform between two reference frames in 3D space", "foxglove.FrameTransform"),
-    "foxglove.PoseInFrame": _obj({
-        "timestamp": dict(_TIMESTAMP, description="Timestamp of pose (simulation time)"),
-        "frame_id": {"type": "string", "description": "Frame of reference for pose position and orientation"},
-        "pose": dict(_POSE, description="Pose in 3D space: position [m], heading [rad] as a quaternion"),
-    }, "A timestamped pose for an object or reference frame in 3D space", "foxglove.PoseInFrame"),
-    "foxglove.PosesInFrame": _obj({
-        "timestamp": dict(_TIMESTAMP, description="Timestamp of pose (simulation time)"),
-        "frame_id": {"type": "string", "description": "Frame of reference for pose position and orientation"},
-        "poses": {"type": "array", "items": _POSE,
-                  "description": "Poses in 3D space: positions [m], headings [rad] as quaternions"},
-    }, "An array of timestamped poses for an object or reference frame in 3D space", "foxglove.PosesInFrame"),
+    "foxglove.FrameTransform": _obj(
+        {
+            "timestamp": dict(_TIMESTAMP, description="Timestamp of transform (simulation time)"),
+            "parent_frame_id": {"type": "string", "description": "Name of the parent frame (world)"},
+            "child_frame_id": {"type": "string", "description": "Name of the child frame (base_link)"},
+            "translation": dict(_VECTOR3, description="Translation component of the transform [m]: (x, y, 0)"),
+            "rotation": dict(
+                _QUATERNION, description="Rotation component of the transform: heading theta [rad] about z"
+            ),
+        },
+        "A transform between two reference frames in 3D space",
+        "foxglove.FrameTransform",
+    ),
+    "foxglove.PoseInFrame": _obj(
+        {
+            "timestamp": dict(_TIMESTAMP, description="Timestamp of pose (simulation time)"),
+            "frame_id": {"type": "string", "description": "Frame of reference for pose position and orientation"},
+            "pose": dict(_POSE, description="Pose in 3D space: position [m], heading [rad] as a quaternion"),
+        },
+        "A timestamped pose for an object or reference frame in 3D space",
+        "foxglove.PoseInFrame",
+    ),
+    "foxglove.PosesInFrame": _obj(
+        {
+            "timestamp": dict(_TIMESTAMP, description="Timestamp of pose (simulation time)"),
+            "frame_id": {"type": "string", "description": "Frame of reference for pose position and orientation"},
+            "poses": {
+                "type": "array",
+                "items": _POSE,
+                "description": "Poses in 3D space: positions [m], headings [rad] as quaternions",
+            },
+        },
+        "An array of timestamped poses for an object or reference frame in 3D space",
+        "foxglove.PosesInFrame",
+    ),
 }
 
 #: Foxglove channels: topic -> schema name
-VIZ_TOPICS = {"/tf": "foxglove.FrameTransform", "/pose": "foxglove.PoseInFrame",
-              "/reference_pose": "foxglove.PoseInFrame", "/reference_path": "foxglove.PosesInFrame"}
+VIZ_TOPICS = {
+    "/tf": "foxglove.FrameTransform",
+    "/pose": "foxglove.PoseInFrame",
+    "/reference_pose": "foxglove.PoseInFrame",
+    "/reference_path": "foxglove.PosesInFrame",
+}
 #: most poses in /reference_path (subsampled evenly beyond that)
 MAX_PATH_POSES = 5000
 
@@ -226,14 +275,18 @@ def _stamp(t: float) -> dict:
 
 
 def _pose(x: float, y: float, theta: float) -> dict:
-    return {"position": {"x": x, "y": y, "z": 0.0},
-            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * theta), "w": math.cos(0.5 * theta)}}
+    return {
+        "position": {"x": x, "y": y, "z": 0.0},
+        "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * theta), "w": math.cos(0.5 * theta)},
+    }
 
 
 def _pose_json(x: float, y: float, theta: float) -> tuple[str, str]:
     """JSON text of (position, orientation) of :func:`_pose` (finite inputs)."""
-    return (f'{{"x":{x!r},"y":{y!r},"z":0.0}}',
-            f'{{"x":0.0,"y":0.0,"z":{math.sin(0.5 * theta)!r},"w":{math.cos(0.5 * theta)!r}}}')
+    return (
+        f'{{"x":{x!r},"y":{y!r},"z":0.0}}',
+        f'{{"x":0.0,"y":0.0,"z":{math.sin(0.5 * theta)!r},"w":{math.cos(0.5 * theta)!r}}}',
+    )
 
 
 def _check_str_dict(name: str, data: dict[str, str]) -> dict[str, str]:
@@ -348,9 +401,11 @@ class RunWriter:
             if encoding == "cdr":
                 bad = [f for f in fields if not ROS2_FIELD.match(f)]
                 if bad:
-                    raise ValueError(f"fields of {topic!r} {bad!r}: encoding='cdr' needs ROS 2 field "
-                                     "names (lower case letters, digits, single underscores, "
-                                     "starting with a letter)")
+                    raise ValueError(
+                        f"fields of {topic!r} {bad!r}: encoding='cdr' needs ROS 2 field "
+                        "names (lower case letters, digits, single underscores, "
+                        "starting with a letter)"
+                    )
             specs.append((topic, fields))
         if isinstance(decimation, bool) or not isinstance(decimation, (int, np.integer)):
             raise TypeError(f"decimation must be an int, got {decimation!r}")
@@ -378,9 +433,11 @@ class RunWriter:
         self._viz = viz_rate_hz > 0 and all(k in where for k in ("x", "y", "theta"))
         # a planar reference logs its pose itself (x_ref, y_ref, theta_ref; metadata run.planar)
         self._planar = (metadata or {}).get("run", {}).get("planar") == "true" and all(
-            k in where for k in ("x_ref", "y_ref", "theta_ref"))
-        self._ref = self._viz and (self._planar or (reduction in ("y_theta", "v_omega") and all(
-            k in where for k in ("vd1", "vd2", "vd_dot1"))))
+            k in where for k in ("x_ref", "y_ref", "theta_ref")
+        )
+        self._ref = self._viz and (
+            self._planar or (reduction in ("y_theta", "v_omega") and all(k in where for k in ("vd1", "vd2", "vd_dot1")))
+        )
         self._reduction = reduction
         self._viz_rate = float(viz_rate_hz)
         self._viz_bucket = -1  # last time bucket floor(t * rate) a viz sample was written for
@@ -391,10 +448,18 @@ class RunWriter:
         # mcap's Writer opens (and closes) a file itself only for a ``str`` path: open it here.
         self._file = open(self._path, "wb")
         try:
-            self._writer = Writer(self._file, chunk_size=int(chunk_size),
-                                  compression=COMPRESSIONS[compression], index_types=IndexType.ALL,
-                                  repeat_channels=True, repeat_schemas=True, use_chunking=True,
-                                  use_statistics=True, use_summary_offsets=True, enable_crcs=True)
+            self._writer = Writer(
+                self._file,
+                chunk_size=int(chunk_size),
+                compression=COMPRESSIONS[compression],
+                index_types=IndexType.ALL,
+                repeat_channels=True,
+                repeat_schemas=True,
+                use_chunking=True,
+                use_statistics=True,
+                use_summary_offsets=True,
+                enable_crcs=True,
+            )
             self._writer.start(profile=profile, library=LIBRARY)
             self._channel_ids: list[int] = []
             cdr = encoding == "cdr"
@@ -407,11 +472,18 @@ class RunWriter:
                         name, k = f"{base}{k}", k + 1
                     type_names.add(name)
                 schema_id = self._writer.register_schema(
-                    name=name, encoding=CDR_SCHEMA_ENCODING if cdr else SCHEMA_ENCODING,
-                    data=ros2msg_schema(topic, fields) if cdr else json_schema(topic, fields))
-                self._channel_ids.append(self._writer.register_channel(
-                    topic=topic, message_encoding=CDR_MESSAGE_ENCODING if cdr else MESSAGE_ENCODING,
-                    schema_id=schema_id, metadata={"decimation": str(self._decimation)}))
+                    name=name,
+                    encoding=CDR_SCHEMA_ENCODING if cdr else SCHEMA_ENCODING,
+                    data=ros2msg_schema(topic, fields) if cdr else json_schema(topic, fields),
+                )
+                self._channel_ids.append(
+                    self._writer.register_channel(
+                        topic=topic,
+                        message_encoding=CDR_MESSAGE_ENCODING if cdr else MESSAGE_ENCODING,
+                        schema_id=schema_id,
+                        metadata={"decimation": str(self._decimation)},
+                    )
+                )
             self._viz_ids: dict[str, int] = {}
             if self._viz:
                 schema_ids = {}
@@ -420,11 +492,16 @@ class RunWriter:
                         continue
                     if sname not in schema_ids:
                         schema_ids[sname] = self._writer.register_schema(
-                            name=sname, encoding=SCHEMA_ENCODING,
-                            data=json.dumps(FOXGLOVE_SCHEMAS[sname]).encode("utf-8"))
+                            name=sname,
+                            encoding=SCHEMA_ENCODING,
+                            data=json.dumps(FOXGLOVE_SCHEMAS[sname]).encode("utf-8"),
+                        )
                     self._viz_ids[topic] = self._writer.register_channel(
-                        topic=topic, message_encoding=MESSAGE_ENCODING, schema_id=schema_ids[sname],
-                        metadata={"rate_hz": repr(self._viz_rate)})
+                        topic=topic,
+                        message_encoding=MESSAGE_ENCODING,
+                        schema_id=schema_ids[sname],
+                        metadata={"rate_hz": repr(self._viz_rate)},
+                    )
             for name, data in initial_metadata:
                 self._writer.add_metadata(name, data)
             self._writer.flush()
@@ -477,14 +554,17 @@ class RunWriter:
         n = t.shape[0]
         expected = {topic for topic, _f in self._specs}
         if set(data) != expected:
-            raise ValueError(f"data topics mismatch: missing {sorted(expected - set(data))}, "
-                             f"unknown {sorted(set(data) - expected)}")
+            raise ValueError(
+                f"data topics mismatch: missing {sorted(expected - set(data))}, unknown {sorted(set(data) - expected)}"
+            )
         mats: list[np.ndarray] = []  # per channel (n, 1 + fields): t, then the fields
         for topic, fields in self._specs:
             block = data[topic]
             if set(block) != set(fields):
-                raise ValueError(f"{topic}: fields mismatch: missing {sorted(set(fields) - set(block))}, "
-                                 f"unknown {sorted(set(block) - set(fields))}")
+                raise ValueError(
+                    f"{topic}: fields mismatch: missing {sorted(set(fields) - set(block))}, "
+                    f"unknown {sorted(set(block) - set(fields))}"
+                )
             mat = np.empty((n, 1 + len(fields)))
             mat[:, 0] = t
             for j, name in enumerate(fields):
@@ -503,8 +583,7 @@ class RunWriter:
         if first < n:
             keep = slice(first, n, self._decimation)
             log_times = np.rint(t[keep] * 1e9).astype(np.int64).tolist()
-            seqs = (np.arange(start + first, start + n, self._decimation, dtype=np.int64)
-                    & 0xFFFFFFFF).tolist()
+            seqs = (np.arange(start + first, start + n, self._decimation, dtype=np.int64) & 0xFFFFFFFF).tolist()
             payloads = [self._encode(mat[keep], fields) for mat, (_t, fields) in zip(mats, self._specs)]
             add = self._writer.add_message
             ids = self._channel_ids
@@ -525,7 +604,7 @@ class RunWriter:
             rec[:, 4:] = np.ascontiguousarray(mat, dtype="<f8").view(np.uint8).reshape(m, 8 * k)
             buf = rec.tobytes()
             size = 4 + 8 * k
-            return [buf[i:i + size] for i in range(0, m * size, size)]
+            return [buf[i : i + size] for i in range(0, m * size, size)]
         keys = ["t", *fields]
         rows = mat.tolist()
         if not np.isfinite(mat).all():
@@ -565,16 +644,38 @@ class RunWriter:
             stamp = f'{{"sec":{lt // 1_000_000_000},"nsec":{lt % 1_000_000_000}}}'
             if r_ok:
                 pos, rot = _pose_json(row[1], row[2], row[3])
-                add(ids["/tf"], lt, (f'{{"timestamp":{stamp},"parent_frame_id":"world",'
-                                     f'"child_frame_id":"base_link","translation":{pos},'
-                                     f'"rotation":{rot}}}').encode(), lt, 0)
-                add(ids["/pose"], lt, (f'{{"timestamp":{stamp},"frame_id":"world","pose":'
-                                       f'{{"position":{pos},"orientation":{rot}}}}}').encode(), lt, 0)
+                add(
+                    ids["/tf"],
+                    lt,
+                    (
+                        f'{{"timestamp":{stamp},"parent_frame_id":"world",'
+                        f'"child_frame_id":"base_link","translation":{pos},'
+                        f'"rotation":{rot}}}'
+                    ).encode(),
+                    lt,
+                    0,
+                )
+                add(
+                    ids["/pose"],
+                    lt,
+                    (
+                        f'{{"timestamp":{stamp},"frame_id":"world","pose":{{"position":{pos},"orientation":{rot}}}}}'
+                    ).encode(),
+                    lt,
+                    0,
+                )
                 self._viz_messages += 2
             if d_ok:
                 pos, rot = _pose_json(row[4], row[5], row[6])
-                add(ids["/reference_pose"], lt, (f'{{"timestamp":{stamp},"frame_id":"world","pose":'
-                                                 f'{{"position":{pos},"orientation":{rot}}}}}').encode(), lt, 0)
+                add(
+                    ids["/reference_pose"],
+                    lt,
+                    (
+                        f'{{"timestamp":{stamp},"frame_id":"world","pose":{{"position":{pos},"orientation":{rot}}}}}'
+                    ).encode(),
+                    lt,
+                    0,
+                )
                 self._viz_messages += 1
                 if self._path_t0 is None:
                     self._path_t0 = ti
@@ -592,8 +693,13 @@ class RunWriter:
         else:
             vx, vy = vdot1 * np.cos(thd), vdot1 * np.sin(thd)
         if self._ref_state is None:  # the reference starts where the robot starts
-            prev_t, px, py, pvx, pvy = float(t[0]), float(x[0]), float(y[0]), float(vx[0]), \
-                float(vy[0]) if vy is not None else 0.0
+            prev_t, px, py, pvx, pvy = (
+                float(t[0]),
+                float(x[0]),
+                float(y[0]),
+                float(vx[0]),
+                float(vy[0]) if vy is not None else 0.0,
+            )
         else:
             prev_t, px, py, pvx, pvy = self._ref_state
         tt = np.concatenate(([prev_t], t))
@@ -645,17 +751,17 @@ class RunWriter:
                     idx = np.linspace(0, len(poses) - 1, MAX_PATH_POSES).round().astype(int).tolist()
                     poses = [poses[i] for i in idx]
                 lt = int(round(self._path_t0 * 1e9))
-                msg = {"timestamp": _stamp(self._path_t0), "frame_id": "world",
-                       "poses": [_pose(*p) for p in poses]}
-                self._writer.add_message(self._viz_ids["/reference_path"], lt,
-                                         json.dumps(msg, separators=(",", ":")).encode(), lt, 0)
+                msg = {"timestamp": _stamp(self._path_t0), "frame_id": "world", "poses": [_pose(*p) for p in poses]}
+                self._writer.add_message(
+                    self._viz_ids["/reference_path"], lt, json.dumps(msg, separators=(",", ":")).encode(), lt, 0
+                )
                 self._viz_messages += 1
             self._writer.finish()
             self._file.flush()
         finally:
             self._file.close()
 
-    def __enter__(self) -> "RunWriter":
+    def __enter__(self) -> RunWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -762,16 +868,27 @@ def _open_regular(path: Path):
     """Open ``path`` for reading if it is a regular MCAP file (never blocks on a FIFO/device)."""
     st = os.stat(path)  # FileNotFoundError as is
     if not stat.S_ISREG(st.st_mode):
-        kind = ("a folder" if stat.S_ISDIR(st.st_mode) else "a named pipe" if stat.S_ISFIFO(st.st_mode)
-                else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-                else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        kind = (
+            "a folder"
+            if stat.S_ISDIR(st.st_mode)
+            else "a named pipe"
+            if stat.S_ISFIFO(st.st_mode)
+            else "a device"
+            if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "a socket"
+            if stat.S_ISSOCK(st.st_mode)
+            else "not a regular file"
+        )
         raise NotAnMcapFile(f"{path}: is {kind}, expected a regular .mcap file")
     f = open(path, "rb")
     head = f.read(len(MCAP_MAGIC))
     if not head or head != MCAP_MAGIC:
         f.close()
-        raise NotAnMcapFile(f"{path}: empty file, not an MCAP file" if not head
-                            else f"{path}: not an MCAP file (missing MCAP magic bytes)")
+        raise NotAnMcapFile(
+            f"{path}: empty file, not an MCAP file"
+            if not head
+            else f"{path}: not an MCAP file (missing MCAP magic bytes)"
+        )
     f.seek(0)
     return f, st.st_size
 
@@ -792,9 +909,11 @@ def _scan(path: Path, *, keep_data: bool) -> _Scan:
                     try:
                         inner = breakup_chunk(record, validate_crc=True)
                     except Exception as exc:  # damaged content with intact framing: skip the chunk
-                        scan.damaged.append(f"chunk {chunk_no} at byte {start} ({end - start} bytes, "
-                                            f"{record.message_start_time / 1e9:g}-{record.message_end_time / 1e9:g} s): "
-                                            f"{_error_name(exc)}")
+                        scan.damaged.append(
+                            f"chunk {chunk_no} at byte {start} ({end - start} bytes, "
+                            f"{record.message_start_time / 1e9:g}-{record.message_end_time / 1e9:g} s): "
+                            f"{_error_name(exc)}"
+                        )
                         inner = []
                     else:
                         scan.chunks_ok += 1
@@ -809,10 +928,15 @@ def _scan(path: Path, *, keep_data: bool) -> _Scan:
         except Exception as exc:  # EndOfFile, a damaged record header, ... : stop here
             scan.damaged.append(
                 f"no footer: the file ends at byte {size} after complete records (the writer did not "
-                f"finish, e.g. the run was killed)" if start >= size else
-                f"record at byte {start} of {size} is cut or unreadable ({_error_name(exc)}); "
-                + ("no footer: the writer did not finish or the file is damaged" if not scan.footer
-                   else "after the footer"))
+                f"finish, e.g. the run was killed)"
+                if start >= size
+                else f"record at byte {start} of {size} is cut or unreadable ({_error_name(exc)}); "
+                + (
+                    "no footer: the writer did not finish or the file is damaged"
+                    if not scan.footer
+                    else "after the footer"
+                )
+            )
     if not scan.footer and not any("footer" in d for d in scan.damaged):
         scan.damaged.append(f"no footer: the file ends at byte {size}")
     scan.complete = not scan.damaged
@@ -820,7 +944,8 @@ def _scan(path: Path, *, keep_data: bool) -> _Scan:
         n = sum(scan.counts.values())
         scan.note = "; ".join(scan.damaged) + (
             f"; recovered {n} messages from {scan.chunks_ok} complete chunk(s) "
-            f"and {len(scan.metadata)} metadata record(s)")
+            f"and {len(scan.metadata)} metadata record(s)"
+        )
     return scan
 
 
@@ -876,8 +1001,10 @@ def _to_float(values: list[Any]) -> np.ndarray:
     try:
         return np.array(values, dtype=np.float64)  # None -> nan
     except (TypeError, ValueError):
-        return np.array([float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
-                         for v in values], dtype=np.float64)
+        return np.array(
+            [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan for v in values],
+            dtype=np.float64,
+        )
 
 
 def _decode_cdr(datas: list[bytes], n_fields: int) -> np.ndarray:
@@ -972,8 +1099,14 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
             order = np.argsort(log_times, kind="stable")
             columns = {k: v[order] for k, v in columns.items()}
         channels[channel.topic] = columns
-    return RunLog(path=path, metadata=_merged_metadata(scan.metadata), channels=channels,
-                  complete=scan.complete, note=scan.note, damaged=list(scan.damaged))
+    return RunLog(
+        path=path,
+        metadata=_merged_metadata(scan.metadata),
+        channels=channels,
+        complete=scan.complete,
+        note=scan.note,
+        damaged=list(scan.damaged),
+    )
 
 
 def summarize(path: str | os.PathLike[str]) -> dict:
@@ -1008,22 +1141,35 @@ def summarize(path: str | os.PathLike[str]) -> dict:
     for cid, channel in sorted(scan.channels.items()):
         schema = scan.schemas.get(channel.schema_id)
         lts = scan.log_times.get(cid, [])
-        entry = channels.setdefault(channel.topic, {
-            "schema": schema.name if schema is not None else "", "messages": 0,
-            "fields": _schema_fields(schema) or [], "message_encoding": channel.message_encoding,
-            "start_s": None, "end_s": None})
+        entry = channels.setdefault(
+            channel.topic,
+            {
+                "schema": schema.name if schema is not None else "",
+                "messages": 0,
+                "fields": _schema_fields(schema) or [],
+                "message_encoding": channel.message_encoding,
+                "start_s": None,
+                "end_s": None,
+            },
+        )
         entry["messages"] += scan.counts.get(cid, 0)
         if lts:
             lo, hi = min(lts) / 1e9, max(lts) / 1e9
             entry["start_s"] = lo if entry["start_s"] is None else min(lo, entry["start_s"])
             entry["end_s"] = hi if entry["end_s"] is None else max(hi, entry["end_s"])
     return {
-        "path": str(path), "complete": scan.complete, "note": scan.note,
-        "profile": scan.profile, "library": scan.library, "channels": channels,
+        "path": str(path),
+        "complete": scan.complete,
+        "note": scan.note,
+        "profile": scan.profile,
+        "library": scan.library,
+        "channels": channels,
         "start_s": None if scan.start_ns is None else scan.start_ns / 1e9,
         "end_s": None if scan.end_ns is None else scan.end_ns / 1e9,
         "metadata": _merged_metadata(scan.metadata),
-        "damaged": list(scan.damaged), "size_bytes": scan.size, "chunks_ok": scan.chunks_ok,
+        "damaged": list(scan.damaged),
+        "size_bytes": scan.size,
+        "chunks_ok": scan.chunks_ok,
         "crc_checked": True,
     }
 
@@ -1031,8 +1177,13 @@ def summarize(path: str | os.PathLike[str]) -> dict:
 # ---------------------------------------------------------------------------------- export
 
 
-def export_runs(paths: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str],
-                prefixes: Sequence[str] | None = None, *, compression: str = "zstd") -> dict:
+def export_runs(
+    paths: Sequence[str | os.PathLike[str]],
+    out: str | os.PathLike[str],
+    prefixes: Sequence[str] | None = None,
+    *,
+    compression: str = "zstd",
+) -> dict:
     """Merge several run files into one MCAP, each run's topics under its own prefix.
 
     Every readable message of every channel (signals and Foxglove 3D channels) is copied as
@@ -1096,15 +1247,16 @@ def _write_export(fh, scans: list, prefixes: list[str], compression: str, counts
                 if schema is not None:
                     if schema.id not in schema_ids:
                         schema_ids[schema.id] = writer.register_schema(
-                            name=schema.name, encoding=schema.encoding, data=schema.data)
+                            name=schema.name, encoding=schema.encoding, data=schema.data
+                        )
                     sid = schema_ids[schema.id]
                 topic = prefix + (ch.topic if ch.topic.startswith("/") else "/" + ch.topic)
-                new_id = writer.register_channel(topic=topic, message_encoding=ch.message_encoding,
-                                                 schema_id=sid, metadata=dict(ch.metadata))
+                new_id = writer.register_channel(
+                    topic=topic, message_encoding=ch.message_encoding, schema_id=sid, metadata=dict(ch.metadata)
+                )
                 lts, datas = scan.log_times.get(cid, []), scan.data.get(cid, [])
                 counts[topic] = counts.get(topic, 0) + len(lts)
-                streams.append(sorted(((lt, k, new_id, d) for lt, d in zip(lts, datas)),
-                                      key=lambda r: r[0]))
+                streams.append(sorted(((lt, k, new_id, d) for lt, d in zip(lts, datas)), key=lambda r: r[0]))
             for name, data in scan.metadata:
                 writer.add_metadata(f"{prefix.lstrip('/')}/{name}", data)
         for lt, _k, cid, data in heapq.merge(*streams, key=lambda r: (r[0], r[1])):

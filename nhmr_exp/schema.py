@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -27,7 +27,7 @@ def _sim_conf():
     hints = typing.get_type_hints(SimSettings)
     spec = [(f.name, hints[f.name], field(default=f.default)) for f in dataclasses.fields(SimSettings)]
     # null (default): the last half of the horizon, [duration / 2, duration]
-    spec.append(("steady_state_from", Optional[float], field(default=None)))
+    spec.append(("steady_state_from", Optional[float], field(default=None)))  # noqa: UP045 - OmegaConf 2.3 types need Optional
     cls = dataclasses.make_dataclass("SimConf", spec)
     cls.__module__, cls.__qualname__ = __name__, "SimConf"  # picklable (configs cross processes)
     return cls
@@ -49,17 +49,17 @@ class LogConf:
 
 @dataclass
 class InitialConf:
-    offset: List[float] = field(default_factory=lambda: [0.05, 0.05])
-    nu0: List[float] = field(default_factory=lambda: [0.0, 0.0])
-    offset_std: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    offset: list[float] = field(default_factory=lambda: [0.05, 0.05])
+    nu0: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    offset_std: list[float] = field(default_factory=lambda: [0.0, 0.0])
     x0: float = 0.0
     y0: float = 0.0
 
 
 @dataclass
 class MeasurementConf:
-    std_v: List[float] = field(default_factory=lambda: [0.0, 0.0])
-    std_nu: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    std_v: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    std_nu: list[float] = field(default_factory=lambda: [0.0, 0.0])
     encoder_cpr: int = 0
 
 
@@ -72,7 +72,7 @@ class BatchConf:
     launcher's ``n_jobs``).
     """
 
-    axes: Dict[str, Any] = field(default_factory=dict)
+    axes: dict[str, Any] = field(default_factory=dict)
     threads: int = 0
 
 

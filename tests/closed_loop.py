@@ -23,10 +23,11 @@ VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
 #: eta(0) moves its energy and steady-state RMS by up to ~3e-3 (measured), so its golden
 #: values are checked at 2e-2.
 RTOL = {"smc_rbf": 1e-6, "fosmc_rbf_nochi": 1e-6, "fosmc_rbf": 2e-2}
-RTOL_NOTE = ("per-variant rtol: the proposed controller's chattering makes its metrics sensitive "
-             "at the 1e-3 level to round-off; see tests/closed_loop.py")
-KEYS = ("l2.eta1", "l2.eta2", "l2.eta_dot1", "l2.eta_dot2", "rms_ss.eta1", "rms_ss.eta2",
-        "peak_tau", "energy")
+RTOL_NOTE = (
+    "per-variant rtol: the proposed controller's chattering makes its metrics sensitive "
+    "at the 1e-3 level to round-off; see tests/closed_loop.py"
+)
+KEYS = ("l2.eta1", "l2.eta2", "l2.eta_dot1", "l2.eta_dot2", "rms_ss.eta1", "rms_ss.eta2", "peak_tau", "energy")
 
 
 def run_variant(controller: str, extra: list[str] | None = None):
@@ -36,17 +37,24 @@ def run_variant(controller: str, extra: list[str] | None = None):
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
     from nhmr_exp.model.metrics import compute_metrics
-    from nhmr_exp.paths import CONF_DIR
     from nhmr_exp.model.simulate import simulate
+    from nhmr_exp.paths import CONF_DIR
 
     schema.register()
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"controller={controller}"] + list(extra or []))
     exp = build(cfg)
-    res = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                   disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                   measurement=exp.measurement, rng=np.random.default_rng(exp.seed))
+    res = simulate(
+        robot=exp.robot,
+        controller=exp.controller,
+        trajectory=exp.trajectory,
+        disturbance=exp.disturbance,
+        sim=exp.sim,
+        initial=exp.initial,
+        measurement=exp.measurement,
+        rng=np.random.default_rng(exp.seed),
+    )
     return res, compute_metrics(res, steady_state_from=exp.steady_state_from)
 
 
@@ -58,9 +66,18 @@ def main(argv: list[str]) -> int:
         print(v, json.dumps(out[v]))
     if "--write" in argv:
         GOLDEN.parent.mkdir(parents=True, exist_ok=True)
-        GOLDEN.write_text(json.dumps({
-            "scenario": "default config (conf/config.yaml), 20 s, sim.engine=auto",
-            "note": RTOL_NOTE, "rtol": RTOL, "values": out}, indent=2) + "\n")
+        GOLDEN.write_text(
+            json.dumps(
+                {
+                    "scenario": "default config (conf/config.yaml), 20 s, sim.engine=auto",
+                    "note": RTOL_NOTE,
+                    "rtol": RTOL,
+                    "values": out,
+                },
+                indent=2,
+            )
+            + "\n"
+        )
         print(f"wrote {GOLDEN}")
     return 0
 

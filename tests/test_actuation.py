@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import CONF
 from hydra import compose, initialize_config_dir
 
 from nhmr_exp import schema
@@ -14,8 +15,6 @@ from nhmr_exp.experiment import ConfigError, build
 from nhmr_exp.model import hardware as hw
 from nhmr_exp.model.metrics import compute_metrics
 from nhmr_exp.model.simulate import simulate
-
-from conftest import CONF
 
 schema.register()
 BASE = ("robot=vomega", "trajectory=eight_xy", "guidance=kinematic", "sim.duration=2", "log=off")
@@ -27,14 +26,22 @@ def _exp(*overrides):
 
 
 def _run(exp):
-    return simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                    disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                    measurement=exp.measurement, guidance=exp.guidance, rng=np.random.default_rng(0))
+    return simulate(
+        robot=exp.robot,
+        controller=exp.controller,
+        trajectory=exp.trajectory,
+        disturbance=exp.disturbance,
+        sim=exp.sim,
+        initial=exp.initial,
+        measurement=exp.measurement,
+        guidance=exp.guidance,
+        rng=np.random.default_rng(0),
+    )
 
 
 def test_saturation_is_never_exceeded_and_counted():
     free = _run(_exp(*BASE))
-    assert np.max(np.abs(free.tau)) > 1.0                # the unsaturated run asks for more
+    assert np.max(np.abs(free.tau)) > 1.0  # the unsaturated run asks for more
     res = _run(_exp(*BASE, "robot.tau_limit=1.0"))
     assert res.status == "completed"
     assert np.max(np.abs(res.tau)) <= 1.0
@@ -53,8 +60,8 @@ def test_control_period_of_k_steps_holds_the_torque_for_k_steps(engine):
     tau = res.tau
     n = (tau.shape[0] - 1) // k * k
     blocks = tau[:n].reshape(-1, k, 2)
-    assert np.all(blocks == blocks[:, :1, :])                 # constant within each period
-    assert np.mean(np.any(blocks[1:, 0] != blocks[:-1, 0], axis=1)) > 0.9   # and changes between periods
+    assert np.all(blocks == blocks[:, :1, :])  # constant within each period
+    assert np.mean(np.any(blocks[1:, 0] != blocks[:-1, 0], axis=1)) > 0.9  # and changes between periods
     # the controller ran at the control instants only: its logs are held too
     s = res["s1"][:n].reshape(-1, k)
     assert np.all(s == s[:, :1])
@@ -67,7 +74,7 @@ def test_one_period_delay_applies_the_previous_torque():
     k = 4
     res = _run(_exp(*BASE, "sim.duration=0.2", f"sim.control_dt={k}e-3", "sim.control_delay=true"))
     tau = res.tau
-    assert np.all(tau[:k] == 0.0)                             # nothing computed yet in the first period
+    assert np.all(tau[:k] == 0.0)  # nothing computed yet in the first period
     # v_omega: tau = (P^T B)^{-1} tau_bar does not depend on theta; the torque applied in period
     # j + 1 is the one computed from tau_bar at j
     r, b = exp_geom = 0.05, 0.5
@@ -89,8 +96,8 @@ def test_encoder_readings_lie_on_the_count_grid():
         phr, phl = ((sq - s0) + b * (thq - th0)) / r, ((sq - s0) - b * (thq - th0)) / r
         for got, true in ((phr, ((s - s0) + b * (th - th0)) / r), (phl, ((s - s0) - b * (th - th0)) / r)):
             counts = got / q
-            assert abs(counts - round(counts)) < 1e-6           # a whole number of counts
-            assert -1e-9 <= true - got < q + 1e-9               # floor of the true angle
+            assert abs(counts - round(counts)) < 1e-6  # a whole number of counts
+            assert -1e-9 <= true - got < q + 1e-9  # floor of the true angle
     # one count of one wheel is r q / 2 of arc length
     sq, thq = hw.encoder_read(r * q * 0.999, 0.0, 0.0, 0.0, r, b, cpr)
     assert sq == 0.0 and thq == 0.0
@@ -102,7 +109,7 @@ def test_encoder_velocity_is_a_difference_of_counts():
     ws = hw.workspace(z)
     out0 = hw.measure(0, z, 0.0, 0.0, 0.0, 0.0, False, r, b, cpr, tc, ws)
     assert out0[2] == 0.0 and out0[3] == 0.0
-    z1 = np.array([0.0, 0.0, 0.02, 0.0123, 0.5, 2.0])          # true s, theta after one period
+    z1 = np.array([0.0, 0.0, 0.02, 0.0123, 0.5, 2.0])  # true s, theta after one period
     v1, v2, nu1, nu2, x, y, th = hw.measure(1, z1, 0.0, 0.0, 0.0, 0.0, False, r, b, cpr, tc, ws)
     sq, thq = hw.encoder_read(0.0123, 0.02, 0.0, 0.0, r, b, cpr)
     assert (v1, v2) == (sq, thq)
@@ -117,13 +124,16 @@ def test_quantized_run_amplifies_the_fractional_terms():
     assert coarse["rms.frac2"] > 10 * ideal["rms.frac2"]
 
 
-@pytest.mark.parametrize("override, message", [
-    ("robot.tau_limit=-1", r"^robot.tau_limit=-1: must be > 0 \[N m\] or null"),
-    ("sim.control_dt=1.5e-3", r"^sim.control_dt=0.0015: must be a whole multiple"),
-    ("sim.control_dt=0.0", r"^sim.control_dt=0.0: must be a whole multiple"),
-    ("sim.control_dt=0.3", r"^sim.control_dt=0.3: must divide sim.duration"),
-    ("measurement.encoder_cpr=-3", r"^measurement.encoder_cpr=-3: must be a whole number >= 0"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("robot.tau_limit=-1", r"^robot.tau_limit=-1: must be > 0 \[N m\] or null"),
+        ("sim.control_dt=1.5e-3", r"^sim.control_dt=0.0015: must be a whole multiple"),
+        ("sim.control_dt=0.0", r"^sim.control_dt=0.0: must be a whole multiple"),
+        ("sim.control_dt=0.3", r"^sim.control_dt=0.3: must divide sim.duration"),
+        ("measurement.encoder_cpr=-3", r"^measurement.encoder_cpr=-3: must be a whole number >= 0"),
+    ],
+)
 def test_limits_are_validated_with_one_line(override, message):
     with pytest.raises(ConfigError, match=message) as info:
         _exp(*BASE, override)

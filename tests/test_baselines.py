@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from closed_loop import run_variant
+
 from nhmr_exp.model import robot as rb
 from nhmr_exp.model.controllers import CTCPD, SMC
 from nhmr_exp.model.simulate import InitialCondition, SimSettings, simulate
@@ -36,8 +36,13 @@ def test_ctc_with_exact_model_gives_the_linear_error_dynamics():
     kp = 25, kd = 10: eta(t) = (eta0 + (eta_dot0 + 5 eta0) t) exp(-5 t) (up to the 1 ms hold)."""
     robot = rb.make_robot(changes=[])
     traj = SinusoidYTheta()
-    res = simulate(robot=robot, controller=CTCPD(), trajectory=traj, sim=SimSettings(duration=2.0),
-                   initial=InitialCondition(offset=(0.1, 0.05)))
+    res = simulate(
+        robot=robot,
+        controller=CTCPD(),
+        trajectory=traj,
+        sim=SimSettings(duration=2.0),
+        initial=InitialCondition(offset=(0.1, 0.05)),
+    )
     assert res.status == "completed" and res.info["engine"] == "fast"
     t = res.time
     e0, ed0 = res.eta[0], res.pair("eta_dot")[0]
@@ -59,8 +64,10 @@ def test_smc_step_is_k1_s_plus_k2_sign_s_with_no_memory():
 
 @pytest.mark.parametrize("controller", ["smc", "ctc_pd"])
 def test_baseline_tracks_the_paper_scenario_in_both_loops(controller):
-    (rf, mf), (rr, mr) = (run_variant(controller, [f"sim.engine={e}", "sim.duration=10", "sim.steady_state_from=5"])
-                          for e in ("fast", "reference"))
+    (rf, mf), (rr, mr) = (
+        run_variant(controller, [f"sim.engine={e}", "sim.duration=10", "sim.steady_state_from=5"])
+        for e in ("fast", "reference")
+    )
     assert rf.info["engine"] == "fast" and rr.info["engine"] == "reference"
     assert rf.status == rr.status == "completed"
     assert np.max(np.abs(rf.eta[rf.time >= 5.0])) < 0.1

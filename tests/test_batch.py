@@ -34,8 +34,12 @@ def _read(folder):
 def test_batch_runs_equal_the_same_simulations_one_by_one(tmp_path, threads):
     axes = ["batch.axes.seed=[0,3]", "batch.axes.robot.h_scale=[0.8,1.2]", "batch.axes.gains.alpha=[0.4,0.6]"]
     base = [*TINY, "controller=fosmc_rbf", "initial.offset_std=[0.02,0.02]", "disturbance=noise"]
-    rec = run_job(_compose(base + axes + [f"batch.threads={threads}"]), tmp_path / "batch",
-                  choices={"controller": "fosmc_rbf"}, overrides=base + axes)
+    rec = run_job(
+        _compose(base + axes + [f"batch.threads={threads}"]),
+        tmp_path / "batch",
+        choices={"controller": "fosmc_rbf"},
+        overrides=base + axes,
+    )
     assert rec == _read(tmp_path / "batch")
     assert rec["status"] == "completed" and rec["metrics"] == {}
     assert rec["batch"]["n"] == 8 and rec["batch"]["counts"] == {"completed": 8}
@@ -46,8 +50,12 @@ def test_batch_runs_equal_the_same_simulations_one_by_one(tmp_path, threads):
         p = run["params"]
         seen.add((p["seed"], p["robot.h_scale"], p["gains.alpha"]))
         assert run["seed"] == p["seed"]
-        one = run_job(_compose(base + [f"seed={p['seed']}", f"robot.h_scale={p['robot.h_scale']}",
-                                      f"gains.alpha={p['gains.alpha']}"]), tmp_path / f"one{run['index']}")
+        one = run_job(
+            _compose(
+                base + [f"seed={p['seed']}", f"robot.h_scale={p['robot.h_scale']}", f"gains.alpha={p['gains.alpha']}"]
+            ),
+            tmp_path / f"one{run['index']}",
+        )
         assert "batch" not in one and "runs" not in one
         assert one["status"] == run["status"] == "completed"
         assert set(run["metrics"]) == set(one["metrics"])
@@ -66,16 +74,19 @@ def test_empty_or_single_batch_writes_a_plain_job_record(tmp_path):
     assert single["seed"] == 2 and single["metrics"] == plain["metrics"]
 
 
-@pytest.mark.parametrize("override, needle", [
-    ("batch.axes.robot.nope=[1.0]", "batch.axes.robot.nope: no such key"),
-    ("batch.axes.controller=[smc_rbf]", "batch.axes.controller: cannot be a batch axis"),
-    ("batch.axes.robot.mass_scale=[1.0,-2.0]", "batch.axes.robot.mass_scale: value -2.0"),
-    ("batch.axes.gains.k1=[[1.0,2.0],[a,b]]", "batch.axes.gains.k1: value ['a', 'b']"),
-    ("batch.axes.initial.x0=[0.0,nan]", "batch.axes.initial.x0: value nan"),
-    ("batch.axes.seed=[]", "batch.axes.seed: [] must be a non-empty list"),
-    ("batch.axes.seed=3", "batch.axes.seed: 3 must be a non-empty list"),
-    ("batch.threads=-1", "batch.threads=-1"),
-])
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("batch.axes.robot.nope=[1.0]", "batch.axes.robot.nope: no such key"),
+        ("batch.axes.controller=[smc_rbf]", "batch.axes.controller: cannot be a batch axis"),
+        ("batch.axes.robot.mass_scale=[1.0,-2.0]", "batch.axes.robot.mass_scale: value -2.0"),
+        ("batch.axes.gains.k1=[[1.0,2.0],[a,b]]", "batch.axes.gains.k1: value ['a', 'b']"),
+        ("batch.axes.initial.x0=[0.0,nan]", "batch.axes.initial.x0: value nan"),
+        ("batch.axes.seed=[]", "batch.axes.seed: [] must be a non-empty list"),
+        ("batch.axes.seed=3", "batch.axes.seed: 3 must be a non-empty list"),
+        ("batch.threads=-1", "batch.threads=-1"),
+    ],
+)
 def test_bad_axis_is_one_line_naming_it(tmp_path, override, needle):
     with pytest.raises(ConfigError) as exc:
         run_job(_compose(TINY + [override]), tmp_path / "bad", overrides=TINY)

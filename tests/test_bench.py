@@ -19,14 +19,27 @@ def test_bench_quick_prints_every_figure_and_cleans_up(tmp_path):
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     out_json = tmp_path / "figures.json"
-    proc = subprocess.run([sys.executable, str(BENCH), "--quick", "--json", str(out_json)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=1200, env=dict(os.environ, TMPDIR=str(tmp)))
+    proc = subprocess.run(
+        [sys.executable, str(BENCH), "--quick", "--json", str(out_json)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=1200,
+        env=dict(os.environ, TMPDIR=str(tmp)),
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert list(tmp.iterdir()) == []  # its temporary folder removed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figures.json", "tmp"]
     out = proc.stdout
-    for line in ("20 s horizon", "200 s horizon", "default (cdr, step, zstd)", "log=json", "log=decimated",
-                 "per simulated second", "nhmr-exp paper"):
+    for line in (
+        "20 s horizon",
+        "200 s horizon",
+        "default (cdr, step, zstd)",
+        "log=json",
+        "log=decimated",
+        "per simulated second",
+        "nhmr-exp paper",
+    ):
         assert line in out, line
     assert "robustness" not in out.split("figures:")[0]  # the full study is not in --quick
     figures = json.loads(out_json.read_text())

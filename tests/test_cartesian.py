@@ -12,16 +12,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import QUIET
 
 from nhmr_exp.model.metrics import planar_metrics
 from nhmr_exp.model.simulate import SIGNALS, SimulationResult
 from nhmr_exp.model.trajectories import CircleXY, LaneChange, LemniscateXY, LineStep
 from nhmr_exp.report import cartesian as rc
 
-from conftest import QUIET, ROOT
-
-PLANAR = [CircleXY(), CircleXY(radius=2.0, omega=-0.3, cx=1.0, cy=-1.0, phase=0.4), LemniscateXY(),
-          LaneChange(), LaneChange(width=-0.5, t_start=1.0, duration=2.0)]
+PLANAR = [
+    CircleXY(),
+    CircleXY(radius=2.0, omega=-0.3, cx=1.0, cy=-1.0, phase=0.4),
+    LemniscateXY(),
+    LaneChange(),
+    LaneChange(width=-0.5, t_start=1.0, duration=2.0),
+]
 
 
 @pytest.mark.parametrize("traj", PLANAR, ids=lambda t: type(t).__name__)
@@ -32,7 +36,7 @@ def test_planar_derivatives_are_consistent(traj):
     x, y, th, v, w, vd, wd = p.T
     inner = slice(2, -2)
     ok = np.ones(t.size, bool)
-    if isinstance(traj, LaneChange):   # omega_r' jumps at the ends of the manoeuvre
+    if isinstance(traj, LaneChange):  # omega_r' jumps at the ends of the manoeuvre
         ok &= (np.abs(t - traj.t_start) > 0.01) & (np.abs(t - traj.t_start - traj.duration) > 0.01)
     sel = ok[inner]
     # the path moves along its heading at v_r, turning at omega_r
@@ -51,7 +55,7 @@ def test_circle_and_lemniscate_closed_forms():
     c = CircleXY(radius=1.0, omega=0.5)
     p = c.evaluate_planar(np.array([0.0, math.pi]))
     np.testing.assert_allclose(p[0, :5], [0.0, 0.0, 0.0, 0.5, 0.5], atol=1e-15)
-    np.testing.assert_allclose(p[1, :3], [1.0, 1.0, math.pi / 2], atol=1e-12)   # a quarter turn later
+    np.testing.assert_allclose(p[1, :3], [1.0, 1.0, math.pi / 2], atol=1e-12)  # a quarter turn later
     g = LemniscateXY(a=1.5, omega=0.3)
     assert g.evaluate_planar(np.array([0.0]))[0, 2] == pytest.approx(math.pi / 4)
     lap = 2 * math.pi / 0.3
@@ -72,15 +76,30 @@ def _result(x, y, th, xr, yr, thr):
     sig["time"] = np.linspace(0.0, 1.0, n)
     for k, v in dict(x=x, y=y, theta=th, x_ref=xr, y_ref=yr, theta_ref=thr).items():
         sig[k] = np.asarray(v, dtype=float)
-    return SimulationResult(signals=sig, status="completed", reason="", t_end=1.0, dt=1.0 / (n - 1), duration=1.0,
-                            reduction="v_omega", controller="X", info={"planar": True})
+    return SimulationResult(
+        signals=sig,
+        status="completed",
+        reason="",
+        t_end=1.0,
+        dt=1.0 / (n - 1),
+        duration=1.0,
+        reduction="v_omega",
+        controller="X",
+        info={"planar": True},
+    )
 
 
 def test_planar_metrics_closed_form():
     n = 11
     # reference heading pi/2 (along +y); robot 3 cm behind and 4 cm to the right, 0.1 rad off
-    res = _result(np.full(n, 0.04), np.full(n, -0.03), np.full(n, math.pi / 2 - 0.1),
-                  np.zeros(n), np.zeros(n), np.full(n, math.pi / 2))
+    res = _result(
+        np.full(n, 0.04),
+        np.full(n, -0.03),
+        np.full(n, math.pi / 2 - 0.1),
+        np.zeros(n),
+        np.zeros(n),
+        np.full(n, math.pi / 2),
+    )
     m = planar_metrics(res)
     assert m["l2.pos"] == pytest.approx(0.05)
     assert m["l2.longitudinal"] == pytest.approx(0.03)
@@ -95,12 +114,25 @@ def _frame_rows():
         for dt in ("0.001", "0.02"):
             for cpr in ("0", "1024"):
                 broken = ctrl == "fosmc_rbf" and dt == "0.02" and cpr == "1024"
-                rows.append({"controller": ctrl, "status": "diverged" if broken else "completed",
-                             "param.sim.control_dt": dt, "param.measurement.encoder_cpr": cpr,
-                             "param.robot.tau_limit": "None", "param.trajectory": "eight_xy",
-                             "l2.pos": pos, "peak.pos": 2 * pos, "sat_frac": 0.0, "rms.frac2": 1.0,
-                             "peak_tau": 2.0, "energy": 1.0, "l2.lateral": pos, "l2.longitudinal": 0.0,
-                             "l2.heading": 0.01})
+                rows.append(
+                    {
+                        "controller": ctrl,
+                        "status": "diverged" if broken else "completed",
+                        "param.sim.control_dt": dt,
+                        "param.measurement.encoder_cpr": cpr,
+                        "param.robot.tau_limit": "None",
+                        "param.trajectory": "eight_xy",
+                        "l2.pos": pos,
+                        "peak.pos": 2 * pos,
+                        "sat_frac": 0.0,
+                        "rms.frac2": 1.0,
+                        "peak_tau": 2.0,
+                        "energy": 1.0,
+                        "l2.lateral": pos,
+                        "l2.longitudinal": 0.0,
+                        "l2.heading": 0.01,
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -125,8 +157,13 @@ def test_cartesian_table_groups_by_trajectory_and_controller():
 
 
 def _app(args, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.app", "-m", *args, *QUIET], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhmr_exp.app", "-m", *args, *QUIET],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
@@ -134,9 +171,16 @@ def test_cartesian_experiment_end_to_end(tmp_path):
     from nhmr_exp.report import build_report
 
     sweep = tmp_path / "cart"
-    _app(["experiment=cartesian", "controller=fosmc_rbf,ctc_pd",
-          "trajectory=eight_xy,line_step", "sim.duration=1.0",
-          f"hydra.sweep.dir={sweep}"], tmp_path)
+    _app(
+        [
+            "experiment=cartesian",
+            "controller=fosmc_rbf,ctc_pd",
+            "trajectory=eight_xy,line_step",
+            "sim.duration=1.0",
+            f"hydra.sweep.dir={sweep}",
+        ],
+        tmp_path,
+    )
     recs = [json.loads(p.read_text()) for p in sorted(sweep.glob("*/metrics.json"))]
     assert len(recs) == 4 and all(r["status"] == "completed" for r in recs)
     assert all(len(r["path"]["x"]) == len(r["path"]["x_ref"]) > 100 for r in recs)
@@ -152,11 +196,19 @@ def test_implementation_experiment_end_to_end(tmp_path):
     from nhmr_exp.report import build_report
 
     sweep = tmp_path / "impl"
-    _app(["experiment=implementation", "controller=fosmc_rbf,smc",
-          "sim.control_dt=1e-3,2e-2", "batch.axes.measurement.encoder_cpr=[0,1024]",
-          "sim.duration=1.0", f"hydra.sweep.dir={sweep}"], tmp_path)
+    _app(
+        [
+            "experiment=implementation",
+            "controller=fosmc_rbf,smc",
+            "sim.control_dt=1e-3,2e-2",
+            "batch.axes.measurement.encoder_cpr=[0,1024]",
+            "sim.duration=1.0",
+            f"hydra.sweep.dir={sweep}",
+        ],
+        tmp_path,
+    )
     recs = [json.loads(p.read_text()) for p in sorted(sweep.glob("*/metrics.json"))]
-    assert len(recs) == 4 and all(len(r["runs"]) == 4 for r in recs)   # 2 encoders x 2 torque limits
+    assert len(recs) == 4 and all(len(r["runs"]) == 4 for r in recs)  # 2 encoders x 2 torque limits
     report = build_report(sweep, formats=("png",))
     md = (Path(report).parent / "implementation.md").read_text()
     assert md.count("| Proposed (RBF FO-SMC) |") == 8

@@ -43,10 +43,20 @@ def test_completion_of_overrides():
 
 def _complete(words: str, tmp_path) -> list[str]:
     """What bash completion of the console script offers for ``words`` (Click's protocol)."""
-    env = dict(os.environ, _NHMR_EXP_COMPLETE="complete_bash", COMP_WORDS=words,
-               COMP_CWORD=str(len(words.split()) - (0 if words.endswith(" ") else 1)))
-    proc = subprocess.run([sys.executable, "-c", "from nhmr_exp.cli import main; main()"], env=env,
-                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    env = dict(
+        os.environ,
+        _NHMR_EXP_COMPLETE="complete_bash",
+        COMP_WORDS=words,
+        COMP_CWORD=str(len(words.split()) - (0 if words.endswith(" ") else 1)),
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", "from nhmr_exp.cli import main; main()"],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout.split()
 
@@ -61,19 +71,27 @@ def test_shell_completion_of_commands_and_overrides(tmp_path):
 def test_a_foreign_hydra_app_sweeps_with_hydras_own_basic_sweeper(tmp_path):
     """Installing nhmr-exp changes no other program: a two-line Hydra app run with the project's
     interpreter sweeps with Hydra's BasicSweeper and no class of ours appears."""
-    (tmp_path / "foreign.py").write_text(textwrap.dedent("""
+    (tmp_path / "foreign.py").write_text(
+        textwrap.dedent("""
         import hydra
         hydra.main(version_base=None, config_path=None)(lambda cfg: print("x =", cfg.get("x")))()
-    """))
-    proc = subprocess.run([sys.executable, "foreign.py", "-m", "+x=1,2", "hydra.sweep.dir=sw"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
+    """)
+    )
+    proc = subprocess.run(
+        [sys.executable, "foreign.py", "-m", "+x=1,2", "hydra.sweep.dir=sw"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "x = 1" in proc.stdout and "x = 2" in proc.stdout
     saved = (tmp_path / "sw" / "multirun.yaml").read_text()
     assert OmegaConf.create(saved).hydra.sweeper._target_ == "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
     assert "nhmr" not in saved.lower()
-    info = subprocess.run([sys.executable, "foreign.py", "--info", "plugins"], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120)
+    info = subprocess.run(
+        [sys.executable, "foreign.py", "--info", "plugins"], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
     assert info.returncode == 0 and "nhmr" not in (info.stdout + info.stderr).lower()
 
 

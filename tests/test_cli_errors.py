@@ -111,8 +111,13 @@ def test_hydra_info_flag_does_not_swallow_overrides(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "run", "--info", "controller=smc_rbf"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhmr_exp.cli", "run", "--info", "controller=smc_rbf"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "Hydra" in proc.stdout + proc.stderr
     assert "smc_rbf" in proc.stdout + proc.stderr
@@ -125,8 +130,9 @@ def test_console_entry_point_exits_with_the_commands_status_and_flushes_everythi
     import sys
 
     def run(*args):
-        return subprocess.run([sys.executable, "-m", "nhmr_exp.cli", *args], cwd=tmp_path,
-                              capture_output=True, text=True, timeout=300)
+        return subprocess.run(
+            [sys.executable, "-m", "nhmr_exp.cli", *args], cwd=tmp_path, capture_output=True, text=True, timeout=300
+        )
 
     ok = run("run", "sim=short", "hydra.run.dir=r")
     assert ok.returncode == 0, ok.stderr
@@ -146,13 +152,23 @@ def test_console_entry_point_exits_with_the_commands_status_and_flushes_everythi
 
 def test_hydra_resolvers_in_values_are_checked_as_the_job_sees_them(cli, tmp_path):
     """${hydra:...} in a value resolves in the job; the checks before it must not choke on it."""
-    res = cli("sweep", "sim=short", "sim.duration=0.5", "sim.steady_state_from=0.25", "log=off",
-              "seed=${hydra:job.num}", "controller=smc_rbf,fosmc_rbf", "hydra.sweep.dir=sw", "--no-report")
+    res = cli(
+        "sweep",
+        "sim=short",
+        "sim.duration=0.5",
+        "sim.steady_state_from=0.25",
+        "log=off",
+        "seed=${hydra:job.num}",
+        "controller=smc_rbf,fosmc_rbf",
+        "hydra.sweep.dir=sw",
+        "--no-report",
+    )
     assert res.exit_code == 0, res.output
     seeds = sorted(json.loads(p.read_text())["seed"] for p in (tmp_path / "sw").glob("*/metrics.json"))
     assert seeds == [0, 1]
-    res = cli("run", "sim=short", "log=off", "gains.definition=${hydra:job.name}", "hydra.job.name=ramped",
-              "hydra.run.dir=r")
+    res = cli(
+        "run", "sim=short", "log=off", "gains.definition=${hydra:job.name}", "hydra.job.name=ramped", "hydra.run.dir=r"
+    )
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["status"] == "completed"
 
@@ -162,10 +178,23 @@ def test_a_bad_callback_target_is_hydras_compact_error(tmp_path):
     import sys
 
     for cmd in (["run"], ["sweep", "seed=0,1"]):
-        proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", *cmd, "sim=short", "log=off",
-                               "+hydra.callbacks.p._target_=nomod.P", "hydra/hydra_logging=disabled",
-                               "hydra/job_logging=disabled"], cwd=tmp_path, capture_output=True, text=True,
-                              timeout=300)
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "nhmr_exp.cli",
+                *cmd,
+                "sim=short",
+                "log=off",
+                "+hydra.callbacks.p._target_=nomod.P",
+                "hydra/hydra_logging=disabled",
+                "hydra/job_logging=disabled",
+            ],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert proc.returncode == 1, (cmd, proc.stderr)
         assert "nomod.P" in proc.stderr and "Traceback" not in proc.stderr, (cmd, proc.stderr)
 
@@ -175,11 +204,23 @@ def test_console_entry_point_survives_closed_output_streams(tmp_path):
     import sys
 
     for closed in ("stdout", "stderr"):
-        proc = subprocess.run([sys.executable, "-m", "nhmr_exp.cli", "run", "sim=short", "log=off",
-                               f"hydra.run.dir=r_{closed}", "hydra/hydra_logging=disabled",
-                               "hydra/job_logging=disabled"],
-                              cwd=tmp_path, timeout=300, stderr=subprocess.PIPE if closed == "stdout" else None,
-                              preexec_fn=_closer(1 if closed == "stdout" else 2))  # `>&-` / `2>&-`
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "nhmr_exp.cli",
+                "run",
+                "sim=short",
+                "log=off",
+                f"hydra.run.dir=r_{closed}",
+                "hydra/hydra_logging=disabled",
+                "hydra/job_logging=disabled",
+            ],
+            cwd=tmp_path,
+            timeout=300,
+            stderr=subprocess.PIPE if closed == "stdout" else None,
+            preexec_fn=_closer(1 if closed == "stdout" else 2),
+        )  # `>&-` / `2>&-`
         assert proc.returncode == 0, (closed, proc.stderr)
         assert json.loads((tmp_path / f"r_{closed}" / "metrics.json").read_text())["status"] == "completed"
 
@@ -189,6 +230,7 @@ def _closer(fd):
         import os
 
         os.close(fd)
+
     return close
 
 
@@ -197,18 +239,36 @@ def test_hydra_entry_point_runs_the_task(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "nhmr_exp.app", "-m", "sim=short", "log=off", "seed=0,1",
-                           "hydra.sweep.dir=e", "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "nhmr_exp.app",
+            "-m",
+            "sim=short",
+            "log=off",
+            "seed=0,1",
+            "hydra.sweep.dir=e",
+            "hydra/hydra_logging=disabled",
+            "hydra/job_logging=disabled",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert sorted(json.loads(p.read_text())["seed"] for p in (tmp_path / "e").glob("*/metrics.json")) == [0, 1]
 
 
-@pytest.mark.parametrize("args, expected", [
-    (["--config-name", "nosuch"], "error: --config-name=nosuch: no such config"),
-    (["--config-dir", "missing_dir"], "error: --config-dir=missing_dir: no such folder"),
-    (["--config-path", "/nonexistent/conf"], "error: "),
-])
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["--config-name", "nosuch"], "error: --config-name=nosuch: no such config"),
+        (["--config-dir", "missing_dir"], "error: --config-dir=missing_dir: no such folder"),
+        (["--config-path", "/nonexistent/conf"], "error: "),
+    ],
+)
 def test_hydra_config_source_errors_are_one_line(cli, tmp_path, args, expected):
     res = cli("run", *args, "sim=short", "hydra.run.dir=r")
     assert res.exit_code == 2, res.output
@@ -221,8 +281,9 @@ def test_config_dir_adds_a_config_group_option(cli, tmp_path):
     extra = tmp_path / "mine" / "controller"
     extra.mkdir(parents=True)
     (extra / "stiff.yaml").write_text("defaults:\n  - smc_rbf\n  - _self_\n")
-    res = cli("run", "--config-dir", str(tmp_path / "mine"), "controller=stiff", "sim=short", "log=off",
-              "hydra.run.dir=r")
+    res = cli(
+        "run", "--config-dir", str(tmp_path / "mine"), "controller=stiff", "sim=short", "log=off", "hydra.run.dir=r"
+    )
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["status"] == "completed"
     res = cli("run", "--config-dir", str(tmp_path / "mine"), "controller=nosuch", "sim=short", "hydra.run.dir=r2")
@@ -233,10 +294,17 @@ def test_debug_shows_the_traceback_of_an_error_during_the_run(tmp_path):
     import subprocess
     import sys
 
-    cmd = [sys.executable, "-m", "nhmr_exp.cli", "run", "sim=short", "log=off", "+hydra.callbacks.p._target_=nomod.P",
-           "hydra.run.dir=r"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "nhmr_exp.cli",
+        "run",
+        "sim=short",
+        "log=off",
+        "+hydra.callbacks.p._target_=nomod.P",
+        "hydra.run.dir=r",
+    ]
     plain = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert plain.returncode == 1 and "Traceback" not in plain.stderr
-    debug = subprocess.run(cmd[:4] + ["--debug"] + cmd[4:], cwd=tmp_path, capture_output=True, text=True,
-                           timeout=300)
+    debug = subprocess.run(cmd[:4] + ["--debug"] + cmd[4:], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert debug.returncode == 1 and "Traceback" in debug.stderr

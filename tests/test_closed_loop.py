@@ -10,7 +10,6 @@ import json
 
 import numpy as np
 import pytest
-
 from closed_loop import GOLDEN, KEYS, VARIANTS, run_variant
 
 
@@ -20,7 +19,7 @@ def table():
 
 
 def test_every_variant_tracks(table):
-    for v, (res, m) in table.items():
+    for v, (res, _m) in table.items():
         assert res.status == "completed", (v, res.reason)
         assert np.all(np.isfinite(res.eta)), v
         # bounded error after the transient

@@ -35,15 +35,18 @@ RAY_VENV = Path(os.environ.get("NHMR_RAY_VENV", ROOT / ".venv-ray"))
 TINY = ["sim.duration=1", "sim.steady_state_from=0.5", "log=off"]
 QUIET = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
 INSTALL_TIMEOUT = 1500  # [s] apt-get install / building .venv-ray, only where the tests may install
-SWEEP_TIMEOUT = 300  # [s] a 2-job sweep takes ~15 s (SLURM) / ~10 s (Ray) here; without accounting a lost job would wait forever
+SWEEP_TIMEOUT = (
+    300  # [s] a 2-job sweep takes ~15 s (SLURM) / ~10 s (Ray) here; without accounting a lost job would wait forever
+)
 
 
 def _may_install() -> bool:
     return os.environ.get("CI", "") not in ("", "0", "false") or os.environ.get("NHMR_CLUSTER_INSTALL", "") == "1"
 
 
-def _run(cmd: list[str], *, timeout: float, cwd: Path | None = None, env: dict | None = None,
-         log: Path | None = None) -> tuple[int | None, str]:
+def _run(
+    cmd: list[str], *, timeout: float, cwd: Path | None = None, env: dict | None = None, log: Path | None = None
+) -> tuple[int | None, str]:
     """Run `cmd` in its own session with its output in a file; on timeout kill its process group.
 
     Returns
@@ -53,8 +56,15 @@ def _run(cmd: list[str], *, timeout: float, cwd: Path | None = None, env: dict |
     fd, name = tempfile.mkstemp(prefix="nhmr-cluster-", suffix=".log") if log is None else (None, str(log))
     out = open(name, "wb") if fd is None else os.fdopen(fd, "wb")
     try:
-        proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            cmd,
+            cwd=cwd,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         try:
             rc: int | None = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -89,8 +99,13 @@ def _first_error(text: str) -> str:
 def test_slurm_conf_fits_this_machine_without_cgroups(tmp_path):
     """The slurm.conf `up` writes (`conf` prints it; bash only, no SLURM needed): no cgroup plugins, a
     per-CPU memory default so that two tasks share the node, the node as this machine, state in the scratch folder."""
-    res = subprocess.run(["bash", str(SLURM_SCRIPT), "conf"], env=dict(os.environ, NHMR_SLURM_DIR=str(tmp_path)),
-                         capture_output=True, text=True, timeout=30)
+    res = subprocess.run(
+        ["bash", str(SLURM_SCRIPT), "conf"],
+        env=dict(os.environ, NHMR_SLURM_DIR=str(tmp_path)),
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert res.returncode == 0, res.stderr
     lines = [ln for ln in res.stdout.splitlines() if ln and not ln.startswith("#")]
     conf = dict(ln.split("=", 1) for ln in lines if " " not in ln)
@@ -117,8 +132,13 @@ def test_slurm_down_stops_only_the_pids_up_recorded(tmp_path):
     other = subprocess.Popen(["sleep", "300"], start_new_session=True)
     try:
         (tmp_path / "slurmd.pid").write_text(f"{recorded.pid}\n")
-        res = subprocess.run(["bash", str(SLURM_SCRIPT), "down"], env=dict(os.environ, NHMR_SLURM_DIR=str(tmp_path)),
-                             capture_output=True, text=True, timeout=30)
+        res = subprocess.run(
+            ["bash", str(SLURM_SCRIPT), "down"],
+            env=dict(os.environ, NHMR_SLURM_DIR=str(tmp_path)),
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
         assert res.returncode == 0, res.stderr
         assert recorded.wait(timeout=10) == -signal.SIGTERM
         assert other.poll() is None
@@ -152,16 +172,20 @@ def slurm():
         return
     if shutil.which("slurmctld") is None or shutil.which("munged") is None:
         if not _may_install():
-            pytest.skip("SLURM not installed: run `make slurm-up` (scripts/slurm-local.sh install && up; needs root), "
-                        "or set NHMR_CLUSTER_INSTALL=1")
+            pytest.skip(
+                "SLURM not installed: run `make slurm-up` (scripts/slurm-local.sh install && up; needs root), "
+                "or set NHMR_CLUSTER_INSTALL=1"
+            )
         rc, text = _run(["bash", str(SLURM_SCRIPT), "install"], timeout=INSTALL_TIMEOUT)
         if rc != 0:
             pytest.skip(f"`scripts/slurm-local.sh install` failed: {_first_error(text)}")
     rc, text = _run(["bash", str(SLURM_SCRIPT), "up"], timeout=90)
     try:
         if rc != 0:
-            pytest.skip(f"`scripts/slurm-local.sh up` failed ({'timeout' if rc is None else f'exit {rc}'}): "
-                        f"{_first_error(text)}")
+            pytest.skip(
+                f"`scripts/slurm-local.sh up` failed ({'timeout' if rc is None else f'exit {rc}'}): "
+                f"{_first_error(text)}"
+            )
         yield SLURM_CONF
     finally:
         _run(["bash", str(SLURM_SCRIPT), "down"], timeout=60)
@@ -173,11 +197,15 @@ def _scontrol_tasks(array_id: str, settle: float) -> list[dict[str, str]]:
     result, a moment before SLURM records the task as ended."""
     deadline = time.monotonic() + settle
     while True:
-        res = subprocess.run(["scontrol", "-o", "show", "job", array_id], env=_slurm_env(), capture_output=True,
-                             text=True, timeout=30)
+        res = subprocess.run(
+            ["scontrol", "-o", "show", "job", array_id], env=_slurm_env(), capture_output=True, text=True, timeout=30
+        )
         assert res.returncode == 0, res.stderr
-        tasks = [dict(kv.split("=", 1) for kv in line.split() if "=" in kv)
-                 for line in res.stdout.splitlines() if line.strip()]
+        tasks = [
+            dict(kv.split("=", 1) for kv in line.split() if "=" in kv)
+            for line in res.stdout.splitlines()
+            if line.strip()
+        ]
         if time.monotonic() > deadline or not {t.get("JobState") for t in tasks} & {"PENDING", "RUNNING", "COMPLETING"}:
             return tasks
         time.sleep(0.5)
@@ -198,8 +226,16 @@ def test_slurm_sweep_runs_two_jobs_as_a_slurm_array(slurm, tmp_path, entry):
     which SLURM ran as the two tasks of one job array on this node. `app` is Hydra's own entry point
     (``python -m nhmr_exp.app -m``), `cli` is ``nhmr-exp sweep`` (which also builds the report)."""
     sweep = tmp_path / "sw"
-    args = ["controller=smc_rbf,fosmc_rbf", *TINY, "hydra/launcher=slurm", "hydra.launcher.partition=debug",
-            "hydra.launcher.timeout_min=5", "hydra.launcher.mem_gb=1", f"hydra.sweep.dir={sweep}", *QUIET]
+    args = [
+        "controller=smc_rbf,fosmc_rbf",
+        *TINY,
+        "hydra/launcher=slurm",
+        "hydra.launcher.partition=debug",
+        "hydra.launcher.timeout_min=5",
+        "hydra.launcher.mem_gb=1",
+        f"hydra.sweep.dir={sweep}",
+        *QUIET,
+    ]
     if entry == "app":
         cmd = [sys.executable, "-m", "nhmr_exp.app", "-m", *args]
     else:
@@ -217,10 +253,14 @@ def test_slurm_sweep_runs_two_jobs_as_a_slurm_array(slurm, tmp_path, entry):
     for job in jobs.values():
         assert job["status"] == "completed"
         assert job["metrics"]["l2.eta1"] > 0 and job["metrics"]["l2.eta2"] > 0
-    assert "hydra_submitit_launcher.submitit_launcher.SlurmLauncher" in (sweep / "0" / ".hydra" / "hydra.yaml").read_text()
+    assert (
+        "hydra_submitit_launcher.submitit_launcher.SlurmLauncher" in (sweep / "0" / ".hydra" / "hydra.yaml").read_text()
+    )
     # SLURM ran them: submitit's folders are named by the array's job id, each task's log has
     # submitit's JobEnvironment with that SLURM job id, and scontrol knows both tasks as completed
-    task_dirs = sorted(p.name for p in (sweep / ".submitit").iterdir() if p.is_dir() and re.fullmatch(r"\d+_\d+", p.name))
+    task_dirs = sorted(
+        p.name for p in (sweep / ".submitit").iterdir() if p.is_dir() and re.fullmatch(r"\d+_\d+", p.name)
+    )
     assert len(task_dirs) == 2, sorted(p.name for p in (sweep / ".submitit").iterdir())
     array_id = task_dirs[0].split("_")[0]
     assert task_dirs == [f"{array_id}_0", f"{array_id}_1"]
@@ -247,11 +287,15 @@ def ray_python() -> Path:
     stamp = RAY_VENV / ".installed-stamp"
     if not stamp.is_file():
         if not _may_install():
-            pytest.skip(f"no Ray virtualenv at {RAY_VENV}: run `make ray-venv` (scripts/ray-venv.sh), "
-                        "or set NHMR_CLUSTER_INSTALL=1")
+            pytest.skip(
+                f"no Ray virtualenv at {RAY_VENV}: run `make ray-venv` (scripts/ray-venv.sh), "
+                "or set NHMR_CLUSTER_INSTALL=1"
+            )
         rc, text = _run(["bash", str(RAY_SCRIPT), str(RAY_VENV)], timeout=INSTALL_TIMEOUT, cwd=ROOT)
         if rc != 0:
-            pytest.skip(f"`scripts/ray-venv.sh` failed ({'timeout' if rc is None else f'exit {rc}'}): {_first_error(text)}")
+            pytest.skip(
+                f"`scripts/ray-venv.sh` failed ({'timeout' if rc is None else f'exit {rc}'}): {_first_error(text)}"
+            )
     return py
 
 
@@ -294,17 +338,33 @@ def test_ray_sweep_runs_two_jobs_on_a_local_ray(ray_python, tmp_path):
     process the sweep started is left (those still alive are stopped by pid, and the test fails)."""
     sweep = tmp_path / "sw"
     marker = f"NHMR_CLUSTER_TEST={uuid.uuid4().hex}"
-    ray_tmp = Path(tempfile.mkdtemp(prefix="nr", dir="/tmp"))  # short: Ray's unix sockets live below it (108-byte limit)
+    ray_tmp = Path(
+        tempfile.mkdtemp(prefix="nr", dir="/tmp")
+    )  # short: Ray's unix sockets live below it (108-byte limit)
     # current Ray turns token authentication on; with RAY_AUTH_TOKEN_PATH set the file must exist (mode 600),
     # and the machine's ~/.ray stays untouched
     token = ray_tmp / "auth_token"
     token.write_text(secrets.token_hex(32) + "\n")
     token.chmod(0o600)
-    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_TMPDIR=str(ray_tmp),
-               RAY_AUTH_TOKEN_PATH=str(token), NHMR_CLUSTER_TEST=marker.split("=", 1)[1])
+    env = dict(
+        os.environ,
+        RAY_USAGE_STATS_ENABLED="0",
+        RAY_TMPDIR=str(ray_tmp),
+        RAY_AUTH_TOKEN_PATH=str(token),
+        NHMR_CLUSTER_TEST=marker.split("=", 1)[1],
+    )
     env.pop("VIRTUAL_ENV", None)
-    cmd = [str(ray_python), "-m", "nhmr_exp.app", "-m", "controller=smc_rbf,fosmc_rbf", *TINY,
-           "hydra/launcher=ray_local", f"hydra.sweep.dir={sweep}", *QUIET]
+    cmd = [
+        str(ray_python),
+        "-m",
+        "nhmr_exp.app",
+        "-m",
+        "controller=smc_rbf,fosmc_rbf",
+        *TINY,
+        "hydra/launcher=ray_local",
+        f"hydra.sweep.dir={sweep}",
+        *QUIET,
+    ]
     t0 = time.perf_counter()
     try:
         rc, out = _run(cmd, cwd=tmp_path, env=env, timeout=SWEEP_TIMEOUT)
@@ -322,7 +382,10 @@ def test_ray_sweep_runs_two_jobs_on_a_local_ray(ray_python, tmp_path):
     for job in jobs.values():
         assert job["status"] == "completed"
         assert job["metrics"]["l2.eta1"] > 0
-    assert "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher" in (sweep / "0" / ".hydra" / "hydra.yaml").read_text()
+    assert (
+        "hydra_plugins.hydra_ray_launcher.ray_launcher.RayLauncher"
+        in (sweep / "0" / ".hydra" / "hydra.yaml").read_text()
+    )
     # the jobs ran in Ray worker processes, not in the driver: Ray forwards their stderr prefixed with the worker's pid
     assert re.search(r"\(\w+ pid=\d+\).*\[job 0 smc_rbf\] completed", out), out[-3000:]
     assert left == [], f"processes of the sweep still alive 1 s after it ended: {left}"

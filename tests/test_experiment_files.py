@@ -73,7 +73,18 @@ def test_a_rerun_replaces_all_of_the_jobs_files(tmp_path):
 
 def test_provenance_lists_every_package_that_shapes_the_numbers():
     prov = experiment.provenance()
-    for pkg in ("numpy", "scipy", "numba", "llvmlite", "hydra-core", "omegaconf", "mcap", "zstandard",
-                "pandas", "matplotlib", "nhmr-exp"):
+    for pkg in (
+        "numpy",
+        "scipy",
+        "numba",
+        "llvmlite",
+        "hydra-core",
+        "omegaconf",
+        "mcap",
+        "zstandard",
+        "pandas",
+        "matplotlib",
+        "nhmr-exp",
+    ):
         assert prov[f"version.{pkg}"] != "not installed", pkg
     assert "version.lz4" in prov and "version.orjson" in prov

@@ -16,10 +16,10 @@ from nhmr_exp import fair
 from nhmr_exp.experiment import objective
 from nhmr_exp.report.fair import heldout_table, mean_ci, ranking_frequency
 
-
 # --------------------------------------------------------------------------
 # the cost J = L2[eta1] + L2[eta2] + w * energy
 # --------------------------------------------------------------------------
+
 
 def _run(l1, l2, energy, status="completed"):
     return {"status": status, "metrics": {"l2.eta1": l1, "l2.eta2": l2, "energy": energy, "peak_tau": 1.0}}
@@ -50,6 +50,7 @@ def test_objective_of_a_batch_is_the_mean_with_the_jobs_weight():
 # statistics on synthetic data
 # --------------------------------------------------------------------------
 
+
 def test_mean_ci_is_the_student_t_interval():
     mean, lo, hi, n = mean_ci([1.0, 2.0, 3.0, 4.0, 5.0, math.inf, math.nan])
     # t_{0.975, 4} = 2.7764451051977987, s = sqrt(2.5): half width 2.7764451 * 1.5811388 / sqrt(5)
@@ -64,23 +65,35 @@ def _frame(values: dict) -> pd.DataFrame:
     rows = []
     for (g, seed, scale), per in values.items():
         for c, v in per.items():
-            rows.append({"gains": g, "controller": c, "seed": seed, "scale": scale,
-                         "status": "completed" if math.isfinite(v) else "diverged",
-                         "L2_eta1": v, "L2_eta2": -v if math.isfinite(v) else math.inf, "energy": 1.0, "J": v})
+            rows.append(
+                {
+                    "gains": g,
+                    "controller": c,
+                    "seed": seed,
+                    "scale": scale,
+                    "status": "completed" if math.isfinite(v) else "diverged",
+                    "L2_eta1": v,
+                    "L2_eta2": -v if math.isfinite(v) else math.inf,
+                    "energy": 1.0,
+                    "J": v,
+                }
+            )
     return pd.DataFrame(rows)
 
 
 def test_ranking_frequency_counts_the_conditions_where_the_paper_order_holds():
     P, N, S = "fosmc_rbf", "fosmc_rbf_nochi", "smc_rbf"
-    frame = _frame({
-        ("tuned", 0, 0.5): {P: 1.0, N: 2.0, S: 3.0},        # holds
-        ("tuned", 1, 0.5): {P: 2.0, N: 1.0, S: 3.0},        # proposed loses to Delta = 0
-        ("tuned", 0, 2.0): {P: 1.0, N: 2.0, S: 3.0},        # holds
-        ("tuned", 1, 2.0): {P: math.inf, N: 1.0, S: 2.0},   # proposed diverged: counts as the worst
-        ("tuned", 2, 2.0): {P: 1.0, N: 2.0},                # stand-in missing: not a condition
-        ("paper", 0, 0.5): {P: 1.0, N: 1.0, S: 3.0},        # a tie is not "better"
-        ("paper", 0, 2.0): {P: 1.0, N: 2.0, S: 3.0, "smc": 0.1},  # other controllers do not matter
-    })
+    frame = _frame(
+        {
+            ("tuned", 0, 0.5): {P: 1.0, N: 2.0, S: 3.0},  # holds
+            ("tuned", 1, 0.5): {P: 2.0, N: 1.0, S: 3.0},  # proposed loses to Delta = 0
+            ("tuned", 0, 2.0): {P: 1.0, N: 2.0, S: 3.0},  # holds
+            ("tuned", 1, 2.0): {P: math.inf, N: 1.0, S: 2.0},  # proposed diverged: counts as the worst
+            ("tuned", 2, 2.0): {P: 1.0, N: 2.0},  # stand-in missing: not a condition
+            ("paper", 0, 0.5): {P: 1.0, N: 1.0, S: 3.0},  # a tie is not "better"
+            ("paper", 0, 2.0): {P: 1.0, N: 2.0, S: 3.0, "smc": 0.1},  # other controllers do not matter
+        }
+    )
     r = ranking_frequency(frame).set_index(["gains", "scale"])
     assert r.loc[("tuned", "all"), "conditions"] == 4
     assert r.loc[("tuned", "all"), "holds.L2_eta1"] == 2 and r.loc[("tuned", "all"), "freq.L2_eta1"] == 0.5
@@ -91,8 +104,9 @@ def test_ranking_frequency_counts_the_conditions_where_the_paper_order_holds():
 
 
 def test_heldout_table_means_only_completed_runs():
-    frame = _frame({("tuned", 0, 1.0): {"smc": 1.0}, ("tuned", 1, 1.0): {"smc": 3.0},
-                    ("tuned", 2, 1.0): {"smc": math.inf}})
+    frame = _frame(
+        {("tuned", 0, 1.0): {"smc": 1.0}, ("tuned", 1, 1.0): {"smc": 3.0}, ("tuned", 2, 1.0): {"smc": math.inf}}
+    )
     row = heldout_table(frame).iloc[0]
     assert (row["n"], row["completed"]) == (3, 2)
     assert row["L2_eta1_mean"] == 2.0
@@ -103,6 +117,7 @@ def test_heldout_table_means_only_completed_runs():
 # --------------------------------------------------------------------------
 # the same budget for every controller; resume (subprocesses stubbed)
 # --------------------------------------------------------------------------
+
 
 class FakeApp:
     """Stands in for ``python -m nhmr_exp.app``: records the commands, writes what a finished
@@ -117,17 +132,31 @@ class FakeApp:
         if cmd[3] == "-m":
             space = {k: v for k, v in args.items() if k.startswith("gains.")}
             best = {k: 1.0 + i for i, k in enumerate(space)}
-            OmegaConf.save(OmegaConf.create({"name": "optuna", "best_params": best, "best_value": 0.5}),
-                           Path(args["hydra.sweep.dir"]) / "optimization_results.yaml")
+            OmegaConf.save(
+                OmegaConf.create({"name": "optuna", "best_params": best, "best_value": 0.5}),
+                Path(args["hydra.sweep.dir"]) / "optimization_results.yaml",
+            )
         else:
             seeds, scales = json.loads(args["batch.axes.seed"]), json.loads(args["batch.axes.disturbance.scale"])
             c = args["controller"]
-            runs = [{"index": i, "seed": s, "params": {"seed": s, "disturbance.scale": x}, "status": "completed",
-                     "metrics": {"l2.eta1": 0.01 * (1 + fair.CONTROLLERS.index(c)), "l2.eta2": 0.01, "energy": 2.0,
-                                 "peak_tau": 1.0}}
-                    for i, (s, x) in enumerate((s, x) for s in seeds for x in scales)]
-            Path(args["hydra.run.dir"], "metrics.json").write_text(json.dumps(
-                {"status": "completed", "runs": runs, "batch": {"n": len(runs)}, "metrics": {}}))
+            runs = [
+                {
+                    "index": i,
+                    "seed": s,
+                    "params": {"seed": s, "disturbance.scale": x},
+                    "status": "completed",
+                    "metrics": {
+                        "l2.eta1": 0.01 * (1 + fair.CONTROLLERS.index(c)),
+                        "l2.eta2": 0.01,
+                        "energy": 2.0,
+                        "peak_tau": 1.0,
+                    },
+                }
+                for i, (s, x) in enumerate((s, x) for s in seeds for x in scales)
+            ]
+            Path(args["hydra.run.dir"], "metrics.json").write_text(
+                json.dumps({"status": "completed", "runs": runs, "batch": {"n": len(runs)}, "metrics": {}})
+            )
         return 0
 
 
@@ -144,8 +173,14 @@ def test_every_controller_gets_the_same_budget_and_shared_ranges(tmp_path):
     assert len(tunes) == len(fair.CONTROLLERS)
     assert all(_budget_args(c) == _budget_args(tunes[0]) for c in tunes)
     first = _budget_args(tunes[0])
-    for want in ("hydra.sweeper.n_trials=3", "hydra.sweeper.sampler.seed=0", "batch.axes.seed=[0,1]",
-                 "objective.energy_weight=0.001", "sim.duration=2.0", "experiment=fair_tune"):
+    for want in (
+        "hydra.sweeper.n_trials=3",
+        "hydra.sweeper.sampler.seed=0",
+        "batch.axes.seed=[0,1]",
+        "objective.energy_weight=0.001",
+        "sim.duration=2.0",
+        "experiment=fair_tune",
+    ):
         assert want in first
     # shared gains have the same range in every space that has them
     ranges: dict[str, set] = {}
@@ -166,15 +201,22 @@ def test_every_controller_gets_the_same_budget_and_shared_ranges(tmp_path):
 
 def _reduced() -> dict:
     s = fair.REDUCED
-    return dict(trials=s.trials, train_seeds=s.train_seeds, train_scales=s.train_scales, eval_seeds=s.eval_seeds,
-                eval_scales=s.eval_scales, duration=s.duration, startup_trials=s.startup_trials)
+    return dict(
+        trials=s.trials,
+        train_seeds=s.train_seeds,
+        train_scales=s.train_scales,
+        eval_seeds=s.eval_seeds,
+        eval_scales=s.eval_scales,
+        duration=s.duration,
+        startup_trials=s.startup_trials,
+    )
 
 
 def test_a_rerun_skips_finished_studies_and_reruns_unfinished_ones(tmp_path):
     out = tmp_path / "f"
     fair.main(out, **_reduced(), check=False, runner=FakeApp(), say=lambda m: None)
     (out / "tune" / "smc" / "optimization_results.yaml").unlink()  # as if interrupted
-    (out / "tune" / "smc" / "7").mkdir()                            # a leftover trial folder
+    (out / "tune" / "smc" / "7").mkdir()  # a leftover trial folder
     again = FakeApp()
     fair.main(out, **_reduced(), check=False, runner=again, say=lambda m: None)
     tuned = [next(a for a in c if a.startswith("controller=")) for c, _ in again.calls if c[3] == "-m"]
@@ -185,14 +227,17 @@ def test_a_rerun_skips_finished_studies_and_reruns_unfinished_ones(tmp_path):
     assert json.loads((out / "fair.json").read_text())["settings"]["trials"] == 3  # left as it was
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"trials": 0}, "trials=0: must be an integer >= 1"),
-    ({"eval_seeds": (1, 1000)}, "eval_seeds=[1,1000]: must be held out: [1] are training seeds too"),
-    ({"train_scales": (0.0,)}, "train_scales=[0.0]: must be a non-empty list of numbers > 0"),
-    ({"controllers": ("pid",)}, "controllers=pid: must be one of smc_rbf, fosmc_rbf_nochi"),
-    ({"energy_weight": -1.0}, "energy_weight=-1.0: must be a finite number >= 0"),
-    ({"overrides": ("hydra.sweeper.n_trials=9",)}, "override=hydra.sweeper.n_trials=9: must be key=value"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"trials": 0}, "trials=0: must be an integer >= 1"),
+        ({"eval_seeds": (1, 1000)}, "eval_seeds=[1,1000]: must be held out: [1] are training seeds too"),
+        ({"train_scales": (0.0,)}, "train_scales=[0.0]: must be a non-empty list of numbers > 0"),
+        ({"controllers": ("pid",)}, "controllers=pid: must be one of smc_rbf, fosmc_rbf_nochi"),
+        ({"energy_weight": -1.0}, "energy_weight=-1.0: must be a finite number >= 0"),
+        ({"overrides": ("hydra.sweeper.n_trials=9",)}, "override=hydra.sweeper.n_trials=9: must be key=value"),
+    ],
+)
 def test_bad_settings_are_one_line_errors(tmp_path, kwargs, message):
     with pytest.raises(fair.FairError) as err:
         fair.main(tmp_path / "f", **kwargs, check=False, runner=FakeApp())
@@ -212,14 +257,16 @@ def test_the_entry_point_prints_one_line_and_exits_2(tmp_path, capsys):
 def test_a_bad_override_is_refused_by_the_compose_check(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="needs the `tune` (or `test`) extra")
     with pytest.raises(fair.FairError) as err:
-        fair.main(tmp_path / "f", **_reduced(), controllers=("smc",), overrides=("robot.mass_scale=-1",),
-                  runner=FakeApp())
+        fair.main(
+            tmp_path / "f", **_reduced(), controllers=("smc",), overrides=("robot.mass_scale=-1",), runner=FakeApp()
+        )
     assert "mass_scale" in str(err.value) and "\n" not in str(err.value)
 
 
 # --------------------------------------------------------------------------
 # end to end: the reduced budget through real subprocesses of python -m nhmr_exp.app
 # --------------------------------------------------------------------------
+
 
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -251,8 +298,9 @@ def test_reduced_budget_runs_end_to_end_with_the_same_budget_read_back(tmp_path)
 
 
 def test_the_entry_point_passes_overrides_after_the_double_dash(tmp_path):
-    out, kw, debug = fair.parse_args([str(tmp_path), "--reduced", "--trials", "5", "-j", "2", "--",
-                                      "robot.mass_scale=1.2", "gains.ramp_s=0.2"])
+    out, kw, debug = fair.parse_args(
+        [str(tmp_path), "--reduced", "--trials", "5", "-j", "2", "--", "robot.mass_scale=1.2", "gains.ramp_s=0.2"]
+    )
     assert out == tmp_path and not debug
     assert kw["overrides"] == ("robot.mass_scale=1.2", "gains.ramp_s=0.2")
     assert (kw["trials"], kw["jobs"], kw["duration"]) == (5, 2, fair.REDUCED.duration)

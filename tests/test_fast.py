@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from closed_loop import run_variant
+
 from nhmr_exp.model.fractional import FarField, GLDerivative, gl_weights
 
 FIVE = ["sim.duration=5.0", "sim.steady_state_from=2.5"]
@@ -19,8 +19,7 @@ def test_blocked_fft_memory_equals_direct_sum(order, memory_s, block, definition
     n = 3001  # not a multiple of any block
     f = np.cumsum(rng.standard_normal((n, 2)), axis=0) * 1e-3 + 0.1
     a = GLDerivative(order=order, dt=1e-3, n_max=n, definition=definition, memory_s=memory_s)
-    b = GLDerivative(order=order, dt=1e-3, n_max=n, definition=definition, memory_s=memory_s,
-                     method="fft", block=block)
+    b = GLDerivative(order=order, dt=1e-3, n_max=n, definition=definition, memory_s=memory_s, method="fft", block=block)
     ra = np.array([a.push(x) for x in f])
     rb = np.array([b.push(x) for x in f])
     scale = np.abs(ra).max()
@@ -70,11 +69,14 @@ def test_fast_equals_reference_proposed_in_a_smooth_configuration():
     _compare("fosmc_rbf", ["gains.switching=tanh", "gains.compensator.beta=1e-6"])
 
 
-@pytest.mark.parametrize("extra", [
-    ["robot=vomega", "trajectory=circle"],
-    ["measurement.std_v=[1e-7,1e-7]", "measurement.std_nu=[1e-6,1e-6]", "gains.switching=sat"],
-    ["sim.substeps=3", "gains.memory_s=1.5", "gains.switching=tanh"],
-])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["robot=vomega", "trajectory=circle"],
+        ["measurement.std_v=[1e-7,1e-7]", "measurement.std_nu=[1e-6,1e-6]", "gains.switching=sat"],
+        ["sim.substeps=3", "gains.memory_s=1.5", "gains.switching=tanh"],
+    ],
+)
 def test_fast_equals_reference_other_settings(extra):
     _compare("fosmc_rbf_nochi", extra)
 
@@ -134,12 +136,13 @@ def test_reference_fallback_warns_once_per_run(caplog, monkeypatch):
             return super().step(eta, eta_dot, nu, **kw)
 
     logger = logging.getLogger("nhmr_exp.model.simulate")
-    monkeypatch.setattr(logger, "disabled", False)   # a Hydra run earlier in the session may disable it
+    monkeypatch.setattr(logger, "disabled", False)  # a Hydra run earlier in the session may disable it
     logger.addHandler(caplog.handler)
     try:
         with caplog.at_level(logging.INFO, logger="nhmr_exp.model.simulate"):
-            res = simulate(robot=rb.make_robot(), controller=OwnStep(), trajectory=SinusoidYTheta(),
-                           sim=SimSettings(duration=0.5))
+            res = simulate(
+                robot=rb.make_robot(), controller=OwnStep(), trajectory=SinusoidYTheta(), sim=SimSettings(duration=0.5)
+            )
     finally:
         logger.removeHandler(caplog.handler)
     assert res.info["engine"] == "reference"
@@ -156,8 +159,8 @@ def test_fast_on_block_and_interrupt():
 
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
-    from nhmr_exp.paths import CONF_DIR
     from nhmr_exp.model.simulate import simulate
+    from nhmr_exp.paths import CONF_DIR
 
     schema.register()
     GlobalHydra.instance().clear()
@@ -171,10 +174,18 @@ def test_fast_on_block_and_interrupt():
         calls["n"] += 1
         return calls["n"] >= 2
 
-    res = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                   disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                   rng=np.random.default_rng(0), on_block=lambda s, a, b: ranges.append((a, b)),
-                   block_steps=300, should_stop=stop)
+    res = simulate(
+        robot=exp.robot,
+        controller=exp.controller,
+        trajectory=exp.trajectory,
+        disturbance=exp.disturbance,
+        sim=exp.sim,
+        initial=exp.initial,
+        rng=np.random.default_rng(0),
+        on_block=lambda s, a, b: ranges.append((a, b)),
+        block_steps=300,
+        should_stop=stop,
+    )
     assert res.status == "interrupted" and res.info["engine"] == "fast"
     assert ranges == [(0, 300), (300, 600)]
     assert res.time.size == 600
@@ -183,8 +194,10 @@ def test_fast_on_block_and_interrupt():
 def test_recorded_error_is_the_true_error_under_sensor_noise():
     """The controller sees noisy measurements; the recorded eta (and so the L2 of eq. 29) is v_d - v."""
     for engine in ("fast", "reference"):
-        res, _ = run_variant("fosmc_rbf_nochi", [f"sim.engine={engine}", "sim=short",
-                                                 "measurement.std_v=[1e-4,1e-4]", "measurement.std_nu=[1e-3,1e-3]"])
+        res, _ = run_variant(
+            "fosmc_rbf_nochi",
+            [f"sim.engine={engine}", "sim=short", "measurement.std_v=[1e-4,1e-4]", "measurement.std_nu=[1e-3,1e-3]"],
+        )
         np.testing.assert_array_equal(res["eta1"], res["vd1"] - res["v1"])
         np.testing.assert_array_equal(res["eta_dot2"], res["vd_dot2"] - res["nu2"])
 

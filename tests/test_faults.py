@@ -23,8 +23,14 @@ def _metrics(folder: Path) -> dict:
 def _spawn(args, cwd):
     env = dict(os.environ)
     env.pop("NHMR_RESUME", None)
-    return subprocess.Popen([sys.executable, "-m", "nhmr_exp.cli", *args], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "nhmr_exp.cli", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_for_messages(path: Path, n_min: int, timeout: float = 60.0) -> None:
@@ -168,8 +174,17 @@ def test_sigkill_of_a_parallel_sweep_leaves_no_worker_and_resume_finishes_it(tmp
     """SIGKILL of the launcher of `sweep -j 2`: every process it started is gone within ~30 s
     (the jobs' parent watchdog, loky's idle timeout), and `--resume` with the same overrides
     runs what did not complete and skips what did."""
-    args = ["sweep", "-j", "2", "--no-report", "seed=0,1,2,3", "sim.duration=12", "sim.engine=reference",
-            "log=off", *QUIET]
+    args = [
+        "sweep",
+        "-j",
+        "2",
+        "--no-report",
+        "seed=0,1,2,3",
+        "sim.duration=12",
+        "sim.engine=reference",
+        "log=off",
+        *QUIET,
+    ]
     proc = _spawn([*args, "hydra.sweep.dir=sw"], tmp_path)
     sw = tmp_path / "sw"
     try:

@@ -41,11 +41,14 @@ def test_closed_form_response():
     assert abs(np.abs(h[2]) - 2**-0.5) < 1e-9
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"order": 0, "cutoff_hz": 5.0, "fs": 1000.0}, "order"),
-    ({"order": 4, "cutoff_hz": 500.0, "fs": 1000.0}, "cutoff_hz"),
-    ({"order": 4, "cutoff_hz": 0.0, "fs": 1000.0}, "cutoff_hz"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"order": 0, "cutoff_hz": 5.0, "fs": 1000.0}, "order"),
+        ({"order": 4, "cutoff_hz": 500.0, "fs": 1000.0}, "cutoff_hz"),
+        ({"order": 4, "cutoff_hz": 0.0, "fs": 1000.0}, "cutoff_hz"),
+    ],
+)
 def test_bad_design_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         butter_lowpass_sos(**kwargs)

@@ -94,13 +94,13 @@ def test_y_theta_reference_pose_integrates_x_from_ydot_cot_theta(tmp_path):
     pos = np.array([[r["pose"]["position"]["x"], r["pose"]["position"]["y"]] for r in ref])
     np.testing.assert_allclose(pos[:, 0], x0 + times, atol=1e-6)
     np.testing.assert_allclose(pos[:, 1], np.sin(times), atol=1e-12)
-    np.testing.assert_allclose([_yaw(r["pose"]["orientation"]) for r in ref], np.arctan2(np.cos(times), 1.0),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        [_yaw(r["pose"]["orientation"]) for r in ref], np.arctan2(np.cos(times), 1.0), atol=1e-12
+    )
     tf = [json.loads(m.data) for _s, m in msgs["/tf"]]
     assert {(o["parent_frame_id"], o["child_frame_id"]) for o in tf} == {("world", "base_link")}
     np.testing.assert_allclose([o["translation"]["x"] for o in tf][1:], x0 + times[1:] + 0.01, atol=1e-12)
-    np.testing.assert_allclose([_yaw(o["rotation"]) for o in tf], np.arctan2(np.cos(times), 1.0) + 0.03,
-                               atol=1e-12)
+    np.testing.assert_allclose([_yaw(o["rotation"]) for o in tf], np.arctan2(np.cos(times), 1.0) + 0.03, atol=1e-12)
     path_msg = json.loads(msgs["/reference_path"][0][1].data)
     assert len(path_msg["poses"]) == 251
     assert path_msg["poses"][-1]["position"]["x"] == pytest.approx(x0 + 5.0, abs=1e-6)
@@ -196,12 +196,15 @@ def test_export_runs_prefixes_topics_and_keeps_every_message(tmp_path):
     np.testing.assert_array_equal(log.channels["/smc/step"]["eta1"], np.zeros_like(t))
 
 
-@pytest.mark.parametrize("prefixes, match", [
-    (["/a"], "prefixes: 1 given for 2 runs"),
-    (["a", "/b"], "prefix='a'"),
-    (["/a", "/a"], "must be unique"),
-    (["/a/", "/b"], "prefix='/a/'"),
-])
+@pytest.mark.parametrize(
+    "prefixes, match",
+    [
+        (["/a"], "prefixes: 1 given for 2 runs"),
+        (["a", "/b"], "prefix='a'"),
+        (["/a", "/a"], "must be unique"),
+        (["/a/", "/b"], "prefix='/a/'"),
+    ],
+)
 def test_export_runs_rejects_bad_prefixes(tmp_path, prefixes, match):
     with pytest.raises(ValueError, match=match):
         export_runs([tmp_path / "x.mcap", tmp_path / "y.mcap"], tmp_path / "o.mcap", prefixes)
@@ -216,13 +219,22 @@ def test_a_guided_planar_run_shows_its_planar_reference(cli, tmp_path):
 
     from nhmr_exp.recording import read_run as _read
 
-    res = cli("run", "experiment=cartesian", "trajectory=circle_xy", "controller=smc", "sim.duration=1",
-              "log=default", "hydra.run.dir=out")
+    res = cli(
+        "run",
+        "experiment=cartesian",
+        "trajectory=circle_xy",
+        "controller=smc",
+        "sim.duration=1",
+        "log=default",
+        "hydra.run.dir=out",
+    )
     assert res.exit_code == 0, res.output
     path = tmp_path / "out" / "run.mcap"
     sig = _read(path).signals()
     with open(path, "rb") as fh:
-        poses = [(m.log_time, _json.loads(m.data)) for _s, _c, m in _reader(fh).iter_messages(topics=["/reference_pose"])]
+        poses = [
+            (m.log_time, _json.loads(m.data)) for _s, _c, m in _reader(fh).iter_messages(topics=["/reference_pose"])
+        ]
     assert len(poses) >= 40
     index = {int(round(t * 1e9)): k for k, t in enumerate(sig["time"])}
     for log_time, pose in poses:

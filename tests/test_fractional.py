@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.special import binom, gamma as Gamma
+from scipy.special import binom
+from scipy.special import gamma as Gamma
 
 from nhmr_exp.model.fractional import (
     DEFINITIONS,
@@ -34,6 +35,7 @@ def _power_rel_error(order, p, dt, t_end=1.0):
 # Weights
 # ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("order", [0.3, 0.5, 1.0, 1.5, 2.5, 3.7])
 def test_gl_weights_equal_signed_binomials(order):
     n = 400
@@ -58,6 +60,7 @@ def test_gl_weights_special_cases():
 # ---------------------------------------------------------------------------
 # Closed forms D^g t^p = Gamma(p+1)/Gamma(p+1-g) t^(p-g) and convergence
 # ---------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("order", [0.5, 1.5, 2.5])
 @pytest.mark.parametrize("p", [1, 2, 3])
@@ -91,7 +94,7 @@ def test_gl_of_constant_is_rl_start_term_and_caputo_is_zero(order):
         # at t = 1 and along the grid away from the first samples
         errs.append(abs(d[-1] - exact[-1]) / abs(exact[-1]))
         k = t.size // 10
-        np.testing.assert_allclose(d[k:], exact[k - 1:], rtol=2e-2)
+        np.testing.assert_allclose(d[k:], exact[k - 1 :], rtol=2e-2)
         # Caputo of a constant is zero: estimated and explicit initial values
         dc = gl_derivative(f, order, dt, definition="caputo")
         assert np.max(np.abs(dc)) < 1e-12 * dt ** (-order)
@@ -119,9 +122,9 @@ def test_caputo_of_polynomial_removes_taylor_terms(order):
 # Online operator and FFT path
 # ---------------------------------------------------------------------------
 
+
 def _test_signal(t):
-    return np.stack([0.3 + 0.8 * t + np.sin(3.0 * t) - 0.5 * t**2,
-                     -0.2 + np.cos(2.0 * t) * np.exp(-t)], axis=-1)
+    return np.stack([0.3 + 0.8 * t + np.sin(3.0 * t) - 0.5 * t**2, -0.2 + np.cos(2.0 * t) * np.exp(-t)], axis=-1)
 
 
 def _d_signal0(t_not_used=None):
@@ -137,8 +140,7 @@ def test_online_equals_offline(definition, order):
     f = _test_signal(t)
     initial = _d_signal0() if definition == "caputo" else None
     off = gl_derivative(f, order, dt, definition=definition, initial=initial, ramp_s=0.4)
-    op = GLDerivative(order=order, dt=dt, n_max=t.size, width=2, definition=definition,
-                      initial=initial, ramp_s=0.4)
+    op = GLDerivative(order=order, dt=dt, n_max=t.size, width=2, definition=definition, initial=initial, ramp_s=0.4)
     on = np.array([op.push(row) for row in f])
     roundoff = 1e-12 * dt ** (-order) * np.abs(f).max()
     np.testing.assert_allclose(on, off, rtol=1e-9, atol=roundoff)
@@ -176,9 +178,18 @@ def test_fft_equals_direct_everywhere(definition, order):
     # the first samples too (a circular FFT would wrap the tail onto them)
     np.testing.assert_allclose(fft[:20], direct[:20], rtol=1e-8, atol=roundoff)
     # 1-D input works the same
-    np.testing.assert_allclose(gl_derivative(f[:, 0], order, dt, method="fft", **{
-        **kw, "initial": None if kw["initial"] is None else [v[0] for v in kw["initial"]]}),
-        direct[:, 0], rtol=1e-8, atol=roundoff)
+    np.testing.assert_allclose(
+        gl_derivative(
+            f[:, 0],
+            order,
+            dt,
+            method="fft",
+            **{**kw, "initial": None if kw["initial"] is None else [v[0] for v in kw["initial"]]},
+        ),
+        direct[:, 0],
+        rtol=1e-8,
+        atol=roundoff,
+    )
 
 
 @pytest.mark.parametrize("order", [0.5, 1.5, 2.5])
@@ -194,7 +205,7 @@ def test_short_memory_error_within_bound(order):
     d_short = np.array([short.push(r) for r in f])
     L = int(round(memory_s / dt))
     # identical while the whole history fits in the window
-    np.testing.assert_allclose(d_short[:L + 1], d_full[:L + 1], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(d_short[: L + 1], d_full[: L + 1], rtol=1e-12, atol=1e-9)
     for tk in (0.25, 0.5, 1.0, 1.5, 2.0):
         k = int(round(tk / dt))
         err = np.max(np.abs(d_short[k] - d_full[k]))
@@ -212,6 +223,7 @@ def test_short_memory_error_within_bound(order):
 # ---------------------------------------------------------------------------
 # Start-up treatments
 # ---------------------------------------------------------------------------
+
 
 def test_smooth_ramp_properties():
     ramp_s = 0.5

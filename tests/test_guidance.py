@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import CONF
 from hydra import compose, initialize_config_dir
 
 from nhmr_exp import schema
@@ -14,8 +15,6 @@ from nhmr_exp.experiment import ConfigError, build
 from nhmr_exp.model.guidance import Kanayama, kanayama_step, pose_error
 from nhmr_exp.model.metrics import compute_metrics, planar_errors
 from nhmr_exp.model.simulate import simulate
-
-from conftest import CONF
 
 schema.register()
 
@@ -26,9 +25,18 @@ def _exp(*overrides):
 
 
 def _run(exp, **kw):
-    return simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                    disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                    measurement=exp.measurement, guidance=exp.guidance, rng=np.random.default_rng(0), **kw)
+    return simulate(
+        robot=exp.robot,
+        controller=exp.controller,
+        trajectory=exp.trajectory,
+        disturbance=exp.disturbance,
+        sim=exp.sim,
+        initial=exp.initial,
+        measurement=exp.measurement,
+        guidance=exp.guidance,
+        rng=np.random.default_rng(0),
+        **kw,
+    )
 
 
 def test_kanayama_against_a_hand_computed_step():
@@ -39,8 +47,8 @@ def test_kanayama_against_a_hand_computed_step():
     # by hand: R(pi/2)^T [0.1, 0.2] = [0.2, -0.1]
     e1, e2, e3 = 0.2, -0.1, 0.1
     assert pose_error(xr, yr, thr, x, y, th) == pytest.approx((e1, e2, e3), abs=1e-15)
-    vc = 0.5 * math.cos(0.1) + 2.0 * 0.2                        # 0.897502...
-    wc = 0.2 + 0.5 * (20.0 * -0.1 + 9.0 * math.sin(0.1))        # -0.350780...
+    vc = 0.5 * math.cos(0.1) + 2.0 * 0.2  # 0.897502...
+    wc = 0.2 + 0.5 * (20.0 * -0.1 + 9.0 * math.sin(0.1))  # -0.350780...
     de1 = 0.1 * -0.1 - 0.4 + 0.5 * math.cos(0.1)
     de2 = -0.1 * 0.2 + 0.5 * math.sin(0.1)
     de3 = 0.2 - 0.1
@@ -59,9 +67,23 @@ def test_derivative_matches_the_closed_loop_kinematics():
     h = 1e-6
     a = kanayama_step(xr, yr, thr, vr, wr, vrd, wrd, x, y, th, v, w, k["kx"], k["ky"], k["kth"])
     # advance the reference (a unicycle at vr, wr) and the robot (v, w) by h
-    b = kanayama_step(xr + h * vr * math.cos(thr), yr + h * vr * math.sin(thr), thr + h * wr, vr + h * vrd,
-                      wr + h * wrd, vrd, wrd, x + h * v * math.cos(th), y + h * v * math.sin(th), th + h * w, v, w,
-                      k["kx"], k["ky"], k["kth"])
+    b = kanayama_step(
+        xr + h * vr * math.cos(thr),
+        yr + h * vr * math.sin(thr),
+        thr + h * wr,
+        vr + h * vrd,
+        wr + h * wrd,
+        vrd,
+        wrd,
+        x + h * v * math.cos(th),
+        y + h * v * math.sin(th),
+        th + h * w,
+        v,
+        w,
+        k["kx"],
+        k["ky"],
+        k["kth"],
+    )
     assert (b[0] - a[0]) / h == pytest.approx(a[2], rel=1e-4)
     assert (b[1] - a[1]) / h == pytest.approx(a[3], rel=1e-4)
 
@@ -72,26 +94,56 @@ def test_gains_are_validated():
 
 
 def test_closed_loop_converges_on_a_circle_without_disturbance():
-    exp = _exp("robot=vomega", "robot.changes=[]", "disturbance=none", "trajectory=circle_xy", "guidance=kinematic",
-               "controller=fosmc_rbf", "sim.duration=20", "initial.y0=0.1", "initial.offset=[0.0,0.1]", "log=off")
+    exp = _exp(
+        "robot=vomega",
+        "robot.changes=[]",
+        "disturbance=none",
+        "trajectory=circle_xy",
+        "guidance=kinematic",
+        "controller=fosmc_rbf",
+        "sim.duration=20",
+        "initial.y0=0.1",
+        "initial.offset=[0.0,0.1]",
+        "log=off",
+    )
     res = _run(exp)
     assert res.status == "completed"
     e = planar_errors(res)["pos"]
     t = res.time
     assert e[0] == pytest.approx(0.1, abs=1e-12)
-    assert np.max(e[t >= 15.0]) < 2e-3          # from 10 cm to below 2 mm
+    assert np.max(e[t >= 15.0]) < 2e-3  # from 10 cm to below 2 mm
     assert np.max(e[t >= 15.0]) < 0.05 * e[0]
     # without guidance the same start never comes back to the path
-    exp0 = _exp("robot=vomega", "robot.changes=[]", "disturbance=none", "trajectory=circle_xy", "guidance=none",
-                "controller=fosmc_rbf", "sim.duration=20", "initial.y0=0.1", "initial.offset=[0.0,0.1]", "log=off")
+    exp0 = _exp(
+        "robot=vomega",
+        "robot.changes=[]",
+        "disturbance=none",
+        "trajectory=circle_xy",
+        "guidance=none",
+        "controller=fosmc_rbf",
+        "sim.duration=20",
+        "initial.y0=0.1",
+        "initial.offset=[0.0,0.1]",
+        "log=off",
+    )
     e0 = planar_errors(_run(exp0))["pos"]
     assert np.max(e0[t >= 15.0]) > 0.05
 
 
 def test_reference_loop_equals_compiled_loop_with_every_option():
-    common = ("robot=vomega", "trajectory=lane_change", "guidance=kinematic", "sim.duration=0.6",
-              "sim.control_dt=5e-3", "sim.control_delay=true", "robot.tau_limit=1.2", "measurement.encoder_cpr=2048",
-              "measurement.std_nu=[0.001,0.001]", "initial.y0=0.05", "log=off")
+    common = (
+        "robot=vomega",
+        "trajectory=lane_change",
+        "guidance=kinematic",
+        "sim.duration=0.6",
+        "sim.control_dt=5e-3",
+        "sim.control_delay=true",
+        "robot.tau_limit=1.2",
+        "measurement.encoder_cpr=2048",
+        "measurement.std_nu=[0.001,0.001]",
+        "initial.y0=0.05",
+        "log=off",
+    )
     fast = _run(_exp(*common, "sim.engine=fast"))
     ref = _run(_exp(*common, "sim.engine=reference"))
     assert fast.info["engine"] == "fast" and ref.info["engine"] == "reference"
@@ -101,8 +153,14 @@ def test_reference_loop_equals_compiled_loop_with_every_option():
 
 @pytest.mark.parametrize("controller", ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "smc", "ctc_pd"])
 def test_every_controller_runs_with_guidance(controller):
-    exp = _exp("robot=vomega", "trajectory=eight_xy", "guidance=kinematic", f"controller={controller}",
-               "sim.duration=4", "log=off")
+    exp = _exp(
+        "robot=vomega",
+        "trajectory=eight_xy",
+        "guidance=kinematic",
+        f"controller={controller}",
+        "sim.duration=4",
+        "log=off",
+    )
     res = _run(exp)
     m = compute_metrics(res, steady_state_from=2.0)
     assert res.status == "completed"

@@ -11,10 +11,20 @@ from nhmr_exp.model.metrics import compute_metrics, l2_norm, rms, total_variatio
 from nhmr_exp.model.simulate import SIGNALS, SimulationResult
 
 KEYS = [
-    "l2.eta1", "l2.eta2", "l2.eta_dot1", "l2.eta_dot2",
-    "rms_ss.eta1", "rms_ss.eta2", "peak.eta1", "peak.eta2",
-    "peak_tau.right", "peak_tau.left", "peak_tau", "energy",
-    "chattering.right", "chattering.left",
+    "l2.eta1",
+    "l2.eta2",
+    "l2.eta_dot1",
+    "l2.eta_dot2",
+    "rms_ss.eta1",
+    "rms_ss.eta2",
+    "peak.eta1",
+    "peak.eta2",
+    "peak_tau.right",
+    "peak_tau.left",
+    "peak_tau",
+    "energy",
+    "chattering.right",
+    "chattering.left",
 ]
 
 
@@ -52,8 +62,16 @@ def _synthetic_result(duration=4.0, dt=1e-3, tau=(1.5, -0.5)):
     sig["eta_dot2"] = np.zeros(n)
     sig["tau_right"] = np.full(n, tau[0])
     sig["tau_left"] = np.full(n, tau[1])
-    return SimulationResult(signals=sig, status="completed", reason="", t_end=t[-1], dt=dt,
-                            duration=duration, reduction="y_theta", controller="synthetic")
+    return SimulationResult(
+        signals=sig,
+        status="completed",
+        reason="",
+        t_end=t[-1],
+        dt=dt,
+        duration=duration,
+        reduction="y_theta",
+        controller="synthetic",
+    )
 
 
 def test_compute_metrics_closed_forms_on_synthetic_result():
@@ -82,8 +100,9 @@ def test_compute_metrics_on_short_simulation():
     from nhmr_exp.model.simulate import SimSettings, simulate
     from nhmr_exp.model.trajectories import SinusoidYTheta
 
-    res = simulate(robot=rb.make_robot(), controller=FOSMCRBF(), trajectory=SinusoidYTheta(),
-                   sim=SimSettings(duration=1.0))
+    res = simulate(
+        robot=rb.make_robot(), controller=FOSMCRBF(), trajectory=SinusoidYTheta(), sim=SimSettings(duration=1.0)
+    )
     assert res.status == "completed"
     m = compute_metrics(res, steady_state_from=0.5)
     assert set(KEYS) <= set(m)

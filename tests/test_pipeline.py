@@ -52,9 +52,9 @@ def test_mcap_round_trip_equals_simulation(cli, tmp_path):
 
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
+    from nhmr_exp.model.simulate import simulate
     from nhmr_exp.paths import CONF_DIR
     from nhmr_exp.recording import read_run
-    from nhmr_exp.model.simulate import simulate
 
     overrides = SHORT + ["controller=fosmc_rbf_nochi", "seed=3"]
     res = cli("run", *overrides, "hydra.run.dir=out/rt")
@@ -64,9 +64,16 @@ def test_mcap_round_trip_equals_simulation(cli, tmp_path):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=overrides)
     exp = build(cfg)
-    result = simulate(robot=exp.robot, controller=exp.controller, trajectory=exp.trajectory,
-                      disturbance=exp.disturbance, sim=exp.sim, initial=exp.initial,
-                      measurement=exp.measurement, rng=np.random.default_rng(exp.seed))
+    result = simulate(
+        robot=exp.robot,
+        controller=exp.controller,
+        trajectory=exp.trajectory,
+        disturbance=exp.disturbance,
+        sim=exp.sim,
+        initial=exp.initial,
+        measurement=exp.measurement,
+        rng=np.random.default_rng(exp.seed),
+    )
     sig = read_run(tmp_path / "out" / "rt" / "run.mcap").signals()
     for fields in CHANNELS.values():
         for f in fields:
@@ -75,8 +82,14 @@ def test_mcap_round_trip_equals_simulation(cli, tmp_path):
 
 
 def test_multirun_joblib_and_report(cli, tmp_path):
-    res = cli("sweep", *SHORT, "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf",
-              "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "hydra.sweep.dir=sw")
+    res = cli(
+        "sweep",
+        *SHORT,
+        "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf",
+        "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2",
+        "hydra.sweep.dir=sw",
+    )
     assert res.exit_code == 0, res.output
     sweep = tmp_path / "sw"
     jobs = sorted(p.parent for p in sweep.glob("*/metrics.json"))
@@ -87,8 +100,16 @@ def test_multirun_joblib_and_report(cli, tmp_path):
 
     table = pd.read_csv(report / "table1.csv")
     assert list(table["controller"]) == ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf"]
-    for stem in ("fig1_position_errors", "fig2_velocity_errors", "fig3_v1_tracking", "fig4_v2_tracking",
-                 "fig5_nu1_tracking", "fig6_nu2_tracking", "fig7_xy_path", "fig8_wheel_torques"):
+    for stem in (
+        "fig1_position_errors",
+        "fig2_velocity_errors",
+        "fig3_v1_tracking",
+        "fig4_v2_tracking",
+        "fig5_nu1_tracking",
+        "fig6_nu2_tracking",
+        "fig7_xy_path",
+        "fig8_wheel_torques",
+    ):
         for ext in ("png", "pdf"):
             f = report / f"{stem}.{ext}"
             assert f.is_file() and f.stat().st_size > 1000, f
@@ -157,10 +178,13 @@ def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
     pd.testing.assert_frame_equal(tables["1"], tables["2"])
 
 
-@pytest.mark.parametrize("log, topics", [
-    ("log=json", ["/state", "/reference", "/error", "/sliding", "/control", "/adaptation", "/disturbance"]),
-    ("log=fast", ["/step"]),
-])
+@pytest.mark.parametrize(
+    "log, topics",
+    [
+        ("log=json", ["/state", "/reference", "/error", "/sliding", "/control", "/adaptation", "/disturbance"]),
+        ("log=fast", ["/step"]),
+    ],
+)
 def test_cdr_log_holds_the_same_run_and_feeds_the_report(cli, tmp_path, log, topics):
     """log=json (JSON-schema families) and log=fast (CDR, one /step channel, uncompressed chunks)
     hold the same signals bit for bit as the default log (CDR /step, zstd; the run is finite),
@@ -184,9 +208,12 @@ def test_cdr_log_holds_the_same_run_and_feeds_the_report(cli, tmp_path, log, top
     from mcap_ros2.decoder import DecoderFactory
 
     with open(tmp_path / "sw_default" / "1" / "run.mcap", "rb") as f:  # the default log: CDR
-        decoded = [(ch.topic, m) for _s, ch, _m, m in
-                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
-                       topics=["/step"], log_time_order=False)]
+        decoded = [
+            (ch.topic, m)
+            for _s, ch, _m, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/step"], log_time_order=False
+            )
+        ]
     topic = "/step"
     eta1 = np.array([m.eta1 for tp, m in decoded if tp == topic])
     assert np.array_equal(eta1, read_run(tmp_path / "sw_default" / "1" / "run.mcap").signals()["eta1"])

@@ -33,12 +33,24 @@ def synthetic_run(scale: float, *, t_end: float = 20.0, n: int = 801, diverge: b
     if diverge:
         e1 = e1 + 1e-3 * np.exp(2.0 * t)
     cols = {
-        "time": t, "x": 0.5 * t, "y": yd - e1, "theta": thd - e2,
-        "v1": yd - e1, "v2": thd - e2, "nu1": 0.25 * np.cos(0.5 * t) - np.gradient(e1, t),
+        "time": t,
+        "x": 0.5 * t,
+        "y": yd - e1,
+        "theta": thd - e2,
+        "v1": yd - e1,
+        "v2": thd - e2,
+        "nu1": 0.25 * np.cos(0.5 * t) - np.gradient(e1, t),
         "nu2": -0.15 * np.sin(0.5 * t) - np.gradient(e2, t),
-        "vd1": yd, "vd2": thd, "vd_dot1": 0.25 * np.cos(0.5 * t), "vd_dot2": -0.15 * np.sin(0.5 * t),
-        "eta1": e1, "eta2": e2, "eta_dot1": np.gradient(e1, t), "eta_dot2": np.gradient(e2, t),
-        "tau_right": 2 * np.exp(-t) + 0.1 * np.sin(5 * t), "tau_left": -2 * np.exp(-t) + 0.1,
+        "vd1": yd,
+        "vd2": thd,
+        "vd_dot1": 0.25 * np.cos(0.5 * t),
+        "vd_dot2": -0.15 * np.sin(0.5 * t),
+        "eta1": e1,
+        "eta2": e2,
+        "eta_dot1": np.gradient(e1, t),
+        "eta_dot2": np.gradient(e2, t),
+        "tau_right": 2 * np.exp(-t) + 0.1 * np.sin(5 * t),
+        "tau_left": -2 * np.exp(-t) + 0.1,
     }
     frame = pd.DataFrame(cols)
     if diverge:
@@ -185,14 +197,31 @@ def test_tracking_and_eta_figures_show_the_differences(runs):
 def test_reference_path_follows_the_constraint_closed_form():
     # y_theta: theta_d = pi/4 constant, y_d = 0.3 t => x_d = x0 + 0.3 t cot(pi/4) = x0 + 0.3 t (eq. 2)
     t = np.linspace(0.0, 10.0, 101)
-    frame = pd.DataFrame({"time": t, "vd1": 0.3 * t, "vd2": np.full_like(t, np.pi / 4), "vd_dot1": np.full_like(t, 0.3),
-                          "x": np.full_like(t, 2.0), "y": 0.3 * t})
+    frame = pd.DataFrame(
+        {
+            "time": t,
+            "vd1": 0.3 * t,
+            "vd2": np.full_like(t, np.pi / 4),
+            "vd_dot1": np.full_like(t, 0.3),
+            "x": np.full_like(t, 2.0),
+            "y": 0.3 * t,
+        }
+    )
     xd, yd = plots.reference_path(frame, "y_theta")
     np.testing.assert_allclose(xd, 2.0 + 0.3 * t, atol=1e-12)
     np.testing.assert_allclose(yd, 0.3 * t)
     # v_omega: s_dot = 1, theta_d = 0 => x_d = x0 + eta1(0) + t, y_d = y0
-    frame = pd.DataFrame({"time": t, "vd1": t, "vd2": np.zeros_like(t), "vd_dot1": np.ones_like(t),
-                          "x": np.zeros_like(t), "y": np.ones_like(t), "eta1": np.full_like(t, 0.05)})
+    frame = pd.DataFrame(
+        {
+            "time": t,
+            "vd1": t,
+            "vd2": np.zeros_like(t),
+            "vd_dot1": np.ones_like(t),
+            "x": np.zeros_like(t),
+            "y": np.ones_like(t),
+            "eta1": np.full_like(t, 0.05),
+        }
+    )
     xd, yd = plots.reference_path(frame, "v_omega")
     np.testing.assert_allclose(xd, 0.05 + t, atol=1e-12)
     np.testing.assert_allclose(yd, 1.0)

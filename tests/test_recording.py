@@ -41,8 +41,9 @@ def make_blocks(sizes, seed=0, channels=CHANNELS, special=True):
     start = 0
     for n in sizes:
         t = (start + np.arange(n)) * DT
-        data = {tp: {f: rng.standard_normal(n) * 10.0 ** rng.integers(-8, 8) for f in fs}
-                for tp, fs in channels.items()}
+        data = {
+            tp: {f: rng.standard_normal(n) * 10.0 ** rng.integers(-8, 8) for f in fs} for tp, fs in channels.items()
+        }
         if special and n >= 6:
             data["/state"]["x"][1] = np.nan
             data["/state"]["y"][2] = np.inf
@@ -149,8 +150,7 @@ def test_signals_truncates_to_shortest_and_qualifies_duplicate_names():
 
 
 def test_signals_rejects_mismatched_timestamps():
-    log = RunLog(Path("x.mcap"), {}, {"/a": {"t": np.array([0.0, 1.0])},
-                                      "/b": {"t": np.array([0.0, 2.0])}}, True, "")
+    log = RunLog(Path("x.mcap"), {}, {"/a": {"t": np.array([0.0, 1.0])}, "/b": {"t": np.array([0.0, 2.0])}}, True, "")
     with pytest.raises(ValueError, match="do not share timestamps"):
         log.signals()
 
@@ -164,8 +164,7 @@ def test_decimation_counts_globally_across_blocks(tmp_path):
     log = read_run(path)
     t_all = np.concatenate([b[0] for b in blocks])
     np.testing.assert_array_equal(log.channels["/state"]["t"], t_all[keep])
-    np.testing.assert_array_equal(log.channels["/control"]["tau_left"],
-                                  concat(blocks, "/control", "tau_left")[keep])
+    np.testing.assert_array_equal(log.channels["/control"]["tau_left"], concat(blocks, "/control", "tau_left")[keep])
     # sequence = global (pre-decimation) sample index
     seqs = [m.sequence for _, ch, m in raw_messages(path) if ch.topic == "/state"]
     assert seqs == keep.tolist()
@@ -251,8 +250,14 @@ def test_summarize_complete_file(tmp_path):
     assert s["complete"] is True and s["note"] == ""
     assert s["profile"] == "p1"
     assert "mcap-python" in s["library"]
-    assert s["channels"]["/state"] == {"schema": "state", "messages": 20, "fields": ["x", "y", "theta"],
-                                       "message_encoding": "json", "start_s": 0.0, "end_s": 19 * DT}
+    assert s["channels"]["/state"] == {
+        "schema": "state",
+        "messages": 20,
+        "fields": ["x", "y", "theta"],
+        "message_encoding": "json",
+        "start_s": 0.0,
+        "end_s": 19 * DT,
+    }
     assert s["damaged"] == [] and s["crc_checked"] is True and s["chunks_ok"] == 2
     assert s["size_bytes"] == path.stat().st_size
     assert s["channels"]["/error"]["messages"] == 20
@@ -302,8 +307,7 @@ def _check_prefix(log, blocks, n_blocks):
         assert len(ch["t"]) >= n
         np.testing.assert_array_equal(ch["t"][:n], np.concatenate([b[0] for b in blocks])[:n])
         for name in fields:
-            np.testing.assert_array_equal(ch[name][:n],
-                                          as_read_back(concat(blocks, topic, name))[:n])
+            np.testing.assert_array_equal(ch[name][:n], as_read_back(concat(blocks, topic, name))[:n])
 
 
 @pytest.mark.parametrize("where", ["before_footer", "mid_last_chunk", "mid_summary"])
@@ -381,8 +385,9 @@ def test_sigkilled_writer_leaves_a_readable_file(tmp_path):
     env = dict(os.environ)
     repo_root = str(Path(__file__).resolve().parents[1])
     env["PYTHONPATH"] = repo_root + os.pathsep + env.get("PYTHONPATH", "")
-    proc = subprocess.Popen([sys.executable, "-c", _KILLED_WRITER, str(path)],
-                            stdout=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_WRITER, str(path)], stdout=subprocess.PIPE, text=True, env=env
+    )
     announced = 0
     deadline = time.monotonic() + 30
     try:
@@ -542,8 +547,11 @@ def test_cdr_file_is_ros2_that_a_ros2_decoder_reads(tmp_path, compression):
         summary = reader.get_summary()
         assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
         assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
-        assert {s.name for s in summary.schemas.values()} == {"nhmr_exp/msg/State", "nhmr_exp/msg/Control",
-                                                              "nhmr_exp/msg/Error"}
+        assert {s.name for s in summary.schemas.values()} == {
+            "nhmr_exp/msg/State",
+            "nhmr_exp/msg/Control",
+            "nhmr_exp/msg/Error",
+        }
         got: dict = {}
         for _schema, channel, _msg, decoded in reader.iter_decoded_messages(log_time_order=False):
             got.setdefault(channel.topic, []).append(decoded)
@@ -564,14 +572,15 @@ def test_cdr_truncated_file_recovers_complete_chunks(tmp_path, compression):
             w.write_block(t, data)
             sizes.append(path.stat().st_size)
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(path.read_bytes()[:sizes[-1]])  # what SIGKILL after the last block leaves
+    cut.write_bytes(path.read_bytes()[: sizes[-1]])  # what SIGKILL after the last block leaves
     log = read_run(cut)
     assert log.complete is False and "footer" in log.note
     assert log.message_counts() == {tp: 160 for tp in CHANNELS}
     for topic, fields in CHANNELS.items():
         for name in fields:
-            assert np.array_equal(log.channels[topic][name].view(np.uint64),
-                                  concat(blocks, topic, name).view(np.uint64))
+            assert np.array_equal(
+                log.channels[topic][name].view(np.uint64), concat(blocks, topic, name).view(np.uint64)
+            )
     assert summarize(cut)["channels"]["/state"]["fields"] == ["x", "y", "theta"]
 
 
@@ -594,20 +603,25 @@ def test_uncompressed_json_reads_like_compressed(tmp_path, compression):
     write_run(tmp_path / "n.mcap", blocks, compression=compression)
     assert _chunk_compressions(tmp_path / "n.mcap") == {"" if compression == "none" else compression}
     assert _chunk_compressions(tmp_path / "z.mcap") == {"zstd"}
-    assert [m.data for *_, m in raw_messages(tmp_path / "n.mcap")] == [m.data for *_, m in raw_messages(tmp_path / "z.mcap")]
+    assert [m.data for *_, m in raw_messages(tmp_path / "n.mcap")] == [
+        m.data for *_, m in raw_messages(tmp_path / "z.mcap")
+    ]
     fast = read_run(tmp_path / "n.mcap")
     _same_runlog(read_run(tmp_path / "z.mcap"), fast)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"encoding": "protobuf"}, "encoding='protobuf': must be one of json, cdr"),
-    ({"compression": "gzip"}, "compression='gzip': must be one of zstd, none"),
-    ({"viz_rate_hz": -1.0}, "viz_rate_hz=-1.0: must be a finite number >= 0 [Hz]"),
-    ({"channels": {"/tf": ["x"]}}, "reserved for the Foxglove"),
-    ({"encoding": "cdr", "channels": {"/s": ["Theta"]}}, "ROS 2 field names"),
-    ({"encoding": "cdr", "channels": {"/s": ["a__b"]}}, "ROS 2 field names"),
-    ({"encoding": "cdr", "channels": {"/s": ["_a"]}}, "ROS 2 field names"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"encoding": "protobuf"}, "encoding='protobuf': must be one of json, cdr"),
+        ({"compression": "gzip"}, "compression='gzip': must be one of zstd, none"),
+        ({"viz_rate_hz": -1.0}, "viz_rate_hz=-1.0: must be a finite number >= 0 [Hz]"),
+        ({"channels": {"/tf": ["x"]}}, "reserved for the Foxglove"),
+        ({"encoding": "cdr", "channels": {"/s": ["Theta"]}}, "ROS 2 field names"),
+        ({"encoding": "cdr", "channels": {"/s": ["a__b"]}}, "ROS 2 field names"),
+        ({"encoding": "cdr", "channels": {"/s": ["_a"]}}, "ROS 2 field names"),
+    ],
+)
 def test_cdr_writer_rejects_what_ros2_cannot_name(tmp_path, kwargs, match):
     kwargs.setdefault("channels", CHANNELS)
     with pytest.raises(ValueError, match=re.escape(match)):
@@ -623,11 +637,14 @@ def test_cdr_schema_names_and_definitions():
     assert ros2_type_name("/2d") == "nhmr_exp/msg/Signal2d"
     text = ros2msg_schema("/state", ["x", "nu_1"])
     # units and meanings of known signals (nhmr_exp.model.simulate.SIGNALS) in the comments
-    assert text.decode().splitlines()[1:] == ["float64 t  # [s] simulation time",
-                                              "float64 x  # [m] axle midpoint x", "float64 nu_1"]
+    assert text.decode().splitlines()[1:] == [
+        "float64 t  # [s] simulation time",
+        "float64 x  # [m] axle midpoint x",
+        "float64 nu_1",
+    ]
     assert ros2msg_fields(text) == ["x", "nu_1"]
-    assert ros2msg_fields(b"float64 x\nfloat64 t\n") is None      # t must come first
-    assert ros2msg_fields(b"float64 t\nint32 n\n") is None        # only float64 fields are ours
+    assert ros2msg_fields(b"float64 x\nfloat64 t\n") is None  # t must come first
+    assert ros2msg_fields(b"float64 t\nint32 n\n") is None  # only float64 fields are ours
 
 
 def test_cdr_topics_with_odd_names_keep_their_data_and_unique_type_names(tmp_path):

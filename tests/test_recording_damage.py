@@ -60,7 +60,10 @@ def test_a_sound_file_has_no_damage_and_a_cut_one_says_where_it_ends(tmp_path):
     cut.write_bytes(path.read_bytes()[:at])
     s = summarize(cut)
     assert not s["complete"]
-    assert s["damaged"] == [s["damaged"][0]] and f"record at byte {chunks[3].chunk_start_offset} of {at}" in s["damaged"][0]
+    assert (
+        s["damaged"] == [s["damaged"][0]]
+        and f"record at byte {chunks[3].chunk_start_offset} of {at}" in s["damaged"][0]
+    )
     assert "no footer" in s["damaged"][0]
     assert s["channels"]["/a"]["messages"] == 3 * N and s["end_s"] == pytest.approx((3 * N - 1) * 1e-3)
 

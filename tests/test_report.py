@@ -21,21 +21,47 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 # (folder, controller, seed, status, reason, t_end, metrics, has_recording)
 FOSMC = [  # three seeds, completed
-    ("0", "fosmc_rbf", 0, {"l2.eta1": 0.0101, "l2.eta2": 0.0152, "peak_tau.right": 2.1, "peak_tau.left": 2.4, "energy": 12.3}),
-    ("1", "fosmc_rbf", 1, {"l2.eta1": 0.0113, "l2.eta2": 0.0141, "peak_tau.right": 2.9, "peak_tau.left": 2.2, "energy": 12.9}),
-    ("grp/10", "fosmc_rbf", 2, {"l2.eta1": 0.0098, "l2.eta2": 0.0163, "peak_tau.right": 2.0, "peak_tau.left": 2.0, "energy": 11.7}),
+    (
+        "0",
+        "fosmc_rbf",
+        0,
+        {"l2.eta1": 0.0101, "l2.eta2": 0.0152, "peak_tau.right": 2.1, "peak_tau.left": 2.4, "energy": 12.3},
+    ),
+    (
+        "1",
+        "fosmc_rbf",
+        1,
+        {"l2.eta1": 0.0113, "l2.eta2": 0.0141, "peak_tau.right": 2.9, "peak_tau.left": 2.2, "energy": 12.9},
+    ),
+    (
+        "grp/10",
+        "fosmc_rbf",
+        2,
+        {"l2.eta1": 0.0098, "l2.eta2": 0.0163, "peak_tau.right": 2.0, "peak_tau.left": 2.0, "energy": 11.7},
+    ),
 ]
 
 
 def _metrics(ctrl, seed, values, status="completed", reason="", t_end=20.0):
     full = {
-        "l2.eta_dot1": 0.05, "l2.eta_dot2": 0.04, "rms_ss.eta1": 0.001, "rms_ss.eta2": 0.001,
-        "peak.eta1": 0.1, "peak.eta2": 0.1, "chattering.right": 5.0, "chattering.left": 5.1,
+        "l2.eta_dot1": 0.05,
+        "l2.eta_dot2": 0.04,
+        "rms_ss.eta1": 0.001,
+        "rms_ss.eta2": 0.001,
+        "peak.eta1": 0.1,
+        "peak.eta2": 0.1,
+        "chattering.right": 5.0,
+        "chattering.left": 5.1,
     }
     full.update(values)
     return {
-        "status": status, "reason": reason, "t_end": t_end, "duration": 20.0,
-        "controller": ctrl, "reduction": "y_theta", "seed": seed,
+        "status": status,
+        "reason": reason,
+        "t_end": t_end,
+        "duration": 20.0,
+        "controller": ctrl,
+        "reduction": "y_theta",
+        "seed": seed,
         "overrides": [f"controller={ctrl}", f"seed={seed}"],
         "sweep_params": {"seed": str(seed)},
         "metrics": full,
@@ -56,19 +82,57 @@ def make_sweep(root: Path) -> Path:
     a_ctrl (completed, logging off), b_ctrl (only diverged runs), c_ctrl (failed + interrupted)."""
     for rel, ctrl, seed, values in FOSMC:
         _write_job(root, rel, _metrics(ctrl, seed, values))
-    _write_job(root, "2", _metrics("smc_rbf", 0, {"l2.eta1": 0.1512, "l2.eta2": 0.2231, "peak_tau.right": 3.0,
-                                                  "peak_tau.left": 3.5, "energy": 20.0}))
-    _write_job(root, "3", _metrics("fosmc_rbf_nochi", 0, {"l2.eta1": 0.0981, "l2.eta2": 0.0702,
-                                                          "peak_tau.right": 2.5, "peak_tau.left": 2.6, "energy": 14.0}))
+    _write_job(
+        root,
+        "2",
+        _metrics(
+            "smc_rbf",
+            0,
+            {"l2.eta1": 0.1512, "l2.eta2": 0.2231, "peak_tau.right": 3.0, "peak_tau.left": 3.5, "energy": 20.0},
+        ),
+    )
+    _write_job(
+        root,
+        "3",
+        _metrics(
+            "fosmc_rbf_nochi",
+            0,
+            {"l2.eta1": 0.0981, "l2.eta2": 0.0702, "peak_tau.right": 2.5, "peak_tau.left": 2.6, "energy": 14.0},
+        ),
+    )
     # Diverged: huge values (would shift the mean if included) and nulls.
-    _write_job(root, "grp/deep/4", _metrics("fosmc_rbf_nochi", 1, {"l2.eta1": 99.0, "l2.eta2": None,
-                                                                   "peak_tau.right": 1e6, "peak_tau.left": None,
-                                                                   "energy": float("nan")},
-                                            status="diverged", reason="state not finite at t=7.5 s", t_end=7.5))
-    _write_job(root, "5", _metrics("a_ctrl", 0, {"l2.eta1": 0.5, "l2.eta2": 0.6, "peak_tau.right": 1.0,
-                                                 "peak_tau.left": 1.0, "energy": 1.0}), recording=False)
-    _write_job(root, "6", _metrics("b_ctrl", 0, {"l2.eta1": None, "l2.eta2": None}, status="diverged",
-                                   reason="torque limit exceeded", t_end=3.0))
+    _write_job(
+        root,
+        "grp/deep/4",
+        _metrics(
+            "fosmc_rbf_nochi",
+            1,
+            {"l2.eta1": 99.0, "l2.eta2": None, "peak_tau.right": 1e6, "peak_tau.left": None, "energy": float("nan")},
+            status="diverged",
+            reason="state not finite at t=7.5 s",
+            t_end=7.5,
+        ),
+    )
+    _write_job(
+        root,
+        "5",
+        _metrics(
+            "a_ctrl", 0, {"l2.eta1": 0.5, "l2.eta2": 0.6, "peak_tau.right": 1.0, "peak_tau.left": 1.0, "energy": 1.0}
+        ),
+        recording=False,
+    )
+    _write_job(
+        root,
+        "6",
+        _metrics(
+            "b_ctrl",
+            0,
+            {"l2.eta1": None, "l2.eta2": None},
+            status="diverged",
+            reason="torque limit exceeded",
+            t_end=3.0,
+        ),
+    )
     _write_job(root, "7", _metrics("b_ctrl", 1, {}, status="diverged", reason="state not finite", t_end=4.0))
     _write_job(root, "8", _metrics("c_ctrl", 0, {}, status="failed", reason="ValueError: bad gain"), recording=False)
     _write_job(root, "9", _metrics("c_ctrl", 1, {}, status="interrupted", reason="SIGTERM"), recording=False)
@@ -86,12 +150,24 @@ def fake_run(path, *, t_end, scale, n=801):
     yd, thd = 0.5 * np.sin(0.5 * t), 0.3 * np.cos(0.5 * t)
     e1, e2 = scale * np.exp(-t) * np.cos(3 * t), 0.8 * scale * np.exp(-0.7 * t) * np.sin(2 * t)
     sig = {
-        "time": t, "x": 0.5 * t, "y": yd - e1, "theta": thd - e2,
-        "v1": yd - e1, "v2": thd - e2, "vd1": yd, "vd2": thd,
-        "vd_dot1": 0.25 * np.cos(0.5 * t), "vd_dot2": -0.15 * np.sin(0.5 * t),
-        "nu1": 0.25 * np.cos(0.5 * t) - np.gradient(e1, t), "nu2": -0.15 * np.sin(0.5 * t) - np.gradient(e2, t),
-        "eta1": e1, "eta2": e2, "eta_dot1": np.gradient(e1, t), "eta_dot2": np.gradient(e2, t),
-        "tau_right": 2 * np.exp(-t) + 0.1 * np.sin(5 * t), "tau_left": -2 * np.exp(-t) + 0.1,
+        "time": t,
+        "x": 0.5 * t,
+        "y": yd - e1,
+        "theta": thd - e2,
+        "v1": yd - e1,
+        "v2": thd - e2,
+        "vd1": yd,
+        "vd2": thd,
+        "vd_dot1": 0.25 * np.cos(0.5 * t),
+        "vd_dot2": -0.15 * np.sin(0.5 * t),
+        "nu1": 0.25 * np.cos(0.5 * t) - np.gradient(e1, t),
+        "nu2": -0.15 * np.sin(0.5 * t) - np.gradient(e2, t),
+        "eta1": e1,
+        "eta2": e2,
+        "eta_dot1": np.gradient(e1, t),
+        "eta_dot2": np.gradient(e2, t),
+        "tau_right": 2 * np.exp(-t) + 0.1 * np.sin(5 * t),
+        "tau_left": -2 * np.exp(-t) + 0.1,
     }
     return SimpleNamespace(signals=lambda: sig, complete=True, note="", path=path)
 
@@ -294,7 +370,7 @@ def test_table1_tex_is_booktabs_tabular_with_escaped_underscores(tables):
     for token in (r"\begin{tabular}", r"\toprule", r"\midrule", r"\bottomrule", r"\end{tabular}"):
         assert tex.count(token) == 1
     assert tex.index(r"\toprule") < tex.index(r"\midrule") < tex.index(r"\bottomrule")
-    body = tex[tex.index(r"\midrule") + len(r"\midrule"): tex.index(r"\bottomrule")].strip().splitlines()
+    body = tex[tex.index(r"\midrule") + len(r"\midrule") : tex.index(r"\bottomrule")].strip().splitlines()
     assert len(body) == 6 + 3  # six controllers, and a "paper" row under each of the three paper variants
     spec = re.search(r"\\begin\{tabular\}\{(.*)\}\n", tex).group(1)
     cols = len(re.findall(r"S\[[^]]*\]|\b[lc]\b", spec))

@@ -20,9 +20,16 @@ VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
 
 def _values(ctrl: str, seed: int, scale: str) -> dict:
     base = {"smc_rbf": 0.15, "fosmc_rbf_nochi": 0.10, "fosmc_rbf": 0.01}[ctrl] * float(scale)
-    return {"l2.eta1": base * (1 + 0.1 * seed), "l2.eta2": 1.5 * base, "peak_tau.right": 2.0 + seed,
-            "peak_tau.left": 1.0, "peak_tau": 2.0 + seed, "energy": 10.0 + seed, "chattering.right": 3.0,
-            "chattering.left": 5.0}
+    return {
+        "l2.eta1": base * (1 + 0.1 * seed),
+        "l2.eta2": 1.5 * base,
+        "peak_tau.right": 2.0 + seed,
+        "peak_tau.left": 1.0,
+        "peak_tau": 2.0 + seed,
+        "energy": 10.0 + seed,
+        "chattering.right": 3.0,
+        "chattering.left": 5.0,
+    }
 
 
 def _status(ctrl: str, seed: int, scale: str) -> str:
@@ -30,9 +37,17 @@ def _status(ctrl: str, seed: int, scale: str) -> str:
 
 
 def _job(ctrl, sweep_params, seed, metrics, status="completed", reason=""):
-    return {"status": status, "reason": reason, "controller": ctrl, "reduction": "y_theta", "seed": seed,
-            "duration": 20.0, "t_end": 20.0 if status == "completed" else 7.0, "sweep_params": sweep_params,
-            "metrics": metrics}
+    return {
+        "status": status,
+        "reason": reason,
+        "controller": ctrl,
+        "reduction": "y_theta",
+        "seed": seed,
+        "duration": 20.0,
+        "t_end": 20.0 if status == "completed" else 7.0,
+        "sweep_params": sweep_params,
+        "metrics": metrics,
+    }
 
 
 def _write(root: Path, rel: str, record: dict) -> None:
@@ -46,8 +61,17 @@ def _single_sweep(root: Path) -> Path:
         for scale in ("0.5", "2.0"):
             for seed in range(4):
                 st = _status(ctrl, seed, scale)
-                _write(root, str(k), _job(ctrl, {"disturbance.scale": scale, "seed": str(seed)}, seed,
-                                          _values(ctrl, seed, scale) if st == "completed" else {}, st))
+                _write(
+                    root,
+                    str(k),
+                    _job(
+                        ctrl,
+                        {"disturbance.scale": scale, "seed": str(seed)},
+                        seed,
+                        _values(ctrl, seed, scale) if st == "completed" else {},
+                        st,
+                    ),
+                )
                 k += 1
     return root
 
@@ -60,9 +84,17 @@ def _batched_sweep(root: Path) -> Path:
             runs = []
             for seed in range(4):
                 st = _status(ctrl, seed, scale)
-                runs.append({"index": seed, "params": {"seed": seed}, "seed": seed, "status": st, "reason": "",
-                             "t_end": 20.0 if st == "completed" else 7.0,
-                             "metrics": _values(ctrl, seed, scale) if st == "completed" else {}})
+                runs.append(
+                    {
+                        "index": seed,
+                        "params": {"seed": seed},
+                        "seed": seed,
+                        "status": st,
+                        "reason": "",
+                        "t_end": 20.0 if st == "completed" else 7.0,
+                        "metrics": _values(ctrl, seed, scale) if st == "completed" else {},
+                    }
+                )
             rec = _job(ctrl, {"disturbance.scale": scale}, 0, {})
             rec.update(batch={"axes": {"seed": [0, 1, 2, 3]}, "n": 4}, runs=runs, mcap=None)
             _write(root, str(k), rec)
@@ -136,8 +168,18 @@ def test_non_finite_metrics_of_completed_runs_are_counted_not_hidden(tmp_path):
 
 
 def test_failed_job_line_gives_its_real_reason(tmp_path):
-    _write(tmp_path, "0", _job("fosmc_rbf", {}, 0, {}, status="failed",
-                               reason="sim.steady_state_from=10.0: must lie in [0, sim.duration=5.0)"))
+    _write(
+        tmp_path,
+        "0",
+        _job(
+            "fosmc_rbf",
+            {},
+            0,
+            {},
+            status="failed",
+            reason="sim.steady_state_from=10.0: must lie in [0, sim.duration=5.0)",
+        ),
+    )
     _write(tmp_path, "1", _job("smc_rbf", {}, 0, _values("smc_rbf", 0, "1.0")))
     text = build_report(tmp_path, formats=("png",)).read_text()
     line = next(ln for ln in text.splitlines() if ln.startswith("- `0`"))
@@ -169,8 +211,12 @@ def test_report_package_has_no_import_circle():
     for f in pkg.glob("*.py"):
         tree = ast.parse(f.read_text())
         mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
-        mods |= {f"nhmr_exp.report.{a.name}" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
-                 and n.module == "nhmr_exp.report" for a in n.names}
+        mods |= {
+            f"nhmr_exp.report.{a.name}"
+            for n in ast.walk(tree)
+            if isinstance(n, ast.ImportFrom) and n.module == "nhmr_exp.report"
+            for a in n.names
+        }
         imports[f.stem] = {m.rsplit(".", 1)[-1] for m in mods if m.startswith("nhmr_exp.report.")}
     assert "tables" not in imports["plots"] and "plots" not in imports["common"]
     assert not imports["common"] and imports["jobs"] <= {"common"}

@@ -14,11 +14,14 @@ from nhmr_exp.report.tables import build_report
 
 # L2 eta1, L2 eta2, peak tau, energy as measured in the cross-check (PAPER-NOTES / issue 15)
 DEFS = {
-    ("ramped", "smc_rbf"): (0.0197, 0.0110, 1.2, 5.0), ("ramped", "fosmc_rbf_nochi"): (0.0150, 0.0090, 1.3, 8.1),
+    ("ramped", "smc_rbf"): (0.0197, 0.0110, 1.2, 5.0),
+    ("ramped", "fosmc_rbf_nochi"): (0.0150, 0.0090, 1.3, 8.1),
     ("ramped", "fosmc_rbf"): (0.0130, 0.0085, 1.52, 18.0),
-    ("caputo", "smc_rbf"): (0.0197, 0.0110, 1.2, 5.0), ("caputo", "fosmc_rbf_nochi"): (0.0340, 0.0170, 1.3, 8.0),
+    ("caputo", "smc_rbf"): (0.0197, 0.0110, 1.2, 5.0),
+    ("caputo", "fosmc_rbf_nochi"): (0.0340, 0.0170, 1.3, 8.0),
     ("caputo", "fosmc_rbf"): (0.0358, 0.0173, 1.5, 17.0),
-    ("gl", "smc_rbf"): (0.0197, 0.0110, 1.2, 5.0), ("gl", "fosmc_rbf_nochi"): (0.01336, 0.00642, 900.0, 50.0),
+    ("gl", "smc_rbf"): (0.0197, 0.0110, 1.2, 5.0),
+    ("gl", "fosmc_rbf_nochi"): (0.01336, 0.00642, 900.0, 50.0),
     ("gl", "fosmc_rbf"): (0.01491, 0.01087, 5928.0, 300.0),
 }
 
@@ -29,11 +32,28 @@ def _write(root: Path, rel: str, rec: dict) -> None:
 
 
 def _rec(ctrl, params, l1, l2, peak, energy, status="completed", t_end=20.0, duration=20.0):
-    return {"status": status, "reason": "", "controller": ctrl, "reduction": "y_theta", "seed": 0,
-            "duration": duration, "t_end": t_end, "sweep_params": params,
-            "metrics": {} if status != "completed" else {
-                "l2.eta1": l1, "l2.eta2": l2, "peak_tau.right": peak, "peak_tau.left": peak, "peak_tau": peak,
-                "energy": energy, "chattering.right": energy / 2, "chattering.left": energy / 2}}
+    return {
+        "status": status,
+        "reason": "",
+        "controller": ctrl,
+        "reduction": "y_theta",
+        "seed": 0,
+        "duration": duration,
+        "t_end": t_end,
+        "sweep_params": params,
+        "metrics": {}
+        if status != "completed"
+        else {
+            "l2.eta1": l1,
+            "l2.eta2": l2,
+            "peak_tau.right": peak,
+            "peak_tau.left": peak,
+            "peak_tau": peak,
+            "energy": energy,
+            "chattering.right": energy / 2,
+            "chattering.left": energy / 2,
+        },
+    }
 
 
 def _definitions_sweep(root: Path) -> Path:
@@ -65,11 +85,25 @@ def test_report_of_paper_sweep_uses_ramped_for_table1_and_writes_definitions(tmp
 
 
 def test_tradeoff_marks_dominated_points():
-    frame = pd.DataFrame({
-        "job": ["a", "b", "c"], "run": -1, "controller": ["smc_rbf", "fosmc_rbf", "mine"],
-        "status": "completed", "reason": "", "reduction": "y_theta", "t_end": 20.0, "duration": 20.0, "seed": 0,
-        "l2.eta1": [0.02, 0.01, 0.03], "l2.eta2": [0.02, 0.01, 0.03], "peak_tau": [1.0, 1.0, 1.0],
-        "energy": [5.0, 10.0, 12.0], "chattering.right": [1.0, 1.0, 2.0], "chattering.left": [1.0, 1.0, 2.0]})
+    frame = pd.DataFrame(
+        {
+            "job": ["a", "b", "c"],
+            "run": -1,
+            "controller": ["smc_rbf", "fosmc_rbf", "mine"],
+            "status": "completed",
+            "reason": "",
+            "reduction": "y_theta",
+            "t_end": 20.0,
+            "duration": 20.0,
+            "seed": 0,
+            "l2.eta1": [0.02, 0.01, 0.03],
+            "l2.eta2": [0.02, 0.01, 0.03],
+            "peak_tau": [1.0, 1.0, 1.0],
+            "energy": [5.0, 10.0, 12.0],
+            "chattering.right": [1.0, 1.0, 2.0],
+            "chattering.left": [1.0, 1.0, 2.0],
+        }
+    )
     table = studies.tradeoff_table(frame).set_index("controller")
     # "mine" is worse than fosmc_rbf on everything; smc_rbf and fosmc_rbf trade L2 for energy
     assert table.loc["mine", "dominated"] and table.loc["mine", "dominated_energy_eta1"]
@@ -82,10 +116,22 @@ def test_long_horizon_table_and_figures(tmp_path):
     k = 0
     for c in ("fosmc_rbf_nochi", "fosmc_rbf"):
         for a in studies.ADAPTATION_ORDER:
-            div = (c == "fosmc_rbf" and a == "paper")
-            _write(root, str(k), _rec(c, {"gains.adaptation": a}, 0.01, 0.01, 1.5, 10.0,
-                                      status="diverged" if div else "completed", t_end=169.0 if div else 200.0,
-                                      duration=200.0))
+            div = c == "fosmc_rbf" and a == "paper"
+            _write(
+                root,
+                str(k),
+                _rec(
+                    c,
+                    {"gains.adaptation": a},
+                    0.01,
+                    0.01,
+                    1.5,
+                    10.0,
+                    status="diverged" if div else "completed",
+                    t_end=169.0 if div else 200.0,
+                    duration=200.0,
+                ),
+            )
             (root / str(k) / "run.mcap").write_bytes(b"x")
             k += 1
 
@@ -95,9 +141,14 @@ def test_long_horizon_table_and_figures(tmp_path):
         def __init__(self, path):
             t = np.linspace(0.0, 169.0 if "7" in str(path.parent.name) else 200.0, 2001)
             grow = "4" == path.parent.name
-            self.signals = {"time": t, "mu_hat": np.exp(0.05 * t) if grow else 1 + 0 * t,
-                            "tau_right": np.sin(t) * (np.exp(0.03 * t) if grow else 1), "tau_left": 0 * t,
-                            "eta1": 0 * t, "eta2": 0 * t}
+            self.signals = {
+                "time": t,
+                "mu_hat": np.exp(0.05 * t) if grow else 1 + 0 * t,
+                "tau_right": np.sin(t) * (np.exp(0.03 * t) if grow else 1),
+                "tau_left": 0 * t,
+                "eta1": 0 * t,
+                "eta2": 0 * t,
+            }
 
     text = build_report(root, loader=Run, formats=("png",)).read_text()
     table = pd.read_csv(root / "report" / "long_horizon.csv", keep_default_na=False)

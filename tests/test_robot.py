@@ -14,8 +14,9 @@ REDUCTIONS = rb.REDUCTIONS
 #: default parameters (h = 0.1 != 0) and a second, deliberately odd, set
 PARAM_SETS = {
     "default": rb.RobotParams(),
-    "odd": rb.RobotParams(m=7.3, inertia=2.1, r=0.08, b=0.27, h=0.23, friction_viscous=0.03,
-                          friction_coulomb=0.2, friction_eps=0.05),
+    "odd": rb.RobotParams(
+        m=7.3, inertia=2.1, r=0.08, b=0.27, h=0.23, friction_viscous=0.03, friction_coulomb=0.2, friction_eps=0.05
+    ),
 }
 
 
@@ -45,6 +46,7 @@ def _mbar_dot_fd(q, nu, p, reduction, eps=1e-6):
 # ---------------------------------------------------------------------------
 # Property 1 and 2
 # ---------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("pname", sorted(PARAM_SETS))
 @pytest.mark.parametrize("reduction", REDUCTIONS)
@@ -146,6 +148,7 @@ def test_printed_coriolis_differs_only_in_v13():
 # Closed forms and fast paths
 # ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("pname", sorted(PARAM_SETS))
 @pytest.mark.parametrize("reduction", REDUCTIONS)
 def test_reduced_terms_equal_closed_form(reduction, pname):
@@ -186,11 +189,9 @@ def test_input_gain_wheel_torques_and_constraint(reduction):
         np.testing.assert_allclose(G, P.T @ B, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(P.T @ A.T, 0.0, atol=1e-14)
         tau = rng.uniform(-5, 5, size=2)
-        np.testing.assert_allclose(rb.wheel_torques(G @ tau, q[2], p, reduction), tau,
-                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(rb.wheel_torques(G @ tau, q[2], p, reduction), tau, rtol=1e-12, atol=1e-12)
         tau_bar = rng.uniform(-50, 50, size=2)
-        np.testing.assert_allclose(G @ rb.wheel_torques(tau_bar, q[2], p, reduction), tau_bar,
-                                   rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(G @ rb.wheel_torques(tau_bar, q[2], p, reduction), tau_bar, rtol=1e-12, atol=1e-11)
 
 
 @pytest.mark.parametrize("reduction", REDUCTIONS)
@@ -237,6 +238,7 @@ def test_params_at_applies_changes_in_order():
 # ---------------------------------------------------------------------------
 # Physical consistency: both reductions describe the same motion
 # ---------------------------------------------------------------------------
+
 
 def _torque(t):
     return np.array([0.3 * math.sin(t) + 0.1, 0.2 * math.cos(t)])
@@ -306,8 +308,7 @@ def test_nonholonomic_constraint_along_closed_loop_run():
 
     for reduction, traj in (("y_theta", SinusoidYTheta()), ("v_omega", FigureEight())):
         robot = rb.make_robot(reduction=reduction)
-        res = simulate(robot=robot, controller=FOSMCRBF(), trajectory=traj,
-                       sim=SimSettings(dt=1e-3, duration=1.0))
+        res = simulate(robot=robot, controller=FOSMCRBF(), trajectory=traj, sim=SimSettings(dt=1e-3, duration=1.0))
         assert res.status == "completed"
         th = res["theta"]
         resid = []

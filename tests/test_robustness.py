@@ -14,6 +14,7 @@ from hydra.core.global_hydra import GlobalHydra
 
 from nhmr_exp import schema
 from nhmr_exp.experiment import build
+from nhmr_exp.model.robot import make_robot
 from nhmr_exp.paths import CONF_DIR
 from nhmr_exp.report.tables import (
     build_report,
@@ -25,7 +26,6 @@ from nhmr_exp.report.tables import (
     robustness_table,
     t_interval,
 )
-from nhmr_exp.model.robot import make_robot
 
 TINY = ["sim.duration=1", "sim.steady_state_from=0.5"]
 VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
@@ -47,8 +47,15 @@ def _compose(overrides, hydra=False):
 
 
 def test_scales_apply_to_the_base_parameters_and_to_the_payload_change():
-    robot = make_robot(m=10.0, inertia=5.0, h=0.1, changes=[{"time": 10.0, "m": 12.0, "inertia": 6.0}],
-                       mass_scale=1.2, inertia_scale=0.8, h_scale=1.5)
+    robot = make_robot(
+        m=10.0,
+        inertia=5.0,
+        h=0.1,
+        changes=[{"time": 10.0, "m": 12.0, "inertia": 6.0}],
+        mass_scale=1.2,
+        inertia_scale=0.8,
+        h_scale=1.5,
+    )
     p0, p1 = robot.params_at(0.0), robot.params_at(10.0)
     assert (p0.m, p0.inertia, p0.h) == pytest.approx((12.0, 4.0, 0.15))
     assert (p1.m, p1.inertia, p1.h) == pytest.approx((14.4, 4.8, 0.15))  # h unchanged by the payload
@@ -57,8 +64,9 @@ def test_scales_apply_to_the_base_parameters_and_to_the_payload_change():
     assert (default.params.m, default.changes[0].m) == (10.0, 12.0)
 
 
-@pytest.mark.parametrize("key,value", [("mass_scale", 0.0), ("inertia_scale", -1.0), ("h_scale", float("nan")),
-                                       ("mass_scale", float("inf"))])
+@pytest.mark.parametrize(
+    "key,value", [("mass_scale", 0.0), ("inertia_scale", -1.0), ("h_scale", float("nan")), ("mass_scale", float("inf"))]
+)
 def test_scales_must_be_positive_and_the_error_names_the_key(key, value):
     with pytest.raises(ValueError) as err:
         make_robot(**{key: value})
@@ -82,13 +90,19 @@ def test_robustness_bundle_builds_a_mismatched_plant_with_random_offsets():
     assert not exp.log_mcap
 
 
-@pytest.mark.parametrize("bundle,axes,batched", [
-    # robustness: 27 Hydra jobs (controller x amplitude x mass), each a batch of 90 simulations
-    ("robustness", {"controller": 3, "disturbance.scale": 3, "robot.mass_scale": 3},
-     {"seed": 10, "robot.inertia_scale": 3, "robot.h_scale": 3}),
-    ("alpha_sweep", {"controller": 3, "gains.alpha": 11, "seed": 3}, {}),
-    ("nodes_sweep", {"controller": 3, "gains.rbf.n_nodes": 8, "seed": 3}, {}),
-])
+@pytest.mark.parametrize(
+    "bundle,axes,batched",
+    [
+        # robustness: 27 Hydra jobs (controller x amplitude x mass), each a batch of 90 simulations
+        (
+            "robustness",
+            {"controller": 3, "disturbance.scale": 3, "robot.mass_scale": 3},
+            {"seed": 10, "robot.inertia_scale": 3, "robot.h_scale": 3},
+        ),
+        ("alpha_sweep", {"controller": 3, "gains.alpha": 11, "seed": 3}, {}),
+        ("nodes_sweep", {"controller": 3, "gains.rbf.n_nodes": 8, "seed": 3}, {}),
+    ],
+)
 def test_bundles_sweep_the_documented_grid(bundle, axes, batched):
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
@@ -124,12 +138,29 @@ def test_t_interval_matches_the_textbook_value():
 
 def _record(ctrl, seed, l2, status="completed", params=None, peak=1.0):
     params = {"seed": str(seed), **(params or {})}
-    metrics = {} if status != "completed" and l2 is None else {
-        "l2.eta1": l2[0], "l2.eta2": l2[1], "peak_tau.right": peak, "peak_tau.left": -0.5 * peak,
-        "peak_tau": peak, "energy": 1.0}
-    return {"status": status, "reason": "" if status == "completed" else status, "controller": ctrl,
-            "reduction": "y_theta", "seed": seed, "t_end": 20.0, "duration": 20.0,
-            "sweep_params": params, "metrics": metrics}
+    metrics = (
+        {}
+        if status != "completed" and l2 is None
+        else {
+            "l2.eta1": l2[0],
+            "l2.eta2": l2[1],
+            "peak_tau.right": peak,
+            "peak_tau.left": -0.5 * peak,
+            "peak_tau": peak,
+            "energy": 1.0,
+        }
+    )
+    return {
+        "status": status,
+        "reason": "" if status == "completed" else status,
+        "controller": ctrl,
+        "reduction": "y_theta",
+        "seed": seed,
+        "t_end": 20.0,
+        "duration": 20.0,
+        "sweep_params": params,
+        "metrics": metrics,
+    }
 
 
 def _write_sweep(root: Path, records: list[dict]) -> Path:
@@ -221,12 +252,23 @@ def test_report_of_a_robustness_sweep_has_the_tables_and_figures(tmp_path):
     root = _write_sweep(tmp_path / "sw", _robustness_records())
     md = build_report(root, formats=("png",))
     out = root / "report"
-    for name in ("robustness.csv", "robustness.md", "ranking.csv", "ranking.md",
-                 "robustness_box.png", "l2_vs_disturbance_scale.png", "table1.md"):
+    for name in (
+        "robustness.csv",
+        "robustness.md",
+        "ranking.csv",
+        "ranking.md",
+        "robustness_box.png",
+        "l2_vs_disturbance_scale.png",
+        "table1.md",
+    ):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     text = md.read_text()
-    for heading in ("## Robustness (Monte-Carlo over seeds)", "## How often the paper's ranking holds",
-                    "![robustness_box](robustness_box.png)", "![l2_vs_disturbance_scale](l2_vs_disturbance_scale.png)"):
+    for heading in (
+        "## Robustness (Monte-Carlo over seeds)",
+        "## How often the paper's ranking holds",
+        "![robustness_box](robustness_box.png)",
+        "![l2_vs_disturbance_scale](l2_vs_disturbance_scale.png)",
+    ):
         assert heading in text
     assert "`robot.mass_scale=1.2`" in text  # the constant condition is stated
     assert "| **all** | 5 | 1 | 0.80 (4/5) |" in (out / "ranking.md").read_text()
@@ -246,8 +288,13 @@ def test_a_table1_sweep_with_seeds_gets_no_extra_outputs(tmp_path):
     assert "Robustness" not in md.read_text()
 
 
-@pytest.mark.parametrize("param,values,stem", [("gains.alpha", ("0.2", "0.8"), "sensitivity_alpha"),
-                                               ("gains.rbf.n_nodes", ("3", "7", "15"), "sensitivity_nodes")])
+@pytest.mark.parametrize(
+    "param,values,stem",
+    [
+        ("gains.alpha", ("0.2", "0.8"), "sensitivity_alpha"),
+        ("gains.rbf.n_nodes", ("3", "7", "15"), "sensitivity_nodes"),
+    ],
+)
 def test_a_sensitivity_sweep_gets_its_figure_only(tmp_path, param, values, stem):
     records = [_record(c, 0, (1.0 + i, 2.0), params={param: v}) for c in VARIANTS for i, v in enumerate(values)]
     root = _write_sweep(tmp_path / "sw", records)
@@ -266,8 +313,17 @@ def test_a_sensitivity_sweep_gets_its_figure_only(tmp_path, param, values, stem)
 
 
 def test_robustness_bundle_end_to_end(cli, tmp_path):
-    res = cli("sweep", "experiment=robustness", "seed=0,1", "disturbance.scale=0.5,2.0", "robot.mass_scale=1.2",
-              "robot.inertia_scale=1.0", "robot.h_scale=0.8", *TINY, "hydra.sweep.dir=rob")
+    res = cli(
+        "sweep",
+        "experiment=robustness",
+        "seed=0,1",
+        "disturbance.scale=0.5,2.0",
+        "robot.mass_scale=1.2",
+        "robot.inertia_scale=1.0",
+        "robot.h_scale=0.8",
+        *TINY,
+        "hydra.sweep.dir=rob",
+    )
     assert res.exit_code == 0, res.output
     jobs = find_jobs(tmp_path / "rob")
     assert len(jobs) == 12 and {j.status for j in jobs} == {"completed"}
@@ -286,8 +342,15 @@ def test_robustness_bundle_end_to_end(cli, tmp_path):
 
 
 def test_alpha_and_nodes_bundles_end_to_end(cli, tmp_path):
-    res = cli("sweep", "experiment=alpha_sweep", "gains.alpha=0.2,0.4", "seed=0",
-              "controller=smc_rbf,fosmc_rbf", *TINY, "hydra.sweep.dir=alpha")
+    res = cli(
+        "sweep",
+        "experiment=alpha_sweep",
+        "gains.alpha=0.2,0.4",
+        "seed=0",
+        "controller=smc_rbf,fosmc_rbf",
+        *TINY,
+        "hydra.sweep.dir=alpha",
+    )
     assert res.exit_code == 0, res.output
     frame = metrics_frame(find_jobs(tmp_path / "alpha"))
     assert len(frame) == 4 and set(frame["status"]) == {"completed"}
@@ -296,8 +359,15 @@ def test_alpha_and_nodes_bundles_end_to_end(cli, tmp_path):
     assert smc[0] == smc[1]  # alpha is not an input of the integer-order stand-in
     assert fo[0] != fo[1]
     assert (tmp_path / "alpha" / "report" / "sensitivity_alpha.png").is_file()
-    res = cli("sweep", "experiment=nodes_sweep", "gains.rbf.n_nodes=1,9", "seed=0", "controller=fosmc_rbf",
-              *TINY, "hydra.sweep.dir=nodes")
+    res = cli(
+        "sweep",
+        "experiment=nodes_sweep",
+        "gains.rbf.n_nodes=1,9",
+        "seed=0",
+        "controller=fosmc_rbf",
+        *TINY,
+        "hydra.sweep.dir=nodes",
+    )
     assert res.exit_code == 0, res.output
     assert (tmp_path / "nodes" / "report" / "sensitivity_nodes.png").is_file()
     assert not (tmp_path / "nodes" / "report" / "robustness.md").exists()

@@ -43,15 +43,27 @@ def _jobs(sweep: Path) -> dict[int, dict]:
 
 
 def test_submitit_local_sweep_writes_the_sweep_layout_and_its_report(cli, tmp_path):
-    res = cli("sweep", "experiment=robustness", "seed=0,1", "disturbance.scale=1.0", "robot.mass_scale=1.2",
-              "robot.inertia_scale=1.0", "robot.h_scale=1.0", *TINY, "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=5", "hydra.sweep.dir=sw")
+    res = cli(
+        "sweep",
+        "experiment=robustness",
+        "seed=0,1",
+        "disturbance.scale=1.0",
+        "robot.mass_scale=1.2",
+        "robot.inertia_scale=1.0",
+        "robot.h_scale=1.0",
+        *TINY,
+        "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=5",
+        "hydra.sweep.dir=sw",
+    )
     assert res.exit_code == 0, res.output
     sweep = tmp_path / "sw"
     jobs = _jobs(sweep)
     assert sorted(jobs) == list(range(6))  # 3 variants x 2 seeds, one folder per job number
     assert {j["status"] for j in jobs.values()} == {"completed"}
     assert sorted((j["controller"], j["seed"]) for j in jobs.values()) == sorted(
-        (c, s) for c in ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf") for s in (0, 1))
+        (c, s) for c in ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf") for s in (0, 1)
+    )
     for job in jobs.values():
         assert job["sweep_params"]["robot.mass_scale"] == "1.2"
     # the jobs really ran under submitit: its folder holds one result and log per job, and the task's
@@ -79,8 +91,14 @@ def test_submitit_local_sweep_writes_the_sweep_layout_and_its_report(cli, tmp_pa
 
 def test_submitit_local_composes_in_the_cli_prevalidation(cli):
     """A bad value is still caught before submitit starts anything (exit 2, one line)."""
-    res = cli("sweep", "controller=smc_rbf,fosmc_rbf", "sim.duration=-1", *TINY[1:],
-              "hydra/launcher=submitit_local", "hydra.sweep.dir=bad")
+    res = cli(
+        "sweep",
+        "controller=smc_rbf,fosmc_rbf",
+        "sim.duration=-1",
+        *TINY[1:],
+        "hydra/launcher=submitit_local",
+        "hydra.sweep.dir=bad",
+    )
     assert res.exit_code == 2
     assert "sim.duration" in res.output
     assert not Path("bad").exists()
@@ -92,14 +110,23 @@ def test_submitit_local_composes_in_the_cli_prevalidation(cli):
 
 
 def test_slurm_preset_composes_with_its_knobs():
-    cfg = _compose(["hydra/launcher=slurm", "hydra.launcher.partition=cpu", "hydra.launcher.timeout_min=30",
-                    "hydra.launcher.cpus_per_task=2", "hydra.sweep.dir=/scratch/me/sweep"])
+    cfg = _compose(
+        [
+            "hydra/launcher=slurm",
+            "hydra.launcher.partition=cpu",
+            "hydra.launcher.timeout_min=30",
+            "hydra.launcher.cpus_per_task=2",
+            "hydra.sweep.dir=/scratch/me/sweep",
+        ]
+    )
     launcher = cfg.hydra.launcher
     assert launcher._target_ == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"
     assert (launcher.partition, launcher.timeout_min, launcher.cpus_per_task) == ("cpu", 30, 2)
     assert launcher.mem_gb == 2 and launcher.max_num_timeout == 0 and launcher.array_parallelism == 128
     assert OmegaConf.select(cfg, "hydra.launcher.submitit_folder") == "/scratch/me/sweep/.submitit/%j"
-    assert OmegaConf.to_container(cfg.hydra.sweep)["subdir"] == "${hydra.job.num}"  # one folder per job number, as with every launcher
+    assert (
+        OmegaConf.to_container(cfg.hydra.sweep)["subdir"] == "${hydra.job.num}"
+    )  # one folder per job number, as with every launcher
 
 
 def test_slurm_preset_is_typed_by_the_plugin_schema():
@@ -126,15 +153,24 @@ def test_plugin_presets_compose_too():
 @pytest.mark.filterwarnings("ignore::DeprecationWarning:optuna")
 def test_tune_gains_runs_optuna_on_the_task_objective(cli, tmp_path):
     pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="needs the `tune` (or `test`) extra")
-    res = cli("sweep", "experiment=tune_gains", "hydra.sweeper.n_trials=3", "hydra.sweeper.n_jobs=1",
-              "hydra.sweeper.sampler.n_startup_trials=2", *TINY, "hydra.sweep.dir=tune")
+    res = cli(
+        "sweep",
+        "experiment=tune_gains",
+        "hydra.sweeper.n_trials=3",
+        "hydra.sweeper.n_jobs=1",
+        "hydra.sweeper.sampler.n_startup_trials=2",
+        *TINY,
+        "hydra.sweep.dir=tune",
+    )
     assert res.exit_code == 0, res.output
     sweep = tmp_path / "tune"
     jobs = _jobs(sweep)
     assert sorted(jobs) == [0, 1, 2]
     suggested = [{k: float(v) for k, v in j["sweep_params"].items() if k.startswith("gains.")} for j in jobs.values()]
-    assert all(set(s) == {"gains.lam.0", "gains.lam.1", "gains.k1.0", "gains.k1.1", "gains.k2.0", "gains.k2.1"}
-               for s in suggested)
+    assert all(
+        set(s) == {"gains.lam.0", "gains.lam.1", "gains.k1.0", "gains.k1.1", "gains.k2.0", "gains.k2.1"}
+        for s in suggested
+    )
     assert all(0.5 <= s["gains.lam.0"] <= 6.0 and 5.0 <= s["gains.k1.1"] <= 200.0 for s in suggested)
     assert len({tuple(sorted(s.items())) for s in suggested}) == 3  # three different suggestions
     best = OmegaConf.load(sweep / "optimization_results.yaml")

@@ -22,8 +22,14 @@ def _run(controller=None, *, reduction="y_theta", trajectory=None, duration=1.0,
     if trajectory is None:
         trajectory = SinusoidYTheta() if reduction == "y_theta" else FigureEight()
     sim = kw.pop("sim", None) or SimSettings(dt=1e-3, duration=duration)
-    return simulate(robot=robot, controller=controller or FOSMCRBF(), trajectory=trajectory,
-                    sim=sim, rng=np.random.default_rng(seed), **kw)
+    return simulate(
+        robot=robot,
+        controller=controller or FOSMCRBF(),
+        trajectory=trajectory,
+        sim=sim,
+        rng=np.random.default_rng(seed),
+        **kw,
+    )
 
 
 def _noisy_kwargs():
@@ -48,6 +54,7 @@ def _assert_consistent(res: SimulationResult):
 # Basic run, determinism, reuse
 # ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("ctrl", sorted(CONTROLLERS))
 @pytest.mark.parametrize("reduction", rb.REDUCTIONS)
 def test_short_run_completes_and_tracks(ctrl, reduction):
@@ -63,8 +70,9 @@ def test_short_run_completes_and_tracks(ctrl, reduction):
     assert res["eta1"][0] == pytest.approx(0.1) and res["eta2"][0] == pytest.approx(0.1)
     # the torques are the wheel torques of tau_bar at the measured heading
     for k in (0, 500, 1000):
-        tau = rb.wheel_torques(np.array([res["tau_bar1"][k], res["tau_bar2"][k]]), res["theta"][k],
-                               rb.RobotParams(), reduction)
+        tau = rb.wheel_torques(
+            np.array([res["tau_bar1"][k], res["tau_bar2"][k]]), res["theta"][k], rb.RobotParams(), reduction
+        )
         np.testing.assert_allclose(tau, [res["tau_right"][k], res["tau_left"][k]], rtol=1e-12)
     # v1/v2 are the reduced coordinates of the state
     v1 = res["y"] if reduction == "y_theta" else res["arc"]
@@ -96,8 +104,12 @@ def test_controller_reuse_reproduces_itself():
 
 def test_trajectory_reduction_mismatch_raises():
     with pytest.raises(ValueError, match="robot.reduction"):
-        simulate(robot=rb.make_robot(reduction="y_theta"), controller=FOSMCRBF(), trajectory=Circle(),
-                 sim=SimSettings(duration=0.01))
+        simulate(
+            robot=rb.make_robot(reduction="y_theta"),
+            controller=FOSMCRBF(),
+            trajectory=Circle(),
+            sim=SimSettings(duration=0.01),
+        )
 
 
 def test_disturbance_is_sampled_mid_interval_and_held():
@@ -113,6 +125,7 @@ def test_disturbance_is_sampled_mid_interval_and_held():
 # ---------------------------------------------------------------------------
 # Stopping: divergence, singularity, interruption, streaming
 # ---------------------------------------------------------------------------
+
 
 def test_tau_max_divergence_truncates_consistently():
     tau_max = 1.0
@@ -151,8 +164,13 @@ def test_y_theta_singularity_is_detected():
 
 def test_should_stop_interrupts_at_block_boundary():
     blocks = []
-    res = _run(FOSMCRBF(), duration=1.0, on_block=lambda s, k0, k1: blocks.append((k0, k1)),
-               block_steps=100, should_stop=lambda: len(blocks) >= 3)
+    res = _run(
+        FOSMCRBF(),
+        duration=1.0,
+        on_block=lambda s, k0, k1: blocks.append((k0, k1)),
+        block_steps=100,
+        should_stop=lambda: len(blocks) >= 3,
+    )
     assert res.status == "interrupted"
     assert "stopped by request" in res.reason
     assert len(res.time) == 300
@@ -174,7 +192,7 @@ def test_on_block_ranges_cover_all_samples_and_data_is_final(block_steps):
     assert res.status == "completed"
     n = len(res.time)
     assert blocks[0][0] == 0 and blocks[-1][1] == n
-    for (a0, a1), (b0, b1) in zip(blocks, blocks[1:]):
+    for (_a0, a1), (b0, _b1) in zip(blocks, blocks[1:]):
         assert a1 == b0
     assert all(k1 > k0 for k0, k1 in blocks)
     for (k0, k1), data in zip(blocks, copies):
@@ -184,8 +202,12 @@ def test_on_block_ranges_cover_all_samples_and_data_is_final(block_steps):
 
 def test_on_block_after_divergence_covers_truncated_run():
     blocks = []
-    res = _run(FOSMCRBF(), sim=SimSettings(dt=1e-3, duration=2.0, tau_max=1.0),
-               on_block=lambda s, k0, k1: blocks.append((k0, k1, len(s["time"]))), block_steps=50)
+    res = _run(
+        FOSMCRBF(),
+        sim=SimSettings(dt=1e-3, duration=2.0, tau_max=1.0),
+        on_block=lambda s, k0, k1: blocks.append((k0, k1, len(s["time"]))),
+        block_steps=50,
+    )
     assert res.status == "diverged"
     n = len(res.time)
     assert blocks[-1][1] == n and blocks[-1][2] == n
@@ -240,13 +262,14 @@ def test_parameter_change_is_applied_by_the_plant_only():
     a = simulate(robot=robot, controller=SMCRBF(), trajectory=traj, sim=sim)
     b = simulate(robot=rb.make_robot(), controller=SMCRBF(), trajectory=traj, sim=sim)
     k = 250
-    np.testing.assert_array_equal(a["nu1"][:k + 1], b["nu1"][:k + 1])
-    assert np.max(np.abs(a["nu1"][k + 2:] - b["nu1"][k + 2:])) > 0
+    np.testing.assert_array_equal(a["nu1"][: k + 1], b["nu1"][: k + 1])
+    assert np.max(np.abs(a["nu1"][k + 2 :] - b["nu1"][k + 2 :])) > 0
 
 
 # ---------------------------------------------------------------------------
 # Controllers
 # ---------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("cls", [FOSMCRBF, FOSMCRBFNoChi])
 @pytest.mark.parametrize("alpha", [0.0, 1.0, -0.2, 1.5, float("nan")])
@@ -390,16 +413,14 @@ def test_switching_continuity_in_s(switching):
 
 def test_control_law_first_step_closed_form():
     """At k = 0 the network weights are zero: tau_bar = K1 S + K2 sign(S) + chi."""
-    ctrl = FOSMCRBF(k1=(3.0, 4.0), k2=(0.5, 0.25), phi0=(0.1, 0.2, 0.3, 0.4), delta0=2.0,
-                    definition="ramped")
+    ctrl = FOSMCRBF(k1=(3.0, 4.0), k2=(0.5, 0.25), phi0=(0.1, 0.2, 0.3, 0.4), delta0=2.0, definition="ramped")
     ctrl.reset(dt=1e-3, n_steps=5)
     eta, eta_dot, nu = np.array([0.1, -0.2]), np.array([0.3, 0.05]), np.array([0.6, 0.8])
     out = ctrl.step(eta, eta_dot, nu)
     s = eta_dot + ctrl.lam * eta  # the ramped GL terms are 0 at t = 0
     mu = 0.1 + 1.0 * 0.2 + 0.3 + 0.4
     chi = mu**2 * s / (mu * np.linalg.norm(s) + 2.0)
-    np.testing.assert_allclose(out, np.array([3.0, 4.0]) * s + np.array([0.5, 0.25]) * np.sign(s) + chi,
-                               rtol=1e-12)
+    np.testing.assert_allclose(out, np.array([3.0, 4.0]) * s + np.array([0.5, 0.25]) * np.sign(s) + chi, rtol=1e-12)
     assert ctrl.log["mu_hat"][0] == pytest.approx(mu)
 
 

@@ -23,13 +23,22 @@ def _jobs(folder):
 
 
 def _records(folder):
-    return sorted((r["controller"], r["seed"], r["status"], r["metrics"].get("l2.eta1"))
-                  for r in (json.loads(p.read_text()) for p in _jobs(folder)))
+    return sorted(
+        (r["controller"], r["seed"], r["status"], r["metrics"].get("l2.eta1"))
+        for r in (json.loads(p.read_text()) for p in _jobs(folder))
+    )
 
 
 def test_sweep_runs_on_hydras_basic_sweeper_and_launcher(cli, tmp_path):
-    res = cli("sweep", "--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf", "seed=0,1", "+extra_note=x",
-              "hydra.sweep.dir=sw")
+    res = cli(
+        "sweep",
+        "--no-report",
+        *SHORT,
+        "controller=smc_rbf,fosmc_rbf",
+        "seed=0,1",
+        "+extra_note=x",
+        "hydra.sweep.dir=sw",
+    )
     assert res.exit_code == 0, res.output
     saved = OmegaConf.load(tmp_path / "sw" / "multirun.yaml")
     assert saved.hydra.sweeper._target_ == BASIC_SWEEPER
@@ -66,8 +75,9 @@ def test_jobs_option_conflicts_are_one_line(cli, extra):
 
 @pytest.mark.parametrize("bad", ["0", "two"])
 def test_bad_launcher_parameter_is_one_line_before_anything_runs(cli, tmp_path, bad):
-    res = cli("sweep", *SHORT, "seed=0,1", "hydra/launcher=joblib", f"hydra.launcher.n_jobs={bad}",
-              "hydra.sweep.dir=sw")
+    res = cli(
+        "sweep", *SHORT, "seed=0,1", "hydra/launcher=joblib", f"hydra.launcher.n_jobs={bad}", "hydra.sweep.dir=sw"
+    )
     assert res.exit_code == 2, res.output
     lines = res.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "n_jobs" in lines[0], res.output
@@ -101,19 +111,24 @@ def test_a_used_sweep_folder_is_refused_without_resume(cli, tmp_path):
     before = {p: p.read_text() for p in _jobs(tmp_path / "sw")}
     res = cli("sweep", "--no-report", *SHORT, "seed=2,3", "hydra.sweep.dir=sw")
     assert res.exit_code == 2
-    assert res.output.strip() == ("error: hydra.sweep.dir=sw: it exists and holds job folders; use --resume sw "
-                                  "to finish that sweep, or another folder")
+    assert res.output.strip() == (
+        "error: hydra.sweep.dir=sw: it exists and holds job folders; use --resume sw "
+        "to finish that sweep, or another folder"
+    )
     assert {p: p.read_text() for p in _jobs(tmp_path / "sw")} == before
     # an empty folder is fine
     (tmp_path / "empty").mkdir()
     assert cli("sweep", "--no-report", *SHORT, "seed=0", "hydra.sweep.dir=empty").exit_code == 0
 
 
-@pytest.mark.parametrize("override, key", [
-    ("hydra.sweep.subdir=../escaped", "hydra.sweep.subdir"),
-    ("hydra.sweep.subdir=a/../../escaped", "hydra.sweep.subdir"),
-    ("hydra.job.name=../../escaped", "hydra.job.name"),
-])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("hydra.sweep.subdir=../escaped", "hydra.sweep.subdir"),
+        ("hydra.sweep.subdir=a/../../escaped", "hydra.sweep.subdir"),
+        ("hydra.job.name=../../escaped", "hydra.job.name"),
+    ],
+)
 def test_sweep_outputs_stay_inside_the_sweep_folder(cli, tmp_path, override, key):
     res = cli("sweep", *SHORT, "seed=0,1", "hydra.sweep.dir=sw/inner", override)
     assert res.exit_code == 2, res.output
@@ -192,9 +207,24 @@ def test_sweep_prints_progress_lines(tmp_path):
         c.SweepProgress.__init__.__kwdefaults__["period_s"] = 0.2
         c.main()
     """)
-    proc = subprocess.run([sys.executable, "-c", code, "sweep", "--no-report", *SHORT, "seed=0,1,2,3",
-                           "hydra.sweep.dir=sw", "hydra/hydra_logging=disabled", "hydra/job_logging=disabled"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            code,
+            "sweep",
+            "--no-report",
+            *SHORT,
+            "seed=0,1,2,3",
+            "hydra.sweep.dir=sw",
+            "hydra/hydra_logging=disabled",
+            "hydra/job_logging=disabled",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("progress: ")]
     assert lines and lines[-1].startswith("progress: 4/4 done, 0 failed, 0 diverged"), proc.stderr

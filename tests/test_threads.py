@@ -19,12 +19,16 @@ from nhmr_exp.model.trajectories import SinusoidYTheta
 def _one(i: int, duration: float = 2.0):
     """Simulation i of a batch, built from fresh objects (as a batch job does)."""
     ctrl = [FOSMCRBF, FOSMCRBFNoChi, SMCRBF, FOSMCRBF][i % 4]()
-    return simulate(robot=rb.make_robot(changes=[{"time": 1.0, "m": 12.0}]), controller=ctrl,
-                    trajectory=SinusoidYTheta(), disturbance=Sum(parts=[BandLimitedNoise(), Sinusoid()]),
-                    sim=SimSettings(duration=duration),
-                    initial=InitialCondition(offset=(0.1, 0.05), offset_std=(0.02, 0.02)),
-                    measurement=MeasurementNoise(std_v=(1e-6, 1e-6), std_nu=(1e-5, 1e-5)),
-                    rng=np.random.default_rng(100 + i))
+    return simulate(
+        robot=rb.make_robot(changes=[{"time": 1.0, "m": 12.0}]),
+        controller=ctrl,
+        trajectory=SinusoidYTheta(),
+        disturbance=Sum(parts=[BandLimitedNoise(), Sinusoid()]),
+        sim=SimSettings(duration=duration),
+        initial=InitialCondition(offset=(0.1, 0.05), offset_std=(0.02, 0.02)),
+        measurement=MeasurementNoise(std_v=(1e-6, 1e-6), std_nu=(1e-5, 1e-5)),
+        rng=np.random.default_rng(100 + i),
+    )
 
 
 def test_four_simulations_on_two_threads_equal_serial_bit_for_bit():
@@ -53,8 +57,9 @@ def test_threads_wall_time_printed(capsys):
         list(pool.map(_one, range(8)))
     t_threads = time.perf_counter() - t0
     with capsys.disabled():
-        print(f"\n8 x 2 s simulations: serial {t_serial:.3f} s, 2 threads {t_threads:.3f} s "
-              f"(x{t_serial / t_threads:.2f})")
+        print(
+            f"\n8 x 2 s simulations: serial {t_serial:.3f} s, 2 threads {t_threads:.3f} s (x{t_serial / t_threads:.2f})"
+        )
 
 
 def test_min_abs_sin_theta_chunked_equals_whole_grid(monkeypatch):

@@ -12,8 +12,9 @@ from nhmr_exp.model.trajectories import Circle, FigureEight, SinusoidYTheta
 
 TRAJECTORIES = {
     "sinusoid": SinusoidYTheta(),
-    "sinusoid_odd": SinusoidYTheta(y0=0.3, a_y=0.7, w_y=1.3, phi_y=0.4, theta0=2.0, a_theta=0.3,
-                                   w_theta=0.9, phi_theta=-1.0),
+    "sinusoid_odd": SinusoidYTheta(
+        y0=0.3, a_y=0.7, w_y=1.3, phi_y=0.4, theta0=2.0, a_theta=0.3, w_theta=0.9, phi_theta=-1.0
+    ),
     "circle": Circle(radius=1.5, omega=0.4, theta0=0.2),
     "circle_cw": Circle(radius=0.8, omega=-0.7),
     "figure8": FigureEight(),

@@ -33,6 +33,7 @@ def _refused(overrides) -> str:
 
 # -- item 1: the steady-state window follows the horizon ---------------------------------------
 
+
 @pytest.mark.parametrize("duration, start", [(5.0, 2.5), (20.0, 10.0), (0.5, 0.25)])
 def test_steady_state_window_defaults_to_the_last_half(duration, start):
     exp = build(_compose(["controller=smc_rbf", f"sim.duration={duration}"]))  # README's first example
@@ -46,9 +47,11 @@ def test_explicit_steady_state_from_is_still_checked():
 
 # -- item 2: sizes before allocation -----------------------------------------------------------
 
+
 @pytest.fixture
 def no_horizon(monkeypatch):
     """Fail the test if the reference is evaluated on the horizon (the size check comes first)."""
+
     def boom(self, *a, **k):
         raise AssertionError("min_abs_sin_theta called before the size check")
 
@@ -56,17 +59,20 @@ def no_horizon(monkeypatch):
     monkeypatch.setattr(Trajectory, "evaluate", boom)
 
 
-@pytest.mark.parametrize("overrides, needle", [
-    (["sim.duration=2e5", "log=off"], "sim.duration=200000.0: 2e+08 steps"),
-    (["sim.duration=1e7", "log=off"], "limits.max_steps"),
-    (["sim.dt=1e-7", "sim.duration=20", "log=off"], "limits.max_steps"),
-    (["sim.substeps=2000", "log=off"], "sim.substeps=2000"),
-    (["gains.rbf.n_nodes=1e8"], "gains.rbf.n_nodes=100000000: more RBF nodes than limits.max_rbf_nodes"),
-    (["sim.duration=1.2e4", "log=off"], "limits.max_memory_bytes"),
-    (["limits.max_memory_bytes=1e6"], "sim.duration=20.0: about"),
-    (["sim.duration=8000", "log=json"], "limits.max_log_bytes"),
-    (["limits.max_log_bytes=1e3"], "log.decimation=1: about"),
-])
+@pytest.mark.parametrize(
+    "overrides, needle",
+    [
+        (["sim.duration=2e5", "log=off"], "sim.duration=200000.0: 2e+08 steps"),
+        (["sim.duration=1e7", "log=off"], "limits.max_steps"),
+        (["sim.dt=1e-7", "sim.duration=20", "log=off"], "limits.max_steps"),
+        (["sim.substeps=2000", "log=off"], "sim.substeps=2000"),
+        (["gains.rbf.n_nodes=1e8"], "gains.rbf.n_nodes=100000000: more RBF nodes than limits.max_rbf_nodes"),
+        (["sim.duration=1.2e4", "log=off"], "limits.max_memory_bytes"),
+        (["limits.max_memory_bytes=1e6"], "sim.duration=20.0: about"),
+        (["sim.duration=8000", "log=json"], "limits.max_log_bytes"),
+        (["limits.max_log_bytes=1e3"], "log.decimation=1: about"),
+    ],
+)
 def test_problem_size_is_refused_before_allocation(no_horizon, overrides, needle):
     assert needle in _refused(overrides)
 
@@ -79,30 +85,35 @@ def test_limits_can_be_raised():
 
 # -- item 3: one line for every bad value ------------------------------------------------------
 
-@pytest.mark.parametrize("override, needle", [
-    ("gains.k1=[a,b]", "gains.k1=['a', 'b']: must be a finite number or a list of 2 finite numbers"),
-    ("gains.k1=[1,2,3]", "gains.k1=[1, 2, 3]: must be"),
-    ("gains.k1=[]", "gains.k1=[]: must be"),
-    ("gains.lam=abc", "gains.lam=abc: must be"),
-    ("gains.alpha=[0.5]", "gains.alpha=[0.5]: must be a finite number"),
-    ("gains.compensator.gamma_phi=[1,2]", "gains.compensator.gamma_phi=[1, 2]: must be"),
-    ("gains.rbf.n_nodes=2.5", "gains.rbf.n_nodes=2.5: must be a whole number"),
-    ("initial.x0=nan", "initial.x0=nan: must be a number"),
-    ("initial.x0=inf", "initial.x0=inf: must be a finite number"),
-    ("initial.offset=[0.1,inf]", "initial.offset=[0.1, inf]: must be 2 finite numbers"),
-    ("initial.offset=[0.1]", "initial.offset=[0.1]: must be 2 finite numbers"),
-    ("measurement.std_v=[1,2,3]", "measurement.std_v=[1.0, 2.0, 3.0]"),
-    ("robot.m=abc", "robot.m=abc: must be a number"),
-    ("robot.m=[1,2]", "robot.m=[1, 2]: must be a number"),
-    ("trajectory.a_y=nan", "trajectory.a_y=nan"),
-    ("disturbance.scale=heavy", "disturbance.scale=heavy: must be a number"),
-    ("controller.k2=[1,2,3]", "controller.k2=[1, 2, 3]: must be"),
-])
+
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("gains.k1=[a,b]", "gains.k1=['a', 'b']: must be a finite number or a list of 2 finite numbers"),
+        ("gains.k1=[1,2,3]", "gains.k1=[1, 2, 3]: must be"),
+        ("gains.k1=[]", "gains.k1=[]: must be"),
+        ("gains.lam=abc", "gains.lam=abc: must be"),
+        ("gains.alpha=[0.5]", "gains.alpha=[0.5]: must be a finite number"),
+        ("gains.compensator.gamma_phi=[1,2]", "gains.compensator.gamma_phi=[1, 2]: must be"),
+        ("gains.rbf.n_nodes=2.5", "gains.rbf.n_nodes=2.5: must be a whole number"),
+        ("initial.x0=nan", "initial.x0=nan: must be a number"),
+        ("initial.x0=inf", "initial.x0=inf: must be a finite number"),
+        ("initial.offset=[0.1,inf]", "initial.offset=[0.1, inf]: must be 2 finite numbers"),
+        ("initial.offset=[0.1]", "initial.offset=[0.1]: must be 2 finite numbers"),
+        ("measurement.std_v=[1,2,3]", "measurement.std_v=[1.0, 2.0, 3.0]"),
+        ("robot.m=abc", "robot.m=abc: must be a number"),
+        ("robot.m=[1,2]", "robot.m=[1, 2]: must be a number"),
+        ("trajectory.a_y=nan", "trajectory.a_y=nan"),
+        ("disturbance.scale=heavy", "disturbance.scale=heavy: must be a number"),
+        ("controller.k2=[1,2,3]", "controller.k2=[1, 2, 3]: must be"),
+    ],
+)
 def test_bad_values_are_one_line_naming_the_key(override, needle):
     assert needle in _refused([override])
 
 
 # -- item 4: _target_s are located and checked before anything is called -----------------------
+
 
 def test_foreign_target_is_refused_before_it_is_called(tmp_path):
     victim = tmp_path / "victim.txt"
@@ -112,22 +123,26 @@ def test_foreign_target_is_refused_before_it_is_called(tmp_path):
     assert not victim.exists()
 
 
-@pytest.mark.parametrize("override, needle", [
-    ("robot._target_=os.getcwd", "robot._target_=os.getcwd: must be a subclass of nhmr_exp.model.robot.Robot"),
-    ("robot._target_=nhmr_exp.model.robot.inertia_matrix", "robot._target_=nhmr_exp.model.robot.inertia_matrix"),
-    ("trajectory._target_=builtins.dict", "trajectory._target_=builtins.dict: must be a subclass"),
-    ("disturbance._target_=nhmr_exp.model.trajectories.Circle", "disturbance._target_="),
-    ("controller._target_=subprocess.Popen", "controller._target_=subprocess.Popen: must be a class with reset()"),
-    ("controller._target_=no.such.module.Thing", "controller._target_=no.such.module.Thing: cannot be imported"),
-    ("+controller.rbf._target_=subprocess.Popen", "controller.rbf._target_=subprocess.Popen: must be a class of"),
-])
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("robot._target_=os.getcwd", "robot._target_=os.getcwd: must be a subclass of nhmr_exp.model.robot.Robot"),
+        ("robot._target_=nhmr_exp.model.robot.inertia_matrix", "robot._target_=nhmr_exp.model.robot.inertia_matrix"),
+        ("trajectory._target_=builtins.dict", "trajectory._target_=builtins.dict: must be a subclass"),
+        ("disturbance._target_=nhmr_exp.model.trajectories.Circle", "disturbance._target_="),
+        ("controller._target_=subprocess.Popen", "controller._target_=subprocess.Popen: must be a class with reset()"),
+        ("controller._target_=no.such.module.Thing", "controller._target_=no.such.module.Thing: cannot be imported"),
+        ("+controller.rbf._target_=subprocess.Popen", "controller.rbf._target_=subprocess.Popen: must be a class of"),
+    ],
+)
 def test_wrong_kind_of_target_is_refused(override, needle):
     assert needle in _refused([override])
 
 
 def test_a_users_own_classes_in_their_own_module_keep_working(tmp_path, monkeypatch):
     mod = tmp_path / "my_nhmr_ext.py"
-    mod.write_text(textwrap.dedent('''
+    mod.write_text(
+        textwrap.dedent("""
         import numpy as np
         from nhmr_exp.model.disturbances import Disturbance
         from nhmr_exp.model.trajectories import SinusoidYTheta
@@ -142,12 +157,20 @@ def test_a_users_own_classes_in_their_own_module_keep_working(tmp_path, monkeypa
                 return np.full((np.size(t), 3), self.value)
             def bound(self):
                 return np.full(3, abs(self.value))
-    '''))
+    """)
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
-    exp = build(_compose(["trajectory._target_=my_nhmr_ext.SlowSinusoid",
-                          "disturbance.parts=[{_target_:my_nhmr_ext.Constant,value:2.0}]"]))
+    exp = build(
+        _compose(
+            [
+                "trajectory._target_=my_nhmr_ext.SlowSinusoid",
+                "disturbance.parts=[{_target_:my_nhmr_ext.Constant,value:2.0}]",
+            ]
+        )
+    )
     assert type(exp.trajectory).__name__ == "SlowSinusoid"
     assert type(exp.disturbance.parts[0]).__name__ == "Constant" and exp.disturbance.parts[0].value == 2.0
     assert "disturbance.parts[0].value=big: must be a number" in _refused(
-        ["disturbance.parts=[{_target_:my_nhmr_ext.Constant,value:big}]"])
+        ["disturbance.parts=[{_target_:my_nhmr_ext.Constant,value:big}]"]
+    )
     sys.modules.pop("my_nhmr_ext", None)

@@ -12,7 +12,7 @@ the interval.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -181,8 +181,10 @@ class MeasurementNoise:
     def __init__(self, *, std_v=(0.0, 0.0), std_nu=(0.0, 0.0), encoder_cpr: int = 0) -> None:
         ok = isinstance(encoder_cpr, (int, float)) and not isinstance(encoder_cpr, bool)
         if not ok or not math.isfinite(encoder_cpr) or encoder_cpr != int(encoder_cpr) or encoder_cpr < 0:
-            raise ValueError(f"measurement.encoder_cpr={encoder_cpr!r}: must be a whole number >= 0 "
-                             "(counts per wheel revolution; 0 = ideal sensors)")
+            raise ValueError(
+                f"measurement.encoder_cpr={encoder_cpr!r}: must be a whole number >= 0 "
+                "(counts per wheel revolution; 0 = ideal sensors)"
+            )
         self.encoder_cpr = int(encoder_cpr)
         self.std_v = np.broadcast_to(np.asarray(std_v, dtype=float), (2,)).copy()
         self.std_nu = np.broadcast_to(np.asarray(std_nu, dtype=float), (2,)).copy()

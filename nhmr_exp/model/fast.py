@@ -52,9 +52,45 @@ def _rhs(z, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta, out):
 
 
 @njit(**_JIT)
-def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, ratio, vd, vdd, vddd, pr, guided, gk, td, noise,
-            pm, pI, ph, geo, ytheta, law, tau_max, sin_min, state_max, tau_lim, delay, cpr, ws,
-            ST, ETA, V, REF, TAUB, TAU, SAT, bad):
+def _kernel(
+    k0,
+    k1,
+    n_last,
+    z,
+    dt,
+    h_sub,
+    substeps,
+    ratio,
+    vd,
+    vdd,
+    vddd,
+    pr,
+    guided,
+    gk,
+    td,
+    noise,
+    pm,
+    pI,
+    ph,
+    geo,
+    ytheta,
+    law,
+    tau_max,
+    sin_min,
+    state_max,
+    tau_lim,
+    delay,
+    cpr,
+    ws,
+    ST,
+    ETA,
+    V,
+    REF,
+    TAUB,
+    TAU,
+    SAT,
+    bad,
+):
     r, b, fv, fc, eps = geo[0], geo[1], geo[2], geo[3], geo[4]
     tc = ratio * dt
     k1v = np.empty(6)
@@ -82,26 +118,29 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, ratio, vd, vdd, vddd, pr, gu
         if k % ratio == 0:
             # ---- control instant j: measure, reference, law (17), wheels, limits -----------
             j = k // ratio
-            mv1, mv2, nu1, nu2, px, py, pth = _measure(j, z, noise[k, 0], noise[k, 1], noise[k, 2],
-                                                       noise[k, 3], ytheta, r, b, cpr, tc, ws)
-            rd1, rd2, rdd1, rdd2, rddd1, rddd2 = _reference(k, j, guided, pr, vd, vdd, vddd, gk, mv1,
-                                                            mv2, nu1, nu2, px, py, pth, tc, ws)
+            mv1, mv2, nu1, nu2, px, py, pth = _measure(
+                j, z, noise[k, 0], noise[k, 1], noise[k, 2], noise[k, 3], ytheta, r, b, cpr, tc, ws
+            )
+            rd1, rd2, rdd1, rdd2, rddd1, rddd2 = _reference(
+                k, j, guided, pr, vd, vdd, vddd, gk, mv1, mv2, nu1, nu2, px, py, pth, tc, ws
+            )
             REF[k, 0] = rd1
             REF[k, 1] = rd2
             REF[k, 2] = rdd1
             REF[k, 3] = rdd2
             REF[k, 4] = rddd1
             REF[k, 5] = rddd2
-            tb1, tb2 = law_step(j, rd1 - mv1, rd2 - mv2, rdd1 - nu1, rdd2 - nu2, nu1, nu2, mv2, rddd1,
-                                rddd2, law, yv, xi)
-            tr, tl = _wheel(tb1, tb2, mv2, r, b, ytheta)   # tau = (P^T B)^-1 tau_bar
+            tb1, tb2 = law_step(
+                j, rd1 - mv1, rd2 - mv2, rdd1 - nu1, rdd2 - nu2, nu1, nu2, mv2, rddd1, rddd2, law, yv, xi
+            )
+            tr, tl = _wheel(tb1, tb2, mv2, r, b, ytheta)  # tau = (P^T B)^-1 tau_bar
             TAUB[k, 0] = tb1
             TAUB[k, 1] = tb2
             if not (math.isfinite(tr) and math.isfinite(tl)):
                 TAU[k, 0] = tr
                 TAU[k, 1] = tl
                 return k, NONFINITE_TAU
-            if max(abs(tr), abs(tl)) > tau_max:   # the computed torque, before saturation
+            if max(abs(tr), abs(tl)) > tau_max:  # the computed torque, before saturation
                 TAU[k, 0] = tr
                 TAU[k, 1] = tl
                 bad[0] = max(abs(tr), abs(tl))
@@ -161,8 +200,7 @@ def _kernel(k0, k1, n_last, z, dt, h_sub, substeps, ratio, vd, vdd, vddd, pr, gu
     return k1, OK
 
 
-def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, sig, on_block, block_steps,
-        should_stop, setup):
+def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, sig, on_block, block_steps, should_stop, setup):
     """Run the compiled loop on a controller already ``reset`` for this grid.
 
     ``sig`` is the dict of result arrays (full length, allocated by the caller); the kernel
@@ -209,13 +247,47 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, sig, on_bloc
     k_block = 0
     k_done = n_rec
     while k < n_rec:
-        controller.far_update(-(-k // ratio))   # before the next control instant
+        controller.far_update(-(-k // ratio))  # before the next control instant
         k_stop = min(n_rec, (k // chunk + 1) * chunk, (k // block_steps + 1) * block_steps)
         k_next, code = _kernel(
-            k, k_stop, n, z, dt, dt / sim.substeps, sim.substeps, ratio, vd, vdd, vddd, setup.pr,
-            setup.guided, setup.gk, td, noise, pm, pI, ph, geo, ytheta, law, sim.tau_max, sim.sin_min,
-            sim.state_max, setup.tau_lim, setup.delay, setup.cpr, setup.ws, ST, ETA, V, REF, TAUB, TAU,
-            SAT, bad)
+            k,
+            k_stop,
+            n,
+            z,
+            dt,
+            dt / sim.substeps,
+            sim.substeps,
+            ratio,
+            vd,
+            vdd,
+            vddd,
+            setup.pr,
+            setup.guided,
+            setup.gk,
+            td,
+            noise,
+            pm,
+            pI,
+            ph,
+            geo,
+            ytheta,
+            law,
+            sim.tau_max,
+            sim.sin_min,
+            sim.state_max,
+            setup.tau_lim,
+            setup.delay,
+            setup.cpr,
+            setup.ws,
+            ST,
+            ETA,
+            V,
+            REF,
+            TAUB,
+            TAU,
+            SAT,
+            bad,
+        )
         if code == DONE:
             break
         if code != OK:
@@ -226,15 +298,18 @@ def run(*, robot, controller, t, vd, vdd, vddd, td, noise, z0, sim, sig, on_bloc
                     raise FloatingPointError("controller returned a non-finite torque at t=0 s")
                 reason = f"non-finite torque at t={t[k_next]:.6g} s"
             elif code == TAU_MAX:
-                reason = (f"|wheel torque| {bad[0]:.4g} N m exceeds sim.tau_max={sim.tau_max:g} "
-                          f"at t={t[k_next - 1]:.6g} s")
+                reason = (
+                    f"|wheel torque| {bad[0]:.4g} N m exceeds sim.tau_max={sim.tau_max:g} at t={t[k_next - 1]:.6g} s"
+                )
             elif code == NONFINITE_STATE:
                 reason = f"non-finite state at t={tt:.6g} s"
             elif code == STATE_MAX:
                 reason = f"|state| exceeds sim.state_max={sim.state_max:g} at t={tt:.6g} s"
             else:
-                reason = (f"|sin theta| = {bad[0]:.3g} below sim.sin_min={sim.sin_min:g} "
-                          f"(y_theta singularity) at t={tt:.6g} s")
+                reason = (
+                    f"|sin theta| = {bad[0]:.3g} below sim.sin_min={sim.sin_min:g} "
+                    f"(y_theta singularity) at t={tt:.6g} s"
+                )
             status = "diverged"
             break
         k = k_next

@@ -45,7 +45,7 @@ noisy signal is meaningless.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -198,7 +198,7 @@ def short_memory_bound(order: float, dt: float, memory_s: float, f_max: float, t
     if k <= L:
         return 0.0
     w = gl_weights(order, k + 1)
-    return float(f_max * dt ** (-order) * np.abs(w[L + 1:]).sum())
+    return float(f_max * dt ** (-order) * np.abs(w[L + 1 :]).sum())
 
 
 class GLDerivative:
@@ -303,10 +303,10 @@ class GLDerivative:
             if k and k % self._B == 0:
                 self._far.block_done(self._hist, k)
             m = min(k + 1, self._B, self.window)
-            near = self._w_near_rev[self._w_near_rev.size - m:] @ self._hist[k + 1 - m:k + 1]
+            near = self._w_near_rev[self._w_near_rev.size - m :] @ self._hist[k + 1 - m : k + 1]
             return self._scale * (near + self._far.acc[0, k])
         m = min(k + 1, self.window)
-        return self._scale * (self._w_rev[self.window - m:] @ self._hist[k + 1 - m:k + 1])
+        return self._scale * (self._w_rev[self.window - m :] @ self._hist[k + 1 - m : k + 1])
 
 
 class FarField:
@@ -353,7 +353,7 @@ class FarField:
         P = self.block
         while P < min(n_w, self.n_max):
             L = P
-            seg = w[:, L:min(L + P, n_w)]
+            seg = w[:, L : min(L + P, n_w)]
             nfft = 2 * P
             self.segments.append((P, L, nfft, np.fft.rfft(seg, nfft, axis=1)))
             P *= 2
@@ -368,7 +368,7 @@ class FarField:
             start = m0 + L
             if start >= self.n_max:
                 break  # later segments start even later
-            X = np.fft.rfft(hist[m0:k_end], nfft, axis=0)          # (nfft/2+1, width)
+            X = np.fft.rfft(hist[m0:k_end], nfft, axis=0)  # (nfft/2+1, width)
             y = np.fft.irfft(Wf[:, :, None] * X[None], nfft, axis=1)  # (n_orders, nfft, width)
             stop = min(start + 2 * P - 1, self.n_max)
             self.acc[:, start:stop] += y[:, : stop - start]

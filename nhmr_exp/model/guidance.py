@@ -150,8 +150,23 @@ def reference_step(k, j, guided, pr, vd, vdd, vddd, gk, mv1, mv2, nu1, nu2, px, 
     (kept in ``ws``).
     """
     if guided:
-        vc, wc, vcd, wcd = kanayama_step(pr[k, 0], pr[k, 1], pr[k, 2], pr[k, 3], pr[k, 4], pr[k, 5],
-                                         pr[k, 6], px, py, pth, nu1, nu2, gk[0], gk[1], gk[2])
+        vc, wc, vcd, wcd = kanayama_step(
+            pr[k, 0],
+            pr[k, 1],
+            pr[k, 2],
+            pr[k, 3],
+            pr[k, 4],
+            pr[k, 5],
+            pr[k, 6],
+            px,
+            py,
+            pth,
+            nu1,
+            nu2,
+            gk[0],
+            gk[1],
+            gk[2],
+        )
         if j == 0:
             ws[WS_VD] = mv1
             ws[WS_VD + 1] = mv2

@@ -35,14 +35,14 @@ import numpy as np
 from nhmr_exp.model.controllers.law import njit
 
 #: layout of the workspace ``ws``
-WS_TAU = 0        # applied wheel torques (right, left) [N m], held
-WS_PEND = 2       # computed, not yet applied (control_delay) [N m]
-WS_VD = 4         # guidance: integrated reference v_d = [s_d, theta_d]
-WS_ODO = 6        # odometry pose x~, y~, theta~ [m, m, rad]
-WS_PREV = 9       # previous quantized s~, theta~ and y~ (for the differences)
-WS_ZERO = 12      # s0, theta0 of the encoders
-WS_NSAT = 14      # number of saturated control instants
-WS_SAT = 15       # 1.0 while the held torque is saturated
+WS_TAU = 0  # applied wheel torques (right, left) [N m], held
+WS_PEND = 2  # computed, not yet applied (control_delay) [N m]
+WS_VD = 4  # guidance: integrated reference v_d = [s_d, theta_d]
+WS_ODO = 6  # odometry pose x~, y~, theta~ [m, m, rad]
+WS_PREV = 9  # previous quantized s~, theta~ and y~ (for the differences)
+WS_ZERO = 12  # s0, theta0 of the encoders
+WS_NSAT = 14  # number of saturated control instants
+WS_SAT = 15  # 1.0 while the held torque is saturated
 WS_SIZE = 16
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
@@ -51,9 +51,9 @@ _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy", inline=
 def workspace(z0: np.ndarray) -> np.ndarray:
     """A fresh workspace for a run starting at plant state ``z0 = [x, y, theta, s, nu1, nu2]``."""
     ws = np.zeros(WS_SIZE)
-    ws[WS_ODO:WS_ODO + 3] = z0[0], z0[1], z0[2]
-    ws[WS_PREV:WS_PREV + 3] = z0[3], z0[2], z0[1]
-    ws[WS_ZERO:WS_ZERO + 2] = z0[3], z0[2]
+    ws[WS_ODO : WS_ODO + 3] = z0[0], z0[1], z0[2]
+    ws[WS_PREV : WS_PREV + 3] = z0[3], z0[2], z0[1]
+    ws[WS_ZERO : WS_ZERO + 2] = z0[3], z0[2]
     return ws
 
 

@@ -80,12 +80,12 @@ def compute_metrics(result, *, steady_state_from: float = 10.0) -> dict[str, flo
     out["energy"] = float(np.trapezoid(tau2, t)) if t.size > 1 else float("nan")
     for side in ("right", "left"):
         out[f"chattering.{side}"] = total_variation_rate(t, s[f"tau_{side}"])
-    for fam in ("frac1", "frac2"):   # D^{alpha+1} eta, D^{alpha+2} eta: what measurement error becomes
+    for fam in ("frac1", "frac2"):  # D^{alpha+1} eta, D^{alpha+2} eta: what measurement error becomes
         if f"{fam}_1" in s:
             out[f"rms.{fam}"] = rms(np.hypot(s[f"{fam}_1"], s[f"{fam}_2"]))
     ratio = int(result.info.get("control_ratio", 1)) if hasattr(result, "info") else 1
     if "saturated" in s:
-        sat = np.asarray(s["saturated"])[::ratio]   # one sample per control instant
+        sat = np.asarray(s["saturated"])[::ratio]  # one sample per control instant
         out["sat_frac"] = float(sat.mean()) if sat.size else float("nan")
     if getattr(result, "info", {}).get("planar"):
         out.update(planar_metrics(result))
@@ -105,8 +105,12 @@ def planar_errors(result) -> dict[str, np.ndarray]:
     dx, dy = s["x_ref"] - s["x"], s["y_ref"] - s["y"]
     c, sn = np.cos(s["theta_ref"]), np.sin(s["theta_ref"])
     dth = s["theta_ref"] - s["theta"]
-    return {"pos": np.hypot(dx, dy), "longitudinal": c * dx + sn * dy, "lateral": -sn * dx + c * dy,
-            "heading": np.arctan2(np.sin(dth), np.cos(dth))}
+    return {
+        "pos": np.hypot(dx, dy),
+        "longitudinal": c * dx + sn * dy,
+        "lateral": -sn * dx + c * dy,
+        "heading": np.arctan2(np.sin(dth), np.cos(dth)),
+    }
 
 
 def planar_metrics(result) -> dict[str, float]:
@@ -129,5 +133,7 @@ def planar_path(result, n_max: int = 400) -> dict[str, list[float]]:
     n = s["time"].size
     step = max(1, -(-n // n_max))
     idx = np.unique(np.append(np.arange(0, n, step), n - 1)) if n else np.arange(0)
-    return {k: [float(v) for v in s[name][idx]]
-            for k, name in (("t", "time"), ("x", "x"), ("y", "y"), ("x_ref", "x_ref"), ("y_ref", "y_ref"))}
+    return {
+        k: [float(v) for v in s[name][idx]]
+        for k, name in (("t", "time"), ("x", "x"), ("y", "y"), ("x_ref", "x_ref"), ("y_ref", "y_ref"))
+    }

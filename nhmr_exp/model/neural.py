@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -49,16 +49,12 @@ def make_centres(
         return np.repeat(c[:, None], n_in, axis=1)
     if kind == "grid":
         if levels is None or len(levels) != n_in or any(len(lv) < 1 for lv in levels):
-            raise ValueError(
-                f"controller.rbf.levels: 'grid' centres need {n_in} non-empty level lists, got {levels!r}"
-            )
+            raise ValueError(f"controller.rbf.levels: 'grid' centres need {n_in} non-empty level lists, got {levels!r}")
         return np.array(list(itertools.product(*[list(map(float, lv)) for lv in levels])))
     if kind == "explicit":
         arr = np.asarray(explicit, dtype=float) if explicit is not None else np.zeros((0, 0))
         if arr.ndim != 2 or arr.shape[1] != n_in or arr.shape[0] < 1:
-            raise ValueError(
-                f"controller.rbf.explicit: need an (N, {n_in}) list with N >= 1, got shape {arr.shape}"
-            )
+            raise ValueError(f"controller.rbf.explicit: need an (N, {n_in}) list with N >= 1, got shape {arr.shape}")
         return arr
     raise ValueError(f"controller.rbf.kind={kind!r}: must be one of line, grid, explicit")
 
@@ -81,8 +77,16 @@ class RBFNetwork:
         Accept N = 0 nodes (a switched-off network, output 0: the ``smc`` baseline).
     """
 
-    def __init__(self, *, centres: np.ndarray, widths, n_out: int = 2, gain: float = 1.0,
-                 input_scale=1.0, allow_empty: bool = False) -> None:
+    def __init__(
+        self,
+        *,
+        centres: np.ndarray,
+        widths,
+        n_out: int = 2,
+        gain: float = 1.0,
+        input_scale=1.0,
+        allow_empty: bool = False,
+    ) -> None:
         self.centres = np.asarray(centres, dtype=float)
         if self.centres.ndim != 2 or self.centres.shape[0] < (0 if allow_empty else 1):
             raise ValueError(f"controller.rbf: need at least one centre, got shape {self.centres.shape}")

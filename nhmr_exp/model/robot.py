@@ -35,12 +35,13 @@ simulation loop owns the state ``z = [x, y, theta, s, nu1, nu2]`` where ``s``
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Sequence
 
 import numpy as np
 
 REDUCTIONS = ("y_theta", "v_omega")
+
 
 def _check_positive(name: str, value: float) -> float:
     value = float(value)
@@ -147,9 +148,7 @@ class Robot:
         if self.nominal is None:
             object.__setattr__(self, "nominal", self.params)
         if self.reduction not in REDUCTIONS:
-            raise ValueError(
-                f"robot.reduction={self.reduction!r}: must be one of {', '.join(REDUCTIONS)}"
-            )
+            raise ValueError(f"robot.reduction={self.reduction!r}: must be one of {', '.join(REDUCTIONS)}")
         last = -math.inf
         for i, ch in enumerate(self.changes):
             if not (math.isfinite(ch.time) and ch.time >= 0.0):
@@ -223,13 +222,24 @@ def make_robot(
     m, inertia = _check_positive("robot.m", m), _check_positive("robot.inertia", inertia)
     h = _check_nonneg("robot.h", h)
     params = RobotParams(
-        m=m * ms, inertia=inertia * js, r=r, b=b, h=h * hs,
-        friction_viscous=friction_viscous, friction_coulomb=friction_coulomb,
+        m=m * ms,
+        inertia=inertia * js,
+        r=r,
+        b=b,
+        h=h * hs,
+        friction_viscous=friction_viscous,
+        friction_coulomb=friction_coulomb,
         friction_eps=friction_eps,
     )
     nominal = RobotParams(
-        m=m, inertia=inertia, r=r, b=b, h=h, friction_viscous=friction_viscous,
-        friction_coulomb=friction_coulomb, friction_eps=friction_eps,
+        m=m,
+        inertia=inertia,
+        r=r,
+        b=b,
+        h=h,
+        friction_viscous=friction_viscous,
+        friction_coulomb=friction_coulomb,
+        friction_eps=friction_eps,
     )
     scales = {"m": ms, "inertia": js, "h": hs}
     chs = []
@@ -237,9 +247,7 @@ def make_robot(
         c = dict(c)
         unknown = set(c) - {"time", "m", "inertia", "h"}
         if unknown or "time" not in c:
-            raise ValueError(
-                f"robot.changes[{i}]={c!r}: needs 'time' and any of 'm', 'inertia', 'h'"
-            )
+            raise ValueError(f"robot.changes[{i}]={c!r}: needs 'time' and any of 'm', 'inertia', 'h'")
         for key, factor in scales.items():
             if c.get(key) is not None:
                 c[key] = float(c[key]) * factor
@@ -250,6 +258,7 @@ def make_robot(
 # ---------------------------------------------------------------------------
 # Full 3-DOF matrices, eq. (1)
 # ---------------------------------------------------------------------------
+
 
 def inertia_matrix(q: np.ndarray, p: RobotParams) -> np.ndarray:
     """M(q) of eq. (1), shape (3, 3) [kg, kg m, kg m^2]."""
@@ -332,15 +341,16 @@ def friction_vector(q: np.ndarray, qd: np.ndarray, p: RobotParams) -> np.ndarray
 # Reduced model, eq. (6): M_bar nu_dot + V_bar nu + F_bar + tau_bar_d = P^T B tau
 # ---------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Reduced:
     """Terms of the reduced model (6) at one state (from the full matrices)."""
 
-    M_bar: np.ndarray   # (2, 2)
-    V_bar: np.ndarray   # (2, 2)
-    F_bar: np.ndarray   # (2,)
+    M_bar: np.ndarray  # (2, 2)
+    V_bar: np.ndarray  # (2, 2)
+    F_bar: np.ndarray  # (2,)
     tau_d_bar: np.ndarray  # (2,)
-    PtB: np.ndarray     # (2, 2)
+    PtB: np.ndarray  # (2, 2)
 
 
 def qdot_from_nu(q: np.ndarray, nu: np.ndarray, reduction: str) -> np.ndarray:
@@ -435,13 +445,18 @@ def nominal_terms(th, n1, n2, m, I, h, r, b, fv, fc, eps, ytheta):
     fr = fv * wr + fc * math.tanh(wr / eps)
     fl = fv * wl + fc * math.tanh(wl / eps)
     if ytheta:
-        return (m / (s * s), I, -m * c * n2 / s**3 * n1 + m * h * n2 / s * n2, -m * h * n2 / s * n1,
-                (fr + fl) / (r * s), b * (fr - fl) / r)
+        return (
+            m / (s * s),
+            I,
+            -m * c * n2 / s**3 * n1 + m * h * n2 / s * n2,
+            -m * h * n2 / s * n1,
+            (fr + fl) / (r * s),
+            b * (fr - fl) / r,
+        )
     return m, I, m * h * n2 * n2, -m * h * n2 * n1, (fr + fl) / r, b * (fr - fl) / r
 
 
-def rhs(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str,
-        T_d: np.ndarray) -> np.ndarray:
+def rhs(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str, T_d: np.ndarray) -> np.ndarray:
     """Stateless plant right-hand side ``dz/dt`` for ``z = [x, y, th, s, nu1, nu2]``.
 
     Implements eq. (4) for the kinematics and eq. (6) solved for ``nu_dot``
@@ -461,9 +476,27 @@ def rhs(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str
     T_d : ndarray, shape (3,)
         External disturbance of eq. (1) [N, N, N m].
     """
-    return np.array(rhs_scalar(z[2], z[4], z[5], tau[0], tau[1], p.m, p.inertia, p.h, p.r, p.b,
-                               p.friction_viscous, p.friction_coulomb, p.friction_eps,
-                               T_d[0], T_d[1], T_d[2], reduction == "y_theta"))
+    return np.array(
+        rhs_scalar(
+            z[2],
+            z[4],
+            z[5],
+            tau[0],
+            tau[1],
+            p.m,
+            p.inertia,
+            p.h,
+            p.r,
+            p.b,
+            p.friction_viscous,
+            p.friction_coulomb,
+            p.friction_eps,
+            T_d[0],
+            T_d[1],
+            T_d[2],
+            reduction == "y_theta",
+        )
+    )
 
 
 def rhs_scalar(th, n1, n2, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft, ytheta):
@@ -499,8 +532,9 @@ def rhs_scalar(th, n1, n2, tau_r, tau_l, m, I, h, r, b, fv, fc, eps, fx, fy, ft,
     return xd, yd, n2, u, d1, g2 / I
 
 
-def rhs_reference(t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str,
-                  T_d: np.ndarray) -> np.ndarray:
+def rhs_reference(
+    t: float, z: np.ndarray, tau: np.ndarray, p: RobotParams, reduction: str, T_d: np.ndarray
+) -> np.ndarray:
     """Same as :func:`rhs`, computed from the full matrices (slow, for tests)."""
     q, nu = z[:3], z[4:]
     red = reduced_terms(q, nu, p, reduction, T_d)

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Optional
 
 import numpy as np
 
@@ -130,7 +130,7 @@ class SimSettings:
     sin_min: float = 0.05
     state_max: float = 1e6
     engine: str = "auto"
-    control_dt: Optional[float] = None
+    control_dt: float | None = None
     control_delay: bool = False
 
     def __post_init__(self) -> None:
@@ -160,11 +160,15 @@ class SimSettings:
             ok = isinstance(c, (int, float)) and math.isfinite(c) and c > 0
             q = c / self.dt if ok else 0.0
             if not ok or abs(q - round(q)) > 1e-6 * max(1.0, q) or round(q) < 1:
-                raise ValueError(f"sim.control_dt={c!r}: must be a whole multiple (>= 1) of sim.dt={self.dt!r} [s], "
-                                 "or null (= sim.dt)")
+                raise ValueError(
+                    f"sim.control_dt={c!r}: must be a whole multiple (>= 1) of sim.dt={self.dt!r} [s], "
+                    "or null (= sim.dt)"
+                )
             if self.n_steps % int(round(q)):
-                raise ValueError(f"sim.control_dt={c!r}: must divide sim.duration={self.duration!r} into a "
-                                 "whole number of control periods")
+                raise ValueError(
+                    f"sim.control_dt={c!r}: must divide sim.duration={self.duration!r} into a "
+                    "whole number of control periods"
+                )
         if not isinstance(self.control_delay, bool):
             raise ValueError(f"sim.control_delay={self.control_delay!r}: must be true or false")
 
@@ -261,15 +265,15 @@ def _rk4(z, tau, p, reduction, td, h, substeps):
 def _rk45(z, tau, p, reduction, td, dt, rtol, atol):
     from scipy.integrate import solve_ivp
 
-    sol = solve_ivp(lambda t, y: rb.rhs(t, y, tau, p, reduction, td), (0.0, dt), z,
-                    method="RK45", rtol=rtol, atol=atol)
+    sol = solve_ivp(lambda t, y: rb.rhs(t, y, tau, p, reduction, td), (0.0, dt), z, method="RK45", rtol=rtol, atol=atol)
     if not sol.success:
         raise FloatingPointError(sol.message)
     return sol.y[:, -1]
 
 
-def initial_state(trajectory: Trajectory, reduction: str, initial: InitialCondition,
-                  rng: np.random.Generator | None = None) -> np.ndarray:
+def initial_state(
+    trajectory: Trajectory, reduction: str, initial: InitialCondition, rng: np.random.Generator | None = None
+) -> np.ndarray:
     """Plant state z(0) = [x, y, theta, arc, nu1, nu2] from the reference and the offset.
 
     For a :class:`~nhmr_exp.model.trajectories.PlanarTrajectory` the robot starts at
@@ -365,13 +369,13 @@ def simulate(
     rng = rng if rng is not None else np.random.default_rng(0)
     reduction = robot.reduction
     if trajectory.reduction != reduction:
-        raise ValueError(
-            f"trajectory is for reduction {trajectory.reduction!r} but robot.reduction={reduction!r}"
-        )
+        raise ValueError(f"trajectory is for reduction {trajectory.reduction!r} but robot.reduction={reduction!r}")
     planar = isinstance(trajectory, PlanarTrajectory)
     if guidance.active and not planar:
-        raise ValueError(f"guidance: {type(guidance).__name__} needs a planar trajectory (a PlanarTrajectory), "
-                         f"got {type(trajectory).__name__}")
+        raise ValueError(
+            f"guidance: {type(guidance).__name__} needs a planar trajectory (a PlanarTrajectory), "
+            f"got {type(trajectory).__name__}"
+        )
     dt, n = sim.dt, sim.n_steps
     n_rec = n + 1
     ratio = sim.ratio
@@ -387,15 +391,24 @@ def simulate(
     td[n] = td[n - 1]
     noise = measurement.sample(n_rec, rng_meas)
     z = initial_state(trajectory, reduction, initial, rng_init)
-    setup = LoopSetup(ratio=ratio, guided=bool(guidance.active), gk=np.asarray(guidance.gains(), dtype=float),
-                      pr=pr, tau_lim=float(getattr(robot, "tau_limit", None) or 0.0),
-                      delay=bool(sim.control_delay),
-                      cpr=float(getattr(measurement, "encoder_cpr", 0) or 0), ws=hw.workspace(z))
+    setup = LoopSetup(
+        ratio=ratio,
+        guided=bool(guidance.active),
+        gk=np.asarray(guidance.gains(), dtype=float),
+        pr=pr,
+        tau_lim=float(getattr(robot, "tau_limit", None) or 0.0),
+        delay=bool(sim.control_delay),
+        cpr=float(getattr(measurement, "encoder_cpr", 0) or 0),
+        ws=hw.workspace(z),
+    )
 
     engine, why = _engine_and_reason(sim, controller)
     if why is not None and sim.engine == "auto":
-        log.warning("sim.engine=auto: %s cannot run in the compiled loop (%s); using the reference "
-                    "loop (tens of times slower)", type(controller).__name__, why)
+        log.warning(
+            "sim.engine=auto: %s cannot run in the compiled loop (%s); using the reference loop (tens of times slower)",
+            type(controller).__name__,
+            why,
+        )
     tc = sim.period
     if getattr(controller, "uses_model", False):
         controller.reset(dt=tc, n_steps=n_ctrl, robot=robot)
@@ -412,11 +425,23 @@ def simulate(
     info = {"engine": engine, "control_ratio": ratio, "planar": planar, "guided": setup.guided}
     if engine == "fast":
         status, reason, k_done, k_block = fast.run(
-            robot=robot, controller=controller, t=t, vd=vd, vdd=vdd, vddd=vddd, td=td, noise=noise, z0=z,
-            sim=sim, sig=sig, on_block=on_block, block_steps=block_steps, should_stop=should_stop,
-            setup=setup)
-        return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction,
-                       controller, info)
+            robot=robot,
+            controller=controller,
+            t=t,
+            vd=vd,
+            vdd=vdd,
+            vddd=vddd,
+            td=td,
+            noise=noise,
+            z0=z,
+            sim=sim,
+            sig=sig,
+            on_block=on_block,
+            block_steps=block_steps,
+            should_stop=should_stop,
+            setup=setup,
+        )
+        return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, info)
 
     state_cols = [sig["x"], sig["y"], sig["theta"], sig["arc"], sig["nu1"], sig["nu2"]]
     eta_c = (sig["eta1"], sig["eta2"], sig["eta_dot1"], sig["eta_dot2"])
@@ -448,10 +473,12 @@ def simulate(
             nz = noise[k]
             # the measurement (encoders, noise) and the reference (guidance): the compiled
             # functions the kernel calls too
-            mv1, mv2, nu1, nu2, px, py, pth = hw.measure(j, z, nz[0], nz[1], nz[2], nz[3], y_theta, geom.r,
-                                                         geom.b, setup.cpr, tc, ws)
-            ref = reference_step(k, j, guided, setup.pr, vd, vdd, vddd, setup.gk, mv1, mv2, nu1, nu2, px,
-                                 py, pth, tc, ws)
+            mv1, mv2, nu1, nu2, px, py, pth = hw.measure(
+                j, z, nz[0], nz[1], nz[2], nz[3], y_theta, geom.r, geom.b, setup.cpr, tc, ws
+            )
+            ref = reference_step(
+                k, j, guided, setup.pr, vd, vdd, vddd, setup.gk, mv1, mv2, nu1, nu2, px, py, pth, tc, ws
+            )
             nu_m = np.array([nu1, nu2])
             eta = np.array([ref[0] - mv1, ref[1] - mv2])
             eta_dot = np.array([ref[2] - nu1, ref[3] - nu2])
@@ -467,13 +494,15 @@ def simulate(
                 # drop sample k: its control (and possibly the controller logs) are not finite
                 status, reason, k_done = "diverged", f"non-finite torque at t={t[k]:.6g} s", k
                 break
-            if max(abs(tau[0]), abs(tau[1])) > sim.tau_max:   # the computed torque, before saturation
+            if max(abs(tau[0]), abs(tau[1])) > sim.tau_max:  # the computed torque, before saturation
                 for c, val in zip(ref_c, ref):
                     c[k] = val
                 tbc[2][k], tbc[3][k] = tau
                 status, k_done = "diverged", k + 1
-                reason = (f"|wheel torque| {max(abs(tau[0]), abs(tau[1])):.4g} N m exceeds sim.tau_max="
-                          f"{sim.tau_max:g} at t={t[k]:.6g} s")
+                reason = (
+                    f"|wheel torque| {max(abs(tau[0]), abs(tau[1])):.4g} N m exceeds sim.tau_max="
+                    f"{sim.tau_max:g} at t={t[k]:.6g} s"
+                )
                 break
             hw.actuate(float(tau[0]), float(tau[1]), setup.tau_lim, setup.delay, ws)
         else:
@@ -509,13 +538,18 @@ def simulate(
             status, reason, k_done = "diverged", f"non-finite state at t={t[k + 1]:.6g} s", k + 1
             break
         if np.max(np.abs(z_new)) > sim.state_max:
-            status, reason, k_done = "diverged", (
-                f"|state| exceeds sim.state_max={sim.state_max:g} at t={t[k + 1]:.6g} s"), k + 1
+            status, reason, k_done = (
+                "diverged",
+                (f"|state| exceeds sim.state_max={sim.state_max:g} at t={t[k + 1]:.6g} s"),
+                k + 1,
+            )
             break
         if y_theta and abs(math.sin(z_new[2])) < sim.sin_min:
             status, k_done = "diverged", k + 1
-            reason = (f"|sin theta| = {abs(math.sin(z_new[2])):.3g} below sim.sin_min={sim.sin_min:g} "
-                      f"(y_theta singularity) at t={t[k + 1]:.6g} s")
+            reason = (
+                f"|sin theta| = {abs(math.sin(z_new[2])):.3g} below sim.sin_min={sim.sin_min:g} "
+                f"(y_theta singularity) at t={t[k + 1]:.6g} s"
+            )
             break
         z = z_new
         if (k + 1) % block_steps == 0:
@@ -529,9 +563,17 @@ def simulate(
 
 #: signal -> (controller log key, column or None)
 _LOG_SIGNALS = {
-    "s1": ("s", 0), "s2": ("s", 1), "frac1_1": ("frac1", 0), "frac1_2": ("frac1", 1),
-    "frac2_1": ("frac2", 0), "frac2_2": ("frac2", 1), "chi1": ("chi", 0), "chi2": ("chi", 1),
-    "w_hat_norm": ("w_hat_norm", None), "mu_hat": ("mu_hat", None), "delta": ("delta", None),
+    "s1": ("s", 0),
+    "s2": ("s", 1),
+    "frac1_1": ("frac1", 0),
+    "frac1_2": ("frac1", 1),
+    "frac2_1": ("frac2", 0),
+    "frac2_2": ("frac2", 1),
+    "chi1": ("chi", 0),
+    "chi2": ("chi", 1),
+    "w_hat_norm": ("w_hat_norm", None),
+    "mu_hat": ("mu_hat", None),
+    "delta": ("delta", None),
 }
 
 
@@ -581,8 +623,10 @@ def _engine_and_reason(sim: SimSettings, controller) -> tuple[str, str | None]:
     else:
         why = probe()
     if why is not None and sim.engine == "fast":
-        raise ValueError(f"sim.engine='fast': the compiled loop cannot run {type(controller).__name__} "
-                         f"({why}); use sim.engine=auto or reference")
+        raise ValueError(
+            f"sim.engine='fast': the compiled loop cannot run {type(controller).__name__} "
+            f"({why}); use sim.engine=auto or reference"
+        )
     return ("reference", why) if why is not None else ("fast", None)
 
 
@@ -598,7 +642,13 @@ def _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reductio
     if on_block is not None and k_block < k_done:
         on_block(sig, k_block, k_done)
     return SimulationResult(
-        signals=sig, status=status, reason=reason, t_end=float(sig["time"][-1]), dt=sim.dt,
-        duration=sim.duration, reduction=reduction, controller=type(controller).__name__,
+        signals=sig,
+        status=status,
+        reason=reason,
+        t_end=float(sig["time"][-1]),
+        dt=sim.dt,
+        duration=sim.duration,
+        reduction=reduction,
+        controller=type(controller).__name__,
         info=info,
     )

@@ -74,9 +74,18 @@ class SinusoidYTheta(Trajectory):
 
     reduction = "y_theta"
 
-    def __init__(self, *, y0: float = 0.0, a_y: float = 1.0, w_y: float = 0.5, phi_y: float = 0.0,
-                 theta0: float = math.pi / 2, a_theta: float = 0.4, w_theta: float = 0.5,
-                 phi_theta: float = 0.0) -> None:
+    def __init__(
+        self,
+        *,
+        y0: float = 0.0,
+        a_y: float = 1.0,
+        w_y: float = 0.5,
+        phi_y: float = 0.0,
+        theta0: float = math.pi / 2,
+        a_theta: float = 0.4,
+        w_theta: float = 0.5,
+        phi_theta: float = 0.0,
+    ) -> None:
         self.y0 = _finite("trajectory.y0", y0)
         self.a_y = _finite("trajectory.a_y", a_y)
         self.w_y = _finite("trajectory.w_y", w_y)
@@ -185,7 +194,7 @@ class FigureEight(Trajectory):
         i_zero = int(np.flatnonzero(order == t_flat.size - k_lo)[0])  # position of the knot t = 0
         s_all = np.empty_like(allt)
         s_all[order] = cum - cum[i_zero]
-        s_d = s_all[:t_flat.size].reshape(t.shape)
+        s_d = s_all[: t_flat.size].reshape(t.shape)
         vd = np.stack([s_d, theta], axis=-1)
         return vd, np.stack([sp, thd], axis=-1), np.stack([spd, thdd], axis=-1)
 
@@ -193,6 +202,7 @@ class FigureEight(Trajectory):
 # ---------------------------------------------------------------------------
 # Planar references (issue 16): a path x_d(t), y_d(t) in the plane
 # ---------------------------------------------------------------------------
+
 
 def arc_length(speed, t: np.ndarray, h_max: float) -> np.ndarray:
     """``s(t) = int_0^t speed(u) du`` at the (any order, any shape) times ``t`` [s].
@@ -217,7 +227,7 @@ def arc_length(speed, t: np.ndarray, h_max: float) -> np.ndarray:
     i_zero = int(np.flatnonzero(order == t_flat.size - k_lo)[0])  # position of the knot t = 0
     s_all = np.empty_like(allt)
     s_all[order] = cum - cum[i_zero]
-    return s_all[:t_flat.size].reshape(t.shape)
+    return s_all[: t_flat.size].reshape(t.shape)
 
 
 #: columns of :meth:`PlanarTrajectory.evaluate_planar`
@@ -279,8 +289,11 @@ class PlanarTrajectory(Trajectory):
         t = np.asarray(t, dtype=float)
         p = self.evaluate_planar(t)
         s_d = arc_length(self._speed, t, self.quad_step)
-        return (np.stack([s_d, p[:, 2]], axis=-1), np.stack([p[:, 3], p[:, 4]], axis=-1),
-                np.stack([p[:, 5], p[:, 6]], axis=-1))
+        return (
+            np.stack([s_d, p[:, 2]], axis=-1),
+            np.stack([p[:, 3], p[:, 4]], axis=-1),
+            np.stack([p[:, 5], p[:, 6]], axis=-1),
+        )
 
 
 class CircleXY(PlanarTrajectory):
@@ -293,8 +306,9 @@ class CircleXY(PlanarTrajectory):
     Defaults start at the origin heading along +x (centre (0, R), phase -pi/2).
     """
 
-    def __init__(self, *, radius: float = 1.0, omega: float = 0.5, cx: float = 0.0, cy: float = 1.0,
-                 phase: float = -math.pi / 2) -> None:
+    def __init__(
+        self, *, radius: float = 1.0, omega: float = 0.5, cx: float = 0.0, cy: float = 1.0, phase: float = -math.pi / 2
+    ) -> None:
         self.radius = _positive("trajectory.radius", radius)
         self.omega = _finite("trajectory.omega", omega)
         if self.omega == 0:
@@ -307,8 +321,16 @@ class CircleXY(PlanarTrajectory):
         R, w = self.radius, self.omega
         a = self.phase + w * t
         c, s = np.cos(a), np.sin(a)
-        return (self.cx + R * c, self.cy + R * s, -R * w * s, R * w * c, -R * w**2 * c, -R * w**2 * s,
-                R * w**3 * s, -R * w**3 * c)
+        return (
+            self.cx + R * c,
+            self.cy + R * s,
+            -R * w * s,
+            R * w * c,
+            -R * w**2 * c,
+            -R * w**2 * s,
+            R * w**3 * s,
+            -R * w**3 * c,
+        )
 
     def heading(self, t, xd, yd):
         return self.phase + self.omega * t + math.copysign(0.5 * math.pi, self.omega)
@@ -317,8 +339,11 @@ class CircleXY(PlanarTrajectory):
         t = np.asarray(t, dtype=float)
         p = self.evaluate_planar(t)
         z = np.zeros_like(t)
-        return (np.stack([self.radius * abs(self.omega) * t, p[:, 2]], axis=-1),
-                np.stack([p[:, 3], p[:, 4]], axis=-1), np.stack([z, z], axis=-1))
+        return (
+            np.stack([self.radius * abs(self.omega) * t, p[:, 2]], axis=-1),
+            np.stack([p[:, 3], p[:, 4]], axis=-1),
+            np.stack([z, z], axis=-1),
+        )
 
 
 class LemniscateXY(PlanarTrajectory):
@@ -338,8 +363,16 @@ class LemniscateXY(PlanarTrajectory):
     def curve(self, t):
         a, w = self.a, self.omega
         s1, c1, s2, c2 = np.sin(w * t), np.cos(w * t), np.sin(2 * w * t), np.cos(2 * w * t)
-        return (a * s1, 0.5 * a * s2, a * w * c1, a * w * c2, -a * w**2 * s1, -2 * a * w**2 * s2,
-                -a * w**3 * c1, -4 * a * w**3 * c2)
+        return (
+            a * s1,
+            0.5 * a * s2,
+            a * w * c1,
+            a * w * c2,
+            -a * w**2 * s1,
+            -2 * a * w**2 * s2,
+            -a * w**3 * c1,
+            -4 * a * w**3 * c2,
+        )
 
     def heading(self, t, xd, yd):
         return np.mod(np.arctan2(yd, xd) + 1.5 * np.pi, 2.0 * np.pi) - 1.5 * np.pi
@@ -367,8 +400,7 @@ class LaneChange(PlanarTrajectory):
     (omega_r' jumps at the ends).
     """
 
-    def __init__(self, *, speed: float = 0.5, width: float = 1.0, t_start: float = 4.0,
-                 duration: float = 4.0) -> None:
+    def __init__(self, *, speed: float = 0.5, width: float = 1.0, t_start: float = 4.0, duration: float = 4.0) -> None:
         self.speed = _positive("trajectory.speed", speed)
         self.width = _finite("trajectory.width", width)
         self.t_start = _finite("trajectory.t_start", t_start)
@@ -391,8 +423,7 @@ class LineStep(PlanarTrajectory):
     the step is invisible: ``s_d = V t``, ``theta_d = heading``.
     """
 
-    def __init__(self, *, speed: float = 0.5, offset: float = 0.2, t_step: float = 5.0,
-                 heading: float = 0.0) -> None:
+    def __init__(self, *, speed: float = 0.5, offset: float = 0.2, t_step: float = 5.0, heading: float = 0.0) -> None:
         self.speed = _positive("trajectory.speed", speed)
         self.offset = _finite("trajectory.offset", offset)
         self.t_step = _finite("trajectory.t_step", t_step)
@@ -411,5 +442,8 @@ class LineStep(PlanarTrajectory):
     def evaluate(self, t):
         t = np.asarray(t, dtype=float)
         z = np.zeros_like(t)
-        return (np.stack([self.speed * t, self.heading_ + z], axis=-1), np.stack([self.speed + z, z], axis=-1),
-                np.stack([z, z], axis=-1))
+        return (
+            np.stack([self.speed * t, self.heading_ + z], axis=-1),
+            np.stack([self.speed + z, z], axis=-1),
+            np.stack([z, z], axis=-1),
+        )

@@ -18,8 +18,9 @@ returns the Markdown to append to ``report.md`` ("" otherwise).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import pandas as pd
 
@@ -31,8 +32,12 @@ IMPLEMENTATION_KEYS = ("sim.control_dt", "measurement.encoder_cpr", "robot.tau_l
 BREAK_POS = 0.05
 #: columns of the Cartesian table: metric key -> header
 CARTESIAN_COLUMNS = {
-    "l2.pos": "L² pos [m]", "l2.lateral": "L² lateral [m]", "l2.longitudinal": "L² longitudinal [m]",
-    "l2.heading": "L² heading [rad]", "peak.pos": "peak pos [m]", "energy": "energy [N²·m²·s]",
+    "l2.pos": "L² pos [m]",
+    "l2.lateral": "L² lateral [m]",
+    "l2.longitudinal": "L² longitudinal [m]",
+    "l2.heading": "L² heading [rad]",
+    "peak.pos": "peak pos [m]",
+    "energy": "energy [N²·m²·s]",
 }
 
 
@@ -56,8 +61,9 @@ def is_planar(frame: pd.DataFrame) -> bool:
 
 
 def is_implementation(frame: pd.DataFrame) -> bool:
-    return any(f"param.{k}" in frame.columns and frame[f"param.{k}"].astype(str).nunique() > 1
-               for k in IMPLEMENTATION_KEYS)
+    return any(
+        f"param.{k}" in frame.columns and frame[f"param.{k}"].astype(str).nunique() > 1 for k in IMPLEMENTATION_KEYS
+    )
 
 
 def cartesian_table(frame: pd.DataFrame) -> pd.DataFrame:
@@ -74,8 +80,9 @@ def cartesian_table(frame: pd.DataFrame) -> pd.DataFrame:
         rows.append(row)
     out = pd.DataFrame(rows, columns=["trajectory", "controller", "n", "n_runs", *CARTESIAN_COLUMNS])
     if len(out):
-        out = out.sort_values(["trajectory", "controller"], key=lambda c: c.map(
-            controller_sort_key) if c.name == "controller" else c).reset_index(drop=True)
+        out = out.sort_values(
+            ["trajectory", "controller"], key=lambda c: c.map(controller_sort_key) if c.name == "controller" else c
+        ).reset_index(drop=True)
     return out
 
 
@@ -83,8 +90,18 @@ def cartesian_markdown(table: pd.DataFrame) -> str:
     head = ["Trajectory", "Controller", "Runs", *CARTESIAN_COLUMNS.values()]
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * 6) + " |"]
     for r in table.to_dict("records"):
-        lines.append("| " + " | ".join([f"`{r['trajectory']}`", controller_label(r["controller"]),
-                                        f"{r['n']}/{r['n_runs']}", *(_fmt(r[k]) for k in CARTESIAN_COLUMNS)]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    f"`{r['trajectory']}`",
+                    controller_label(r["controller"]),
+                    f"{r['n']}/{r['n_runs']}",
+                    *(_fmt(r[k]) for k in CARTESIAN_COLUMNS),
+                ]
+            )
+            + " |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -104,9 +121,16 @@ def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
     for keys, g in f.groupby(["controller", *IMPLEMENTATION_KEYS], sort=False):
         ctrl, dt, cpr, lim, delay = keys
         ok = g[g["status"] == "completed"]
-        row = {"controller": ctrl, "control_dt": dt, "encoder_cpr": cpr, "tau_limit": lim, "delay": delay,
-               "n": len(ok), "n_runs": len(g),
-               "status": "completed" if len(ok) == len(g) else ", ".join(sorted(set(g["status"]) - {"completed"}))}
+        row = {
+            "controller": ctrl,
+            "control_dt": dt,
+            "encoder_cpr": cpr,
+            "tau_limit": lim,
+            "delay": delay,
+            "n": len(ok),
+            "n_runs": len(g),
+            "status": "completed" if len(ok) == len(g) else ", ".join(sorted(set(g["status"]) - {"completed"})),
+        }
         for key in ("l2.pos", "peak.pos", "sat_frac", "rms.frac2", "peak_tau"):
             vals = pd.to_numeric(ok.get(key, pd.Series(dtype=float)), errors="coerce")
             row[key] = float(vals.mean()) if vals.notna().any() else math.nan
@@ -114,11 +138,16 @@ def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
         rows.append(row)
     out = pd.DataFrame(rows)
     if len(out):
+
         def num(c):
             return pd.to_numeric(c.replace({"": "0", "None": "0", "null": "0"}), errors="coerce").fillna(0)
-        out = out.assign(_c=out["controller"].map(controller_sort_key), _dt=num(out["control_dt"]),
-                         _cpr=num(out["encoder_cpr"]).map(lambda v: math.inf if v == 0 else -v),
-                         _lim=num(out["tau_limit"]).map(lambda v: math.inf if v == 0 else -v))
+
+        out = out.assign(
+            _c=out["controller"].map(controller_sort_key),
+            _dt=num(out["control_dt"]),
+            _cpr=num(out["encoder_cpr"]).map(lambda v: math.inf if v == 0 else -v),
+            _lim=num(out["tau_limit"]).map(lambda v: math.inf if v == 0 else -v),
+        )
         out = out.sort_values(["_c", "_dt", "_cpr", "_lim", "delay"]).drop(columns=["_c", "_dt", "_cpr", "_lim"])
         out = out.reset_index(drop=True)
     return out
@@ -133,19 +162,44 @@ def _config_text(r: Mapping) -> str:
 
 
 def implementation_markdown(table: pd.DataFrame) -> str:
-    head = ["Controller", "Configuration", "Runs", "Status", "L² pos [m]", "peak pos [m]", "sat. frac",
-            "RMS ‖D^{α+2}η‖", "peak \\|τ\\| [N·m]"]
+    head = [
+        "Controller",
+        "Configuration",
+        "Runs",
+        "Status",
+        "L² pos [m]",
+        "peak pos [m]",
+        "sat. frac",
+        "RMS ‖D^{α+2}η‖",
+        "peak \\|τ\\| [N·m]",
+    ]
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join([":--", ":--", "--:", ":--"] + ["--:"] * 5) + " |"]
     for r in table.to_dict("records"):
         status = r["status"] + (" (broken)" if r["broken"] and r["status"] == "completed" else "")
-        lines.append("| " + " | ".join([controller_label(r["controller"]), _config_text(r), f"{r['n']}/{r['n_runs']}",
-                                        status, _fmt(r["l2.pos"]), _fmt(r["peak.pos"]), _fmt(r["sat_frac"]),
-                                        _fmt(r["rms.frac2"]), _fmt(r["peak_tau"])]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    controller_label(r["controller"]),
+                    _config_text(r),
+                    f"{r['n']}/{r['n_runs']}",
+                    status,
+                    _fmt(r["l2.pos"]),
+                    _fmt(r["peak.pos"]),
+                    _fmt(r["sat_frac"]),
+                    _fmt(r["rms.frac2"]),
+                    _fmt(r["peak_tau"]),
+                ]
+            )
+            + " |"
+        )
     lines += ["", f"Where each controller breaks (diverged, or L² pos > {BREAK_POS:g} m):", ""]
     for ctrl, g in table.groupby("controller", sort=False):
         bad = [_config_text(r) for r in g.to_dict("records") if r["broken"]]
-        lines.append(f"- {controller_label(ctrl)}: holds in {len(g) - len(bad)} of {len(g)} configurations"
-                     + (f"; breaks at: {'; '.join(bad)}" if bad else ""))
+        lines.append(
+            f"- {controller_label(ctrl)}: holds in {len(g) - len(bad)} of {len(g)} configurations"
+            + (f"; breaks at: {'; '.join(bad)}" if bad else "")
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -160,7 +214,9 @@ def _paths(jobs: Iterable[Any]) -> dict[str, dict[str, dict]]:
             if not isinstance(run, Mapping) or run.get("status") != "completed":
                 continue
             path = run.get("path")
-            if isinstance(path, Mapping) and all(isinstance(path.get(k), list) for k in ("t", "x", "y", "x_ref", "y_ref")):
+            if isinstance(path, Mapping) and all(
+                isinstance(path.get(k), list) for k in ("t", "x", "y", "x_ref", "y_ref")
+            ):
                 out.setdefault(str(params.get("trajectory", "")), {}).setdefault(job.controller, path)
     return out
 
@@ -176,8 +232,9 @@ def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Se
     trajs = sorted(paths)
     if not trajs:
         return []
-    fig, axes = plt.subplots(2, len(trajs), figsize=(4.2 * len(trajs), 7.0), squeeze=False,
-                             gridspec_kw={"height_ratios": [2.2, 1.0]})
+    fig, axes = plt.subplots(
+        2, len(trajs), figsize=(4.2 * len(trajs), 7.0), squeeze=False, gridspec_kw={"height_ratios": [2.2, 1.0]}
+    )
     for col, traj in enumerate(trajs):
         ax, ax_e = axes[0, col], axes[1, col]
         ref = None
@@ -196,7 +253,7 @@ def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Se
         ax.set_ylabel("y [m]")
         if ref is not None:
             span_x, span_y = np.ptp(ref[0]), np.ptp(ref[1])
-            if span_y > 0.2 * span_x and span_x > 0.2 * span_y:   # true shape where it fits the panel
+            if span_y > 0.2 * span_x and span_x > 0.2 * span_y:  # true shape where it fits the panel
                 ax.set_aspect("equal", adjustable="datalim")
         ax_e.set_xlabel("t [s]")
         ax_e.set_ylabel("|p_d - p| [m]")
@@ -224,8 +281,12 @@ def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats:
         md = implementation_markdown(table)
         write_text(out / "implementation.csv", table.to_csv(index=False, lineterminator="\n"))
         write_text(out / "implementation.md", "# Implementation limits\n\n" + md)
-        text += ["Implementation limits (control rate × encoder quantization × torque saturation), "
-                 "[implementation.md](implementation.md):", "", md]
+        text += [
+            "Implementation limits (control rate × encoder quantization × torque saturation), "
+            "[implementation.md](implementation.md):",
+            "",
+            md,
+        ]
         return "\n".join(text) + "\n"
     table = cartesian_table(frame)
     md = cartesian_markdown(table)

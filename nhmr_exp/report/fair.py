@@ -32,8 +32,15 @@ from nhmr_exp.report.common import atomic_write, controller_label, controller_so
 from nhmr_exp.report.plots import controller_colors
 from nhmr_exp.report.tables import CI_LEVEL, PAPER_RANKING, t_interval
 
-__all__ = ["QUANTITIES", "gains_table", "heldout_frame", "heldout_table", "mean_ci", "ranking_frequency",
-           "write_report"]
+__all__ = [
+    "QUANTITIES",
+    "gains_table",
+    "heldout_frame",
+    "heldout_table",
+    "mean_ci",
+    "ranking_frequency",
+    "write_report",
+]
 
 #: quantities of the held-out table: column -> (label, unit)
 QUANTITIES: dict[str, tuple[str, str]] = {
@@ -84,18 +91,24 @@ def heldout_frame(out: Path, *, energy_weight: float) -> pd.DataFrame:
             for run in rec.get("runs") or []:
                 m = run.get("metrics") or {}
                 ok = run.get("status") == "completed"
-                rows.append({
-                    "gains": g, "controller": cdir.name, "seed": run.get("seed"),
-                    "scale": float((run.get("params") or {}).get("disturbance.scale", math.nan)),
-                    "status": run.get("status"),
-                    "L2_eta1": float(m.get("l2.eta1", math.nan)) if ok else math.inf,
-                    "L2_eta2": float(m.get("l2.eta2", math.nan)) if ok else math.inf,
-                    "energy": float(m.get("energy", math.nan)) if ok else math.inf,
-                    "peak_tau": float(m.get("peak_tau", math.nan)) if ok else math.inf,
-                    "J": objective(run, energy_weight=energy_weight),
-                })
-    return pd.DataFrame(rows, columns=["gains", "controller", "seed", "scale", "status", "L2_eta1", "L2_eta2",
-                                       "energy", "peak_tau", "J"])
+                rows.append(
+                    {
+                        "gains": g,
+                        "controller": cdir.name,
+                        "seed": run.get("seed"),
+                        "scale": float((run.get("params") or {}).get("disturbance.scale", math.nan)),
+                        "status": run.get("status"),
+                        "L2_eta1": float(m.get("l2.eta1", math.nan)) if ok else math.inf,
+                        "L2_eta2": float(m.get("l2.eta2", math.nan)) if ok else math.inf,
+                        "energy": float(m.get("energy", math.nan)) if ok else math.inf,
+                        "peak_tau": float(m.get("peak_tau", math.nan)) if ok else math.inf,
+                        "J": objective(run, energy_weight=energy_weight),
+                    }
+                )
+    return pd.DataFrame(
+        rows,
+        columns=["gains", "controller", "seed", "scale", "status", "L2_eta1", "L2_eta2", "energy", "peak_tau", "J"],
+    )
 
 
 def heldout_table(frame: pd.DataFrame, *, level: float = CI_LEVEL) -> pd.DataFrame:
@@ -117,8 +130,12 @@ def heldout_table(frame: pd.DataFrame, *, level: float = CI_LEVEL) -> pd.DataFra
     return table.sort_values(["_g", "_c"]).drop(columns=["_g", "_c"]).reset_index(drop=True)
 
 
-def ranking_frequency(frame: pd.DataFrame, *, order: Sequence[str] = PAPER_RANKING,
-                      quantities: Sequence[str] = ("L2_eta1", "L2_eta2", "J")) -> pd.DataFrame:
+def ranking_frequency(
+    frame: pd.DataFrame,
+    *,
+    order: Sequence[str] = PAPER_RANKING,
+    quantities: Sequence[str] = ("L2_eta1", "L2_eta2", "J"),
+) -> pd.DataFrame:
     """How often ``order`` (best first; default the paper's: proposed < Δ = 0 < stand-in) holds.
 
     A condition is one (seed, amplitude) pair of a gain set where every controller of ``order``
@@ -131,10 +148,15 @@ def ranking_frequency(frame: pd.DataFrame, *, order: Sequence[str] = PAPER_RANKI
     rows = []
     sub = frame[frame["controller"].isin(order)]
     for g, gsub in sub.groupby("gains", sort=False):
-        wide = {q: gsub.pivot_table(index=["seed", "scale"], columns="controller", values=q, aggfunc="first")
-                for q in quantities}
-        idx = wide[quantities[0]].dropna(subset=order).index if all(
-            c in wide[quantities[0]].columns for c in order) else pd.MultiIndex.from_tuples([], names=["seed", "scale"])
+        wide = {
+            q: gsub.pivot_table(index=["seed", "scale"], columns="controller", values=q, aggfunc="first")
+            for q in quantities
+        }
+        idx = (
+            wide[quantities[0]].dropna(subset=order).index
+            if all(c in wide[quantities[0]].columns for c in order)
+            else pd.MultiIndex.from_tuples([], names=["seed", "scale"])
+        )
         holds = {}
         for q in quantities:
             w = wide[q].reindex(idx)
@@ -190,8 +212,9 @@ def at_bound(value: float, rng: tuple[float, float, bool] | None, tol: float = 0
     return ""
 
 
-def gains_table(out: Path, controllers: Sequence[str],
-                spaces: Mapping[str, Mapping[str, str]] | None = None) -> pd.DataFrame:
+def gains_table(
+    out: Path, controllers: Sequence[str], spaces: Mapping[str, Mapping[str, str]] | None = None
+) -> pd.DataFrame:
     """One row per controller and tuned key: ``controller``, ``key``, ``tuned`` (Optuna's best),
     ``range`` (the search space, from ``spaces``), ``at_bound`` (``low``/``high`` if the tuned
     value is within 2 % of an end of its range: the range, not the budget, may be binding),
@@ -210,15 +233,24 @@ def gains_table(out: Path, controllers: Sequence[str],
             if isinstance(paper, list):
                 paper = paper[0] if len(set(paper)) == 1 else json.dumps(paper)
             expr = ((spaces or {}).get(c) or {}).get(str(key), "")
-            rows.append({"controller": c, "key": str(key), "tuned": float(val), "range": expr,
-                         "at_bound": at_bound(float(val), search_range(expr)), "paper": paper,
-                         "best_J": float(res["best_value"])})
+            rows.append(
+                {
+                    "controller": c,
+                    "key": str(key),
+                    "tuned": float(val),
+                    "range": expr,
+                    "at_bound": at_bound(float(val), search_range(expr)),
+                    "paper": paper,
+                    "best_J": float(res["best_value"]),
+                }
+            )
     return pd.DataFrame(rows, columns=["controller", "key", "tuned", "range", "at_bound", "paper", "best_J"])
 
 
 # ---------------------------------------------------------------------------
 # markdown, csv, figure
 # ---------------------------------------------------------------------------
+
 
 def _f(x) -> str:
     if isinstance(x, str):
@@ -235,16 +267,23 @@ def _ci(row: Mapping, q: str) -> str:
 
 
 def _budget_lines(budgets: Mapping[str, Mapping]) -> list[str]:
-    lines = ["| controller | trials run | n_trials | sampler seed | start-up trials | simulations | "
-             "training axes | w |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| controller | trials run | n_trials | sampler seed | start-up trials | simulations | training axes | w |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for c, b in budgets.items():
         axes = "; ".join(b.get("axes") or [])
-        lines.append(f"| {c} | {b['trials']} | {_show(b['n_trials'])} | {_show(b['sampler_seed'])} | "
-                     f"{_show(b['startup_trials'])} | {b['simulations']} | `{axes}` | {_show(b['energy_weight'])} |")
+        lines.append(
+            f"| {c} | {b['trials']} | {_show(b['n_trials'])} | {_show(b['sampler_seed'])} | "
+            f"{_show(b['startup_trials'])} | {b['simulations']} | `{axes}` | {_show(b['energy_weight'])} |"
+        )
     same = len({json.dumps({k: v for k, v in b.items()}, sort_keys=True, default=str) for b in budgets.values()}) <= 1
     lines.append("")
-    lines.append("Every controller had the same budget (read back from the trial folders)." if same else
-                 "**The budgets differ** between the studies (see the table): the comparison is not fair as run.")
+    lines.append(
+        "Every controller had the same budget (read back from the trial folders)."
+        if same
+        else "**The budgets differ** between the studies (see the table): the comparison is not fair as run."
+    )
     return lines
 
 
@@ -274,13 +313,22 @@ def heldout_figure(table: pd.DataFrame, out_dir: Path, *, formats: Sequence[str]
                     r = r.iloc[0]
                     m, lo, hi = r[f"{q}_mean"], r[f"{q}_lo"], r[f"{q}_hi"]
                     err = [[m - lo], [hi - m]] if np.isfinite([lo, hi]).all() else None
-                    ax.errorbar([i + (j - 0.5) * 0.3], [m], yerr=err, fmt="o", color=colors[c], capsize=2,
-                                markerfacecolor=colors[c] if g == "tuned" else "white")
+                    ax.errorbar(
+                        [i + (j - 0.5) * 0.3],
+                        [m],
+                        yerr=err,
+                        fmt="o",
+                        color=colors[c],
+                        capsize=2,
+                        markerfacecolor=colors[c] if g == "tuned" else "white",
+                    )
             label, unit = QUANTITIES[q]
             ax.set_title(label + (f" [{unit}]" if unit else ""))
             ax.set_xticks(range(len(controllers)), controllers, rotation=30, ha="right")
-        handles = [Line2D([], [], marker="o", linestyle="none", color="0.3", markerfacecolor=face, label=g)
-                   for g, face in (("tuned gains", "0.3"), ("paper's gains", "white"))]
+        handles = [
+            Line2D([], [], marker="o", linestyle="none", color="0.3", markerfacecolor=face, label=g)
+            for g, face in (("tuned gains", "0.3"), ("paper's gains", "white"))
+        ]
         np.atleast_1d(axes)[0].legend(handles=handles, loc="best")
         for fmt in formats:
             path = Path(out_dir) / f"fair_heldout.{fmt}"
@@ -297,8 +345,9 @@ def write_report(out: Path) -> Path:
     manifest = _read_json(out / "fair.json") or {}
     settings = manifest.get("settings") or {}
     w = float(settings.get("energy_weight", 0.0))
-    controllers = sorted(settings.get("controllers") or [p.name for p in (out / "tune").iterdir()],
-                         key=controller_sort_key)
+    controllers = sorted(
+        settings.get("controllers") or [p.name for p in (out / "tune").iterdir()], key=controller_sort_key
+    )
     budgets = {c: study_budget(out / "tune" / c) for c in controllers}
     frame = heldout_frame(out, energy_weight=w)
     table = heldout_table(frame)
@@ -310,29 +359,49 @@ def write_report(out: Path) -> Path:
     figs = heldout_figure(table, out) if not table.empty else []
 
     L = ["# A fair comparison: the same tuning budget for every controller", ""]
-    L.append(f"Cost of one simulation: J = L²[η1] + L²[η2] + w·energy with w = {w:g} per N² m² s "
-             "(`nhmr_exp.experiment.objective`; energy = ∫‖τ‖² dt). Every trial is the mean of J over the "
-             f"training seeds {settings.get('train_seeds')} × disturbance amplitudes "
-             f"{settings.get('train_scales')}, horizon {settings.get('duration')} s; held out: seeds "
-             f"{settings.get('eval_seeds')} × amplitudes {settings.get('eval_scales')}.")
+    L.append(
+        f"Cost of one simulation: J = L²[η1] + L²[η2] + w·energy with w = {w:g} per N² m² s "
+        "(`nhmr_exp.experiment.objective`; energy = ∫‖τ‖² dt). Every trial is the mean of J over the "
+        f"training seeds {settings.get('train_seeds')} × disturbance amplitudes "
+        f"{settings.get('train_scales')}, horizon {settings.get('duration')} s; held out: seeds "
+        f"{settings.get('eval_seeds')} × amplitudes {settings.get('eval_scales')}."
+    )
     L += ["", "## Budget (read back from the study folders)", ""] + _budget_lines(budgets)
-    L += ["", "## Tuned gains (Optuna's best) beside the paper's shared gains", "",
-          "| controller | gain | search range | tuned | paper | best training J |", "|---|---|---|---|---|---|"]
+    L += [
+        "",
+        "## Tuned gains (Optuna's best) beside the paper's shared gains",
+        "",
+        "| controller | gain | search range | tuned | paper | best training J |",
+        "|---|---|---|---|---|---|",
+    ]
     for _, r in gains.iterrows():
         mark = f" (at the {r['at_bound']} end)" if r["at_bound"] else ""
-        L.append(f"| {r['controller']} | `{r['key']}` | `{r['range']}` | {_f(r['tuned'])}{mark} | {_f(r['paper'])} | "
-                 f"{_f(r['best_J'])} |")
+        L.append(
+            f"| {r['controller']} | `{r['key']}` | `{r['range']}` | {_f(r['tuned'])}{mark} | {_f(r['paper'])} | "
+            f"{_f(r['best_J'])} |"
+        )
     n_bound = int((gains["at_bound"] != "").sum()) if not gains.empty else 0
     if n_bound:
-        L += ["", f"{n_bound} of {len(gains)} tuned gains lie within 2 % of an end of their search range: there "
-              "the range, not the budget, limits the tuning."]
-    L += ["", f"## Held-out means, {int(CI_LEVEL * 100)} % t intervals", "",
-          "| gains | controller | completed | " + " | ".join(
-              f"{lab}" + (f" [{u}]" if u else "") for lab, u in QUANTITIES.values()) + " |",
-          "|---|---|---|" + "---|" * len(QUANTITIES)]
+        L += [
+            "",
+            f"{n_bound} of {len(gains)} tuned gains lie within 2 % of an end of their search range: there "
+            "the range, not the budget, limits the tuning.",
+        ]
+    L += [
+        "",
+        f"## Held-out means, {int(CI_LEVEL * 100)} % t intervals",
+        "",
+        "| gains | controller | completed | "
+        + " | ".join(f"{lab}" + (f" [{u}]" if u else "") for lab, u in QUANTITIES.values())
+        + " |",
+        "|---|---|---|" + "---|" * len(QUANTITIES),
+    ]
     for _, r in table.iterrows():
-        L.append(f"| {r['gains']} | {controller_label(r['controller'])} | {r['completed']}/{r['n']} | "
-                 + " | ".join(_ci(r, q) for q in QUANTITIES) + " |")
+        L.append(
+            f"| {r['gains']} | {controller_label(r['controller'])} | {r['completed']}/{r['n']} | "
+            + " | ".join(_ci(r, q) for q in QUANTITIES)
+            + " |"
+        )
     L += ["", "## How often the paper's ranking holds (proposed < Δ = 0 < stand-in), per held-out condition", ""]
     if ranking.empty:
         L.append("Not computed: the held-out runs of fosmc_rbf, fosmc_rbf_nochi and smc_rbf are not all there.")
@@ -343,10 +412,17 @@ def write_report(out: Path) -> Path:
             L.append(f"| {r['gains']} | {r['scale']} | {r['conditions']} | " + " | ".join(cells) + " |")
         L += ["", _verdict(ranking)]
     if figs:
-        L += ["", f"![held-out means]({figs[0].name})", "",
-              "Figure: held-out means with 95 % t intervals; filled: tuned gains, hollow: the paper's gains."]
-    L += ["", "Files: `fair.csv` (held-out table), `fair_gains.csv`, `fair_ranking.csv`, `tune/<controller>/` "
-          "(Optuna studies), `eval/{tuned,paper}/<controller>/` (held-out batches)."]
+        L += [
+            "",
+            f"![held-out means]({figs[0].name})",
+            "",
+            "Figure: held-out means with 95 % t intervals; filled: tuned gains, hollow: the paper's gains.",
+        ]
+    L += [
+        "",
+        "Files: `fair.csv` (held-out table), `fair_gains.csv`, `fair_ranking.csv`, `tune/<controller>/` "
+        "(Optuna studies), `eval/{tuned,paper}/<controller>/` (held-out batches).",
+    ]
     md = out / "fair.md"
     write_text(md, "\n".join(L) + "\n")
     return md
@@ -358,5 +434,7 @@ def _verdict(ranking: pd.DataFrame) -> str:
     if not {"tuned", "paper"} <= set(allrows.index):
         return ""
     t, p = allrows.loc["tuned", "freq.J"], allrows.loc["paper", "freq.J"]
-    return (f"On J the paper's ranking holds in {_f(100 * t)} % of the held-out conditions with tuned gains and "
-            f"in {_f(100 * p)} % with the paper's shared gains.")
+    return (
+        f"On J the paper's ranking holds in {_f(100 * t)} % of the held-out conditions with tuned gains and "
+        f"in {_f(100 * p)} % with the paper's shared gains."
+    )

@@ -23,7 +23,17 @@ import pandas as pd
 
 from nhmr_exp.report.common import NotASweep, as_float, natural_key, one_line
 
-__all__ = ["KNOWN_REDUCTIONS", "BASE_COLUMNS", "Job", "find_jobs", "metrics_frame", "param_text", "column", "per_run", "status_array"]
+__all__ = [
+    "KNOWN_REDUCTIONS",
+    "BASE_COLUMNS",
+    "Job",
+    "find_jobs",
+    "metrics_frame",
+    "param_text",
+    "column",
+    "per_run",
+    "status_array",
+]
 
 #: Reductions the figures know how to label (see :mod:`nhmr_exp.model.robot`).
 KNOWN_REDUCTIONS: tuple[str, ...] = ("y_theta", "v_omega")
@@ -67,8 +77,10 @@ class Job:
         m = self.metrics
         red = m.get("reduction")
         if red not in (None, "") and red not in KNOWN_REDUCTIONS:
-            self.notes.append(f"unexpected reduction={one_line(repr(red))[:60]}: allowed "
-                              f"{', '.join(KNOWN_REDUCTIONS)}; its figures use generic labels")
+            self.notes.append(
+                f"unexpected reduction={one_line(repr(red))[:60]}: allowed "
+                f"{', '.join(KNOWN_REDUCTIONS)}; its figures use generic labels"
+            )
         for key in ("sweep_params", "metrics", "batch"):
             if m.get(key) is not None and not isinstance(m.get(key), Mapping):
                 self.notes.append(f"unexpected {key} of type {type(m.get(key)).__name__}: ignored")
@@ -118,8 +130,7 @@ def _read_metrics(file: Path) -> dict:
         if data.get("status") == "running":
             # run_job writes "running" first and the final record last: a job still "running"
             # was killed (SIGKILL, crashed worker) or is running now
-            data = dict(data, status="incomplete",
-                        reason="no final metrics: the job was killed or is still running")
+            data = dict(data, status="incomplete", reason="no final metrics: the job was killed or is still running")
         return data
     except (OSError, ValueError) as err:  # JSONDecodeError is a ValueError
         msg = err.strerror if isinstance(err, OSError) and err.strerror else one_line(err)
@@ -230,6 +241,7 @@ def metrics_frame(jobs: Iterable[Job]) -> pd.DataFrame:
 
 
 # -- per-run quantities (shared by the tables and the studies) ------------------------------
+
 
 def column(sub: pd.DataFrame, name: str) -> np.ndarray:
     if name not in sub.columns:

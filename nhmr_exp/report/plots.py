@@ -27,9 +27,20 @@ from matplotlib.figure import Figure
 
 from nhmr_exp.report.common import ReportIOError, atomic_write, controller_label, controller_sort_key
 
-__all__ = ["ENVELOPE_BUCKETS", "FIGURES", "STUDY_FIGURES", "box_figure", "controller_colors", "controller_styles",
-           "envelope_indices", "long_horizon_figures", "make_figures", "param_figure", "reference_path",
-           "tradeoff_figure"]
+__all__ = [
+    "ENVELOPE_BUCKETS",
+    "FIGURES",
+    "STUDY_FIGURES",
+    "box_figure",
+    "controller_colors",
+    "controller_styles",
+    "envelope_indices",
+    "long_horizon_figures",
+    "make_figures",
+    "param_figure",
+    "reference_path",
+    "tradeoff_figure",
+]
 
 #: File stem → one-line caption, in figure order.
 FIGURES: dict[str, str] = {
@@ -46,17 +57,17 @@ FIGURES: dict[str, str] = {
 #: Figures of robustness and sensitivity sweeps (drawn only for such sweeps): stem -> caption.
 STUDY_FIGURES: dict[str, str] = {
     "robustness_box": "distribution of L²[η1], L²[η2] and peak |τ| over the completed runs, per variant "
-                      "(boxes: quartiles, whiskers: 1.5 IQR, dots: outliers), grouped by disturbance amplitude "
-                      "when it is swept and pooled over every other condition and seed.",
+    "(boxes: quartiles, whiskers: 1.5 IQR, dots: outliers), grouped by disturbance amplitude "
+    "when it is swept and pooled over every other condition and seed.",
     "l2_vs_disturbance_scale": "L²[η1], L²[η2] and peak |τ| against the disturbance amplitude "
-                               "(mean over the completed runs, pooled over seeds and the other conditions; bars: 95 % t-interval).",
+    "(mean over the completed runs, pooled over seeds and the other conditions; bars: 95 % t-interval).",
     "sensitivity_alpha": "L²[η1], L²[η2] and peak |τ| against the fractional order α (mean over seeds, bars: 95 % "
-                         "t-interval); smc_rbf has no α: its line is the integer-order surface S = η̇ + λη at every α.",
+    "t-interval); smc_rbf has no α: its line is the integer-order surface S = η̇ + λη at every α.",
     "sensitivity_nodes": "L²[η1], L²[η2] and peak |τ| against the number N of RBF nodes (mean over seeds, bars: 95 % t-interval).",
     "tradeoff": "L²[η1], L²[η2] against control energy and chattering, one point per controller (and adaptation law), "
-                "mean over the completed runs; hollow markers are dominated in that plane.",
+    "mean over the completed runs; hollow markers are dominated in that plane.",
     "long_mu_hat": "adaptive bound μ̂(t) = Hᵀφ̂ (eq. 15) over the long horizon, one curve per controller and adaptation law "
-                   "(× = divergence).",
+    "(× = divergence).",
     "long_peak_tau": "peak wheel torque |τ| per 10 s window over the long horizon (× = divergence).",
 }
 
@@ -91,7 +102,12 @@ _REF_STYLE = {"color": "black", "linestyle": "--", "linewidth": 0.9}
 
 # Symbol and unit of each reduced coordinate, per reduction (mathtext).
 _REDUCTIONS: dict[str, dict[str, tuple[str, str]]] = {
-    "y_theta": {"v1": ("y", "m"), "v2": (r"\theta", "rad"), "nu1": (r"\dot{y}", "m/s"), "nu2": (r"\dot{\theta}", "rad/s")},
+    "y_theta": {
+        "v1": ("y", "m"),
+        "v2": (r"\theta", "rad"),
+        "nu1": (r"\dot{y}", "m/s"),
+        "nu2": (r"\dot{\theta}", "rad/s"),
+    },
     "v_omega": {"v1": ("s", "m"), "v2": (r"\theta", "rad"), "nu1": ("u", "m/s"), "nu2": (r"\omega", "rad/s")},
 }
 # braced, so that "{v_1}_d" stays one subscript (an unknown reduction crashed mathtext with "v_1_d")
@@ -100,8 +116,16 @@ _GENERIC = {"v1": ("{v_1}", ""), "v2": ("{v_2}", ""), "nu1": (r"{\nu_1}", ""), "
 
 # Grayscale-safe: every controller also gets its own line style and marker.
 _FIXED_STYLES = {"fosmc_rbf": ("-", "o"), "fosmc_rbf_nochi": ("--", "^"), "smc_rbf": (":", "s")}
-_OTHER_STYLES = (("-.", "D"), ((0, (5, 1, 1, 1, 1, 1)), "v"), ((0, (1, 1)), "P"), ((0, (8, 2)), "X"),
-                 ((0, (3, 1, 3, 3)), "*"), ("-", "<"), ("--", ">"), (":", "h"))
+_OTHER_STYLES = (
+    ("-.", "D"),
+    ((0, (5, 1, 1, 1, 1, 1)), "v"),
+    ((0, (1, 1)), "P"),
+    ((0, (8, 2)), "X"),
+    ((0, (3, 1, 3, 3)), "*"),
+    ("-", "<"),
+    ("--", ">"),
+    (":", "h"),
+)
 
 
 def controller_styles(names: Sequence[str]) -> dict[str, dict]:
@@ -116,8 +140,13 @@ def controller_styles(names: Sequence[str]) -> dict[str, dict]:
         else:
             ls, marker = _OTHER_STYLES[k % len(_OTHER_STYLES)]
             k += 1
-        styles[name] = {"color": colors[name], "linestyle": ls, "marker": marker, "markersize": 3.0,
-                        "markevery": (0.03 * (i % 4), 0.14)}
+        styles[name] = {
+            "color": colors[name],
+            "linestyle": ls,
+            "marker": marker,
+            "markersize": 3.0,
+            "markevery": (0.03 * (i % 4), 0.14),
+        }
     return styles
 
 
@@ -166,10 +195,14 @@ def _specs(reduction: str) -> dict[str, list[_Panel]]:
             _Panel("eta_dot1", r"$\dot{\eta}_1$" + _unit(w1), inset=True),
             _Panel("eta_dot2", r"$\dot{\eta}_2$" + _unit(w2), inset=True),
         ],
-        "fig3_v1_tracking": [_Panel("v1", f"${v1}$" + _unit(u1), "vd1", f"reference ${v1}_d$"),
-                             _Panel("v1", f"${v1} - {v1}_d$" + _unit(u1), minus="vd1", inset=True)],
-        "fig4_v2_tracking": [_Panel("v2", f"${v2}$" + _unit(u2), "vd2", f"reference ${v2}_d$"),
-                             _Panel("v2", f"${v2} - {v2}_d$" + _unit(u2), minus="vd2", inset=True)],
+        "fig3_v1_tracking": [
+            _Panel("v1", f"${v1}$" + _unit(u1), "vd1", f"reference ${v1}_d$"),
+            _Panel("v1", f"${v1} - {v1}_d$" + _unit(u1), minus="vd1", inset=True),
+        ],
+        "fig4_v2_tracking": [
+            _Panel("v2", f"${v2}$" + _unit(u2), "vd2", f"reference ${v2}_d$"),
+            _Panel("v2", f"${v2} - {v2}_d$" + _unit(u2), minus="vd2", inset=True),
+        ],
         "fig5_nu1_tracking": [_Panel("nu1", f"${n1}$" + _unit(w1), "vd_dot1", f"reference ${n1}_d$")],
         "fig6_nu2_tracking": [_Panel("nu2", f"${n2}$" + _unit(w2), "vd_dot2", f"reference ${n2}_d$")],
         "fig8_wheel_torques": [
@@ -241,8 +274,10 @@ def envelope_indices(t: np.ndarray, *ys: np.ndarray, buckets: int = ENVELOPE_BUC
     gid = np.cumsum(new) - 1
     first = np.flatnonzero(new)
     last = np.append(first[1:] - 1, f.size - 1)
-    keep = [f[first[np.r_[True, stretch[first[1:]] != stretch[first[:-1]]]]],  # starts of stretches
-            f[last[np.r_[stretch[last[1:]] != stretch[last[:-1]], True]]]]  # ends of stretches
+    keep = [
+        f[first[np.r_[True, stretch[first[1:]] != stretch[first[:-1]]]]],  # starts of stretches
+        f[last[np.r_[stretch[last[1:]] != stretch[last[:-1]], True]]],
+    ]  # ends of stretches
     for y in ys:
         order = np.lexsort((y[f], gid))  # by bucket, then by value (stable: first of equal values)
         keep += [f[order[first]], f[order[last]]]  # the bucket's min and max
@@ -373,8 +408,9 @@ def _time_panel(ax, ctx: _Ctx, panel: _Panel) -> None:
             wild.append(y)
             i = _last_finite(t, y)
             if i is not None:
-                ax.plot(t[i], y[i], marker="x", color=style["color"], markersize=5, markeredgewidth=1.2,
-                        linestyle="none")
+                ax.plot(
+                    t[i], y[i], marker="x", color=style["color"], markersize=5, markeredgewidth=1.2, linestyle="none"
+                )
         else:
             normal.append(y)
             curves.append((t, y, style))
@@ -481,14 +517,21 @@ def _xy_panel(ax, ctx: _Ctx) -> None:
                 cut = was_cut = True
         t = _series(ctx.runs[name], "time")
         # decimated along time (x and y extremes per time bucket); no time: every sample
-        _plot(ax, x, y, t=t[: x.size] if t is not None else np.arange(x.size, dtype=float),
-              label=ctx.labels[name], **ctx.styles[name])
+        _plot(
+            ax,
+            x,
+            y,
+            t=t[: x.size] if t is not None else np.arange(x.size, dtype=float),
+            label=ctx.labels[name],
+            **ctx.styles[name],
+        )
         ok = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
         if ok.size:
             ax.plot(x[ok[0]], y[ok[0]], marker="o", color=color, markersize=3.5, linestyle="none")
             if name in ctx.diverged and not was_cut:  # × = where the run ended
-                ax.plot(x[ok[-1]], y[ok[-1]], marker="x", color=color, markersize=5,
-                        markeredgewidth=1.2, linestyle="none")
+                ax.plot(
+                    x[ok[-1]], y[ok[-1]], marker="x", color=color, markersize=5, markeredgewidth=1.2, linestyle="none"
+                )
     for name in ctx.order:  # the reference path, once (every run tracks the same reference)
         ref = reference_path(ctx.runs[name], ctx.reduction)
         if ref is not None:
@@ -686,6 +729,7 @@ def _num_sort(values) -> list:
             return (0, float(v), "")
         except (TypeError, ValueError):
             return (1, 0.0, str(v))
+
     return sorted(values, key=key)
 
 
@@ -730,9 +774,15 @@ def box_figure(
                         continue
                     arrays.append(v)
                     pos = gi * (len(order) + 1) + ci
-                    bp = ax.boxplot(v, positions=[pos], widths=0.7, patch_artist=True, manage_ticks=False,
-                                    flierprops={"marker": ".", "markersize": 2.5, "markeredgecolor": colors[ctrl]},
-                                    medianprops={"color": "black", "linewidth": 0.9})
+                    bp = ax.boxplot(
+                        v,
+                        positions=[pos],
+                        widths=0.7,
+                        patch_artist=True,
+                        manage_ticks=False,
+                        flierprops={"marker": ".", "markersize": 2.5, "markeredgecolor": colors[ctrl]},
+                        medianprops={"color": "black", "linewidth": 0.9},
+                    )
                     for box in bp["boxes"]:
                         box.set_facecolor(colors[ctrl])
                         box.set_alpha(0.75)
@@ -800,11 +850,27 @@ def param_figure(
                 ok = np.isfinite(y)
                 arrays.append(y)
                 err = np.vstack([np.where(np.isfinite(lo), y - lo, 0.0), np.where(np.isfinite(hi), hi - y, 0.0)])
-                ax.errorbar(x[ok], y[ok], yerr=err[:, ok], color=colors[ctrl], marker="o", markersize=3,
-                            capsize=2, elinewidth=0.7, label=controller_label(ctrl))
+                ax.errorbar(
+                    x[ok],
+                    y[ok],
+                    yerr=err[:, ok],
+                    color=colors[ctrl],
+                    marker="o",
+                    markersize=3,
+                    capsize=2,
+                    elinewidth=0.7,
+                    label=controller_label(ctrl),
+                )
                 if (~ok).any():
-                    ax.plot(x[~ok], np.zeros((~ok).sum()), linestyle="none", marker="x", color=colors[ctrl],
-                            markersize=5, transform=ax.get_xaxis_transform())
+                    ax.plot(
+                        x[~ok],
+                        np.zeros((~ok).sum()),
+                        linestyle="none",
+                        marker="x",
+                        color=colors[ctrl],
+                        markersize=5,
+                        transform=ax.get_xaxis_transform(),
+                    )
             ax.set_ylabel(ylabel)
             _maybe_log_y(ax, arrays)
         if logx:
@@ -815,7 +881,9 @@ def param_figure(
         if any(not np.isfinite(summary[f"{q}_mean"].to_numpy(dtype=float)).all() for q in _QUANTITY_AXES):
             from matplotlib.lines import Line2D
 
-            axes[0].add_line(Line2D([], [], linestyle="none", marker="x", color="0.3", label="on the x-axis: every run diverged"))
+            axes[0].add_line(
+                Line2D([], [], linestyle="none", marker="x", color="0.3", label="on the x-axis: every run diverged")
+            )
         _legend(fig)
         try:
             written += _save(fig, out, stem, fmts)
@@ -834,8 +902,9 @@ def _point_label(row: Mapping) -> str:
     return controller_label(row["controller"]) + (f" [{ad}]" if ad else "")
 
 
-def tradeoff_figure(table: pd.DataFrame, out_dir: str | os.PathLike, *, stem: str = "tradeoff",
-                    formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+def tradeoff_figure(
+    table: pd.DataFrame, out_dir: str | os.PathLike, *, stem: str = "tradeoff", formats: Sequence[str] = ("png", "pdf")
+) -> list[Path]:
     """L²[η1] and L²[η2] (rows) against control energy and chattering (columns), one point per
     row of ``table`` (:func:`nhmr_exp.report.studies.tradeoff_table`): filled markers on the
     Pareto front of that plane, hollow markers for dominated points.  Returns the written paths."""
@@ -846,8 +915,9 @@ def tradeoff_figure(table: pd.DataFrame, out_dir: str | os.PathLike, *, stem: st
     adaptations = sorted({str(r.get("adaptation") or "") for r in rows})
     fill = {a: k for k, a in enumerate(adaptations)}
     with matplotlib.rc_context(_RC):
-        fig = Figure(figsize=(2 * PANEL_SIZE[0], 2 * PANEL_SIZE[1] + _LEGEND_ROW * (len(rows) + 1)),
-                     layout="constrained")
+        fig = Figure(
+            figsize=(2 * PANEL_SIZE[0], 2 * PANEL_SIZE[1] + _LEGEND_ROW * (len(rows) + 1)), layout="constrained"
+        )
         FigureCanvasAgg(fig)
         axes = fig.subplots(2, 2, squeeze=False)
         for i, comp in enumerate(("eta1", "eta2")):
@@ -860,11 +930,22 @@ def tradeoff_figure(table: pd.DataFrame, out_dir: str | os.PathLike, *, stem: st
                     if not (math.isfinite(x) and math.isfinite(y)):
                         continue
                     ms = 6 + 1.5 * fill[str(r.get("adaptation") or "")]
-                    ax.plot(x, y, linestyle="none", marker=st["marker"], markersize=ms, color=st["color"],
-                            markerfacecolor="white" if dom else st["color"], markeredgewidth=1.0,
-                            label=_point_label(r) + (" (dominated)" if r.get("dominated") else ""))
-                ax.set_xlabel({"energy": r"energy $\int\|\tau\|^2 dt$ [N$^2$m$^2$s]",
-                               "chattering": r"chattering [N$\cdot$m/s]"}[cost])
+                    ax.plot(
+                        x,
+                        y,
+                        linestyle="none",
+                        marker=st["marker"],
+                        markersize=ms,
+                        color=st["color"],
+                        markerfacecolor="white" if dom else st["color"],
+                        markeredgewidth=1.0,
+                        label=_point_label(r) + (" (dominated)" if r.get("dominated") else ""),
+                    )
+                ax.set_xlabel(
+                    {"energy": r"energy $\int\|\tau\|^2 dt$ [N$^2$m$^2$s]", "chattering": r"chattering [N$\cdot$m/s]"}[
+                        cost
+                    ]
+                )
                 ax.set_ylabel(_QUANTITY_AXES[f"L2_{comp}"])
                 _maybe_log_y(ax, [np.array([float(r[f"L2_{comp}"]) for r in rows])])
                 xs = np.array([float(r[cost]) for r in rows])
@@ -873,13 +954,30 @@ def tradeoff_figure(table: pd.DataFrame, out_dir: str | os.PathLike, *, stem: st
                     ax.set_xscale("log")
         from matplotlib.lines import Line2D
 
-        handles = [Line2D([], [], linestyle="none", marker=styles[str(r["controller"])]["marker"],
-                          markersize=6 + 1.5 * fill[str(r.get("adaptation") or "")],
-                          color=styles[str(r["controller"])]["color"],
-                          label=_point_label(r) + (" (dominated on all four)" if r.get("dominated") else ""))
-                   for r in rows]
-        handles.append(Line2D([], [], linestyle="none", marker="o", markersize=6, color="0.4", markerfacecolor="white",
-                              label="hollow: dominated in that plane (another point is no worse on both axes)"))
+        handles = [
+            Line2D(
+                [],
+                [],
+                linestyle="none",
+                marker=styles[str(r["controller"])]["marker"],
+                markersize=6 + 1.5 * fill[str(r.get("adaptation") or "")],
+                color=styles[str(r["controller"])]["color"],
+                label=_point_label(r) + (" (dominated on all four)" if r.get("dominated") else ""),
+            )
+            for r in rows
+        ]
+        handles.append(
+            Line2D(
+                [],
+                [],
+                linestyle="none",
+                marker="o",
+                markersize=6,
+                color="0.4",
+                markerfacecolor="white",
+                label="hollow: dominated in that plane (another point is no worse on both axes)",
+            )
+        )
         fig.legend(handles=handles, loc="outside upper center", ncols=1, frameon=False)
         try:
             return _save(fig, Path(out_dir), stem, fmts)
@@ -900,9 +998,14 @@ def _window_peaks(t: np.ndarray, y: np.ndarray, window: float) -> tuple[np.ndarr
     return t[0] + window * np.arange(k), peaks
 
 
-def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.PathLike, *,
-                         diverged: Mapping[str, float] | None = None, window: float = 10.0,
-                         formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+def long_horizon_figures(
+    runs: Mapping[str, pd.DataFrame],
+    out_dir: str | os.PathLike,
+    *,
+    diverged: Mapping[str, float] | None = None,
+    window: float = 10.0,
+    formats: Sequence[str] = ("png", "pdf"),
+) -> list[Path]:
     """Two figures of a long-horizon study, one curve per run (key = a label such as
     ``controller [adaptation]``): ``long_mu_hat`` (the adaptive bound μ̂(t) of eq. 15, log scale)
     and ``long_peak_tau`` (peak |τ| of both wheels per ``window`` s, log scale).  ``diverged``
@@ -917,8 +1020,13 @@ def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.Pat
     def style(k: int, lab: str) -> dict:
         base = styles_by_ctrl.get(lab.split(" [")[0], {"color": "0.3", "marker": "o"})
         ls, _ = extra[k % len(extra)]
-        return {"color": base["color"], "marker": base["marker"], "linestyle": ls, "markersize": 3.0,
-                "markevery": (0.02 * (k % 5), 0.12)}
+        return {
+            "color": base["color"],
+            "marker": base["marker"],
+            "linestyle": ls,
+            "markersize": 3.0,
+            "markevery": (0.02 * (k % 5), 0.12),
+        }
 
     def legend_label(lab: str) -> str:
         return lab + (f" (diverged at t = {diverged[lab]:.3g} s)" if lab in diverged else "")
@@ -954,16 +1062,27 @@ def long_horizon_figures(runs: Mapping[str, pd.DataFrame], out_dir: str | os.Pat
                 if lab in diverged:
                     i = _last_finite(x, y)
                     if i is not None:
-                        ax.plot(x[i], y[i], marker="x", color=st["color"], markersize=7, markeredgewidth=1.5,
-                                linestyle="none")
+                        ax.plot(
+                            x[i],
+                            y[i],
+                            marker="x",
+                            color=st["color"],
+                            markersize=7,
+                            markeredgewidth=1.5,
+                            linestyle="none",
+                        )
             if drawn:
                 ax.set_yscale("log")
             else:
-                _note(ax, "'mu_hat' not recorded" if stem == "long_mu_hat" else "'tau_*' not recorded",
-                      loc="upper left")
+                _note(
+                    ax, "'mu_hat' not recorded" if stem == "long_mu_hat" else "'tau_*' not recorded", loc="upper left"
+                )
             ax.set_xlabel("time $t$ [s]")
-            ax.set_ylabel(r"$\hat\mu = H^\top\hat\phi$ (eq. 15)" if stem == "long_mu_hat"
-                          else rf"peak $|\tau|$ per {window:g} s [N$\cdot$m]")
+            ax.set_ylabel(
+                r"$\hat\mu = H^\top\hat\phi$ (eq. 15)"
+                if stem == "long_mu_hat"
+                else rf"peak $|\tau|$ per {window:g} s [N$\cdot$m]"
+            )
             _legend(fig)
             try:
                 written += _save(fig, Path(out_dir), stem, fmts)

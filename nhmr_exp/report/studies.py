@@ -41,7 +41,8 @@ def _order_key(value: str, order: Sequence[str]) -> tuple:
 
 def _summary(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     """Mean of each quantity over the completed runs with a finite value, per ``keys``."""
-    from nhmr_exp.report.jobs import per_run as _per_run, status_array as _status_array  # one definition
+    from nhmr_exp.report.jobs import per_run as _per_run  # one definition
+    from nhmr_exp.report.jobs import status_array as _status_array
 
     rows = []
     for key, sub in frame.groupby(keys, sort=False, dropna=False):
@@ -75,8 +76,10 @@ def definitions_table(frame: pd.DataFrame) -> pd.DataFrame | None:
         return None
     table = _summary(frame, [col, "controller"]).rename(columns={col: "definition"})
     table = table.drop(columns="t_diverged")
-    table["_k"] = [(_order_key(d, DEFINITION_ORDER), controller_sort_key(c))
-                   for d, c in zip(table["definition"], table["controller"])]
+    table["_k"] = [
+        (_order_key(d, DEFINITION_ORDER), controller_sort_key(c))
+        for d, c in zip(table["definition"], table["controller"])
+    ]
     return table.sort_values("_k").drop(columns="_k").reset_index(drop=True)
 
 
@@ -107,21 +110,30 @@ def definitions_sentence(table: pd.DataFrame | None) -> str:
         return ""
     parts = []
     if holds:
-        parts.append("The paper's ordering (proposed < Δ = 0 < stand-in for [32], on both L² components) holds "
-                     "under " + " and ".join(f"`{d}`" for d, _, _ in holds) + " only")
+        parts.append(
+            "The paper's ordering (proposed < Δ = 0 < stand-in for [32], on both L² components) holds "
+            "under " + " and ".join(f"`{d}`" for d, _, _ in holds) + " only"
+        )
     else:
         parts.append("The paper's ordering (proposed < Δ = 0 < stand-in for [32]) holds under no start-up treatment")
     why = []
-    for d, (h1, h2), by in fails:
+    for d, (h1, _h2), by in fails:
         l2 = {c: (by.at[c, "L2_eta1"], by.at[c, "L2_eta2"]) for c in PAPER_ORDER}
         peak = float(by.at["fosmc_rbf", "peak_tau"])
-        if (l2["smc_rbf"][0] < l2["fosmc_rbf"][0] or l2["smc_rbf"][1] < l2["fosmc_rbf"][1]):
-            why.append(f"under `{d}` the integer-order stand-in beats the fractional variants"
-                       + (" (the Caputo correction leaves a slow t^-α tail in η)" if d == "caputo" else ""))
+        if l2["smc_rbf"][0] < l2["fosmc_rbf"][0] or l2["smc_rbf"][1] < l2["fosmc_rbf"][1]:
+            why.append(
+                f"under `{d}` the integer-order stand-in beats the fractional variants"
+                + (" (the Caputo correction leaves a slow t^-α tail in η)" if d == "caputo" else "")
+            )
         elif l2["fosmc_rbf_nochi"][0] < l2["fosmc_rbf"][0] or l2["fosmc_rbf_nochi"][1] < l2["fosmc_rbf"][1]:
-            why.append(f"under `{d}` the proposed controller loses to its Δ = 0 variant"
-                       + (f", with a start-up peak torque of {peak:.3g} N·m (the GL singularity at t = 0)"
-                          if d == "gl" else ""))
+            why.append(
+                f"under `{d}` the proposed controller loses to its Δ = 0 variant"
+                + (
+                    f", with a start-up peak torque of {peak:.3g} N·m (the GL singularity at t = 0)"
+                    if d == "gl"
+                    else ""
+                )
+            )
         else:
             why.append(f"under `{d}` it fails on {'η1' if not h1 else 'η2'}")
     sentence = parts[0]
@@ -164,10 +176,22 @@ def tradeoff_table(frame: pd.DataFrame) -> pd.DataFrame | None:
         for comp in ("eta1", "eta2"):
             table[f"dominated_{cost}_{comp}"] = dominated([f"L2_{comp}", cost])
     table["dominated"] = dominated(["L2_eta1", "L2_eta2", "energy", "chattering"])
-    table["_k"] = [(controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
-                   for c, a in zip(table["controller"], table["adaptation"])]
-    cols = ["controller", "adaptation", "n_runs", "n", "L2_eta1", "L2_eta2", "energy", "chattering", "peak_tau",
-            *[c for c in table.columns if c.startswith("dominated")]]
+    table["_k"] = [
+        (controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
+        for c, a in zip(table["controller"], table["adaptation"])
+    ]
+    cols = [
+        "controller",
+        "adaptation",
+        "n_runs",
+        "n",
+        "L2_eta1",
+        "L2_eta2",
+        "energy",
+        "chattering",
+        "peak_tau",
+        *[c for c in table.columns if c.startswith("dominated")],
+    ]
     return table.sort_values("_k")[cols].reset_index(drop=True)
 
 
@@ -200,8 +224,23 @@ def long_horizon_table(frame: pd.DataFrame) -> pd.DataFrame:
     table["status"] = status
     dur = frame.groupby(keys, sort=False)["duration"].max().to_numpy() if len(frame) else []
     table["duration"] = pd.to_numeric(pd.Series(dur), errors="coerce").to_numpy()
-    table["_k"] = [(controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
-                   for c, a in zip(table["controller"], table["adaptation"])]
-    cols = ["controller", "adaptation", "status", "t_diverged", "duration", "n_runs", "n", "n_diverged",
-            "L2_eta1", "L2_eta2", "energy", "chattering", "peak_tau"]
+    table["_k"] = [
+        (controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
+        for c, a in zip(table["controller"], table["adaptation"])
+    ]
+    cols = [
+        "controller",
+        "adaptation",
+        "status",
+        "t_diverged",
+        "duration",
+        "n_runs",
+        "n",
+        "n_diverged",
+        "L2_eta1",
+        "L2_eta2",
+        "energy",
+        "chattering",
+        "peak_tau",
+    ]
     return table.sort_values("_k")[cols].reset_index(drop=True)

@@ -59,23 +59,23 @@ __all__ = [
 
 from nhmr_exp.report.common import (
     CONTROLLER_LABELS,
-    CONTROLLER_LABELS_TEX as _CONTROLLER_LABELS_TEX,
     CONTROLLER_SHORT_TEX,
     STATUSES,
     NotASweep,
     ReportIOError,
-    as_float as _as_float,
-    atomic_write,
     controller_label,
     controller_sort_key,
-    mkdir as _mkdir,
-    natural_key as _natural_key,
-    one_line as _one_line,
     safe_name,
-    write_text as _write_text,
 )
-from nhmr_exp.report.jobs import column as _column, per_run as _per_run, status_array as _status_array
+from nhmr_exp.report.common import CONTROLLER_LABELS_TEX as _CONTROLLER_LABELS_TEX
+from nhmr_exp.report.common import as_float as _as_float
+from nhmr_exp.report.common import mkdir as _mkdir
+from nhmr_exp.report.common import natural_key as _natural_key
+from nhmr_exp.report.common import one_line as _one_line
+from nhmr_exp.report.common import write_text as _write_text
 from nhmr_exp.report.jobs import Job, find_jobs, metrics_frame
+from nhmr_exp.report.jobs import per_run as _per_run
+from nhmr_exp.report.jobs import status_array as _status_array
 from nhmr_exp.report.studies import DEFAULT_DEFINITION
 
 #: The paper's Table 1: L² norm of the position error (eq. 29), η1 and η2,
@@ -97,8 +97,7 @@ _QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "cha
 # --------------------------------------------------------------------------
 
 
-def _stats(v: np.ndarray, row: dict[str, Any], q: str, *, median: bool = False,
-           ci_level: float | None = None) -> None:
+def _stats(v: np.ndarray, row: dict[str, Any], q: str, *, median: bool = False, ci_level: float | None = None) -> None:
     """Fill ``row`` with the statistics of quantity ``q`` over the finite values of ``v``:
     ``q`` (mean) or ``q_mean``, ``q_std`` (ddof=1), ``q_n`` (how many values entered the mean) and
     ``q_nonfinite`` (how many were NaN or ±inf and did not)."""
@@ -251,14 +250,14 @@ def _md_escape(text: str) -> str:
 
 TABLE1_FOOTNOTE = (
     "L² η1 [m], L² η2 [rad]: L² norm of the position tracking error η = v_d − v, eq. 29 of the "
-    "paper, sqrt(1/(t_f − t_0) ∫ η_j² dt); \"ours\" is the mean ± sample standard deviation "
+    'paper, sqrt(1/(t_f − t_0) ∫ η_j² dt); "ours" is the mean ± sample standard deviation '
     "(ddof = 1) over the completed runs (n = number of completed runs; diverged and other "
     "non-completed runs are counted but excluded; a metric of a completed run that is not a finite "
-    "number is left out of its mean and the cell says so), \"paper\" is the published Table 1 "
+    'number is left out of its mean and the cell says so), "paper" is the published Table 1 '
     "(— = no published row). Peak |τ| [N·m]: largest absolute torque of the right and left "
     "wheels. Energy [N²·m²·s]: control energy ∫ ‖τ‖² dt. Chattering [N·m/s]: total variation "
     "of the wheel torque per second, mean of both wheels. 4 significant digits; "
-    "\"diverged\" = no completed run."
+    '"diverged" = no completed run.'
 )
 
 
@@ -282,9 +281,23 @@ def table1_markdown(table: pd.DataFrame) -> str:
     for row in table.to_dict("records"):
         cells = _cells(row, "±")
         paper = _paper(row) or ("—", "—")
-        lines.append("| " + " | ".join([_md_escape(str(row["label"])), _runs_text(row), cells["L2_eta1"], paper[0],
-                                        cells["L2_eta2"], paper[1], cells["peak_tau"], cells["energy"],
-                                        cells["chattering"]]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    _md_escape(str(row["label"])),
+                    _runs_text(row),
+                    cells["L2_eta1"],
+                    paper[0],
+                    cells["L2_eta2"],
+                    paper[1],
+                    cells["peak_tau"],
+                    cells["energy"],
+                    cells["chattering"],
+                ]
+            )
+            + " |"
+        )
     return "\n".join(lines) + "\n\n" + TABLE1_FOOTNOTE + "\n"
 
 
@@ -322,8 +335,11 @@ def _tex_label(row: Mapping[str, Any], *, short: bool = False) -> str:
 
 
 def _group_columns(row: Mapping[str, Any]) -> list[str]:
-    fixed = ({"label", "n", "n_diverged", "n_other", "n_nonfinite"} | set(_QUANTITIES)
-             | {f"{q}_{s}" for q in _QUANTITIES for s in ("std", "n", "nonfinite")})
+    fixed = (
+        {"label", "n", "n_diverged", "n_other", "n_nonfinite"}
+        | set(_QUANTITIES)
+        | {f"{q}_{s}" for q in _QUANTITIES for s in ("std", "n", "nonfinite")}
+    )
     return [k for k in row if k not in fixed]
 
 
@@ -402,15 +418,22 @@ def table1_latex(table: pd.DataFrame) -> str:
         lines.append(f"{_tex_label(row, short=True)} & {int(row['n'])} & " + " & ".join(cells) + r" \\")
         pp = _paper(row)
         if pp:
-            lines.append(r"\quad paper & & " + f"{num('L2_eta1', float(pp[0]))} & {num('L2_eta2', float(pp[1]))}"
-                         + " & {---}" * (len(_TEX_COLUMNS) - 2) + r" \\")
+            lines.append(
+                r"\quad paper & & "
+                + f"{num('L2_eta1', float(pp[0]))} & {num('L2_eta2', float(pp[1]))}"
+                + " & {---}" * (len(_TEX_COLUMNS) - 2)
+                + r" \\"
+            )
     lines += [r"\bottomrule", r"\end{tabular}}"]
-    legend = "; ".join(f"{CONTROLLER_SHORT_TEX[c]} = {_CONTROLLER_LABELS_TEX[c]}"
-                       for c in sorted({str(r.get('controller')) for r in rows} & set(CONTROLLER_SHORT_TEX),
-                                       key=controller_sort_key))
+    legend = "; ".join(
+        f"{CONTROLLER_SHORT_TEX[c]} = {_CONTROLLER_LABELS_TEX[c]}"
+        for c in sorted({str(r.get("controller")) for r in rows} & set(CONTROLLER_SHORT_TEX), key=controller_sort_key)
+    )
     lines.append("% " + legend.replace("\n", " "))
-    lines.append("% $n$: completed runs averaged; E = control energy, C = chattering (total variation of tau per s);"
-                 " div. = every run diverged, n/a = no run completed")
+    lines.append(
+        "% $n$: completed runs averaged; E = control energy, C = chattering (total variation of tau per s);"
+        " div. = every run diverged, n/a = no run completed"
+    )
     return "\n".join(lines) + "\n"
 
 
@@ -494,8 +517,9 @@ def _sorted_groups(frame: pd.DataFrame, keys: Sequence[str]):
     yield from groups
 
 
-def robustness_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = None,
-                     level: float = CI_LEVEL) -> pd.DataFrame:
+def robustness_table(
+    frame: pd.DataFrame, *, conditions: Sequence[str] | None = None, level: float = CI_LEVEL
+) -> pd.DataFrame:
     """Per condition and controller: run counts and statistics over the completed runs.
 
     Columns: the condition columns (default :func:`condition_columns`),
@@ -538,8 +562,9 @@ def robustness_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = 
     return table
 
 
-def ranking_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = None,
-                  ranking: Sequence[str] = PAPER_RANKING) -> pd.DataFrame | None:
+def ranking_table(
+    frame: pd.DataFrame, *, conditions: Sequence[str] | None = None, ranking: Sequence[str] = PAPER_RANKING
+) -> pd.DataFrame | None:
     """How often the paper's ranking holds, per condition and over all conditions.
 
     For each condition and seed the ranking holds on a component j if
@@ -594,7 +619,9 @@ def ranking_table(frame: pd.DataFrame, *, conditions: Sequence[str] | None = Non
         rows.append({**cond, **tally(sub)})
     if keys:
         total = {k: "all" for k in keys}
-        counts = {c: sum(r[c] for r in rows) for c in ("n_compared", "n_excluded", "holds_eta1", "holds_eta2", "holds_both")}
+        counts = {
+            c: sum(r[c] for r in rows) for c in ("n_compared", "n_excluded", "holds_eta1", "holds_eta2", "holds_both")
+        }
         rows.append({**total, **counts})
     table = pd.DataFrame(rows, columns=[*keys, "n_compared", "n_excluded", "holds_eta1", "holds_eta2", "holds_both"])
     n = table["n_compared"].astype(float).replace(0.0, np.nan)
@@ -661,7 +688,8 @@ ROBUSTNESS_FOOTNOTE = (
     "or ±inf metric (left out of that metric's statistics, whose n is then shown). L² η1 [m], "
     "L² η2 [rad] (eq. 29), peak |τ| [N·m] (largest absolute wheel torque), energy ∫‖τ‖² dt "
     "[N²·m²·s], chattering [N·m/s] (total variation of τ per second, mean of both wheels). Variants: "
-    + "; ".join(f"`{k}` = {v}" for k, v in CONTROLLER_LABELS.items()) + "."
+    + "; ".join(f"`{k}` = {v}" for k, v in CONTROLLER_LABELS.items())
+    + "."
 )
 
 RANKING_FOOTNOTE = (
@@ -676,20 +704,33 @@ def robustness_markdown(table: pd.DataFrame) -> str:
     """The robustness table as Markdown (condition columns, variant, runs, and per quantity
     mean ± std, 95 % CI, median) plus a footnote."""
     keys = [c for c in table.columns if c.startswith("param.")]
-    names = {"L2_eta1": "L² η1", "L2_eta2": "L² η2", "peak_tau": "Peak \\|τ\\|", "energy": "Energy",
-             "chattering": "Chattering"}
+    names = {
+        "L2_eta1": "L² η1",
+        "L2_eta2": "L² η2",
+        "peak_tau": "Peak \\|τ\\|",
+        "energy": "Energy",
+        "chattering": "Chattering",
+    }
     full = ("L2_eta1", "L2_eta2", "peak_tau")  # mean ± std, CI and median; the others mean ± std only
     header = [_cond_header(k) for k in keys] + ["Variant", "Runs", "Diverged", "Non-finite"]
     for q in ROBUST_QUANTITIES:
-        header += ([f"{names[q]} mean ± std", f"{names[q]} 95 % CI", f"{names[q]} median"] if q in full
-                   else [f"{names[q]} mean ± std"])
-    lines = ["| " + " | ".join(header) + " |",
-             "| " + " | ".join([":-:"] * len(keys) + [":--"] + ["--:"] * (len(header) - len(keys) - 1)) + " |"]
+        header += (
+            [f"{names[q]} mean ± std", f"{names[q]} 95 % CI", f"{names[q]} median"]
+            if q in full
+            else [f"{names[q]} mean ± std"]
+        )
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join([":-:"] * len(keys) + [":--"] + ["--:"] * (len(header) - len(keys) - 1)) + " |",
+    ]
     for row in table.to_dict("records"):
         cells = [_md_escape(str(row[k])) for k in keys]
-        cells += [f"`{_md_escape(str(row['controller']))}`", f"{int(row['n'])}/{int(row['n_runs'])}",
-                  f"{row['diverged_frac']:.2f}" if math.isfinite(row["diverged_frac"]) else "—",
-                  str(int(row.get("n_nonfinite", 0)))]
+        cells += [
+            f"`{_md_escape(str(row['controller']))}`",
+            f"{int(row['n'])}/{int(row['n_runs'])}",
+            f"{row['diverged_frac']:.2f}" if math.isfinite(row["diverged_frac"]) else "—",
+            str(int(row.get("n_nonfinite", 0))),
+        ]
         for q in ROBUST_QUANTITIES:
             mean, std = row[f"{q}_mean"], row[f"{q}_std"]
             if not math.isfinite(mean):
@@ -711,9 +752,14 @@ def robustness_markdown(table: pd.DataFrame) -> str:
 def ranking_markdown(table: pd.DataFrame) -> str:
     """The ranking table as Markdown plus a footnote."""
     keys = [c for c in table.columns if c.startswith("param.")]
-    header = [_cond_header(k) for k in keys] + ["Seeds compared", "Excluded", "η1 order holds", "η2 order holds", "both hold"]
-    lines = ["| " + " | ".join(header) + " |",
-             "| " + " | ".join([":-:"] * len(keys) + ["--:"] * 5) + " |"]
+    header = [_cond_header(k) for k in keys] + [
+        "Seeds compared",
+        "Excluded",
+        "η1 order holds",
+        "η2 order holds",
+        "both hold",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join([":-:"] * len(keys) + ["--:"] * 5) + " |"]
     for row in table.to_dict("records"):
         n = int(row["n_compared"])
         cells = [("**all**" if str(row[k]) == "all" else _md_escape(str(row[k]))) for k in keys]
@@ -724,7 +770,9 @@ def ranking_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n\n" + RANKING_FOOTNOTE + "\n"
 
 
-def write_robustness(frame: pd.DataFrame, out_dir: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFrame | None, list[Path]]:
+def write_robustness(
+    frame: pd.DataFrame, out_dir: str | os.PathLike
+) -> tuple[pd.DataFrame, pd.DataFrame | None, list[Path]]:
     """Write ``robustness.csv|.md`` and, if all three paper variants are in the sweep,
     ``ranking.csv|.md``; return both tables and the written paths."""
     out = Path(out_dir)
@@ -733,8 +781,9 @@ def write_robustness(frame: pd.DataFrame, out_dir: str | os.PathLike) -> tuple[p
     fixed = fixed_params_text(frame)
     files = [
         _write_text(out / "robustness.csv", rob.to_csv(index=False, lineterminator="\n")),
-        _write_text(out / "robustness.md", "# Robustness\n\n" + (fixed + "\n\n" if fixed else "")
-                    + robustness_markdown(rob)),
+        _write_text(
+            out / "robustness.md", "# Robustness\n\n" + (fixed + "\n\n" if fixed else "") + robustness_markdown(rob)
+        ),
     ]
     rank = ranking_table(frame)
     if rank is not None:
@@ -802,7 +851,9 @@ def _signals_of(run: Any) -> Mapping[str, Any]:
 
 
 def _choose_runs(
-    jobs: Sequence[Job], loader: Callable[[Path], Any] | None, load_error: str,
+    jobs: Sequence[Job],
+    loader: Callable[[Path], Any] | None,
+    load_error: str,
     eligible: Callable[[Job], bool] = lambda job: True,
 ) -> tuple[dict[str, pd.DataFrame], dict[str, Job], dict[int, _Recording]]:
     """One recording per controller: the first completed eligible job whose recording
@@ -953,7 +1004,10 @@ def build_report(
     studies.definitions = definitions
     studies.definitions_sentence = study_tables.definitions_sentence(definitions)
     if definitions is not None:
-        studies.table_files = [*studies.table_files, *_write_definitions(definitions, out, studies.definitions_sentence)]
+        studies.table_files = [
+            *studies.table_files,
+            *_write_definitions(definitions, out, studies.definitions_sentence),
+        ]
     _tradeoff_outputs(t1_frame, out, formats, studies)
     if study_tables.is_long_horizon(t1_frame):
         _long_horizon_outputs(t1_frame, jobs, loader, out, formats, studies)
@@ -982,8 +1036,11 @@ def scenario_notes(frame: pd.DataFrame) -> list[str]:
     dur = pd.to_numeric(frame.get("duration", pd.Series(dtype=float)), errors="coerce").dropna().unique()
     other = sorted({float(d) for d in dur if abs(float(d) - 20.0) > 1e-9})
     if other:
-        notes.append("horizon t_f = " + ", ".join(f"{d:g} s" for d in other)
-                     + " (the paper's numbers beside them come from its own horizon; the reproduction uses 20 s)")
+        notes.append(
+            "horizon t_f = "
+            + ", ".join(f"{d:g} s" for d in other)
+            + " (the paper's numbers beside them come from its own horizon; the reproduction uses 20 s)"
+        )
     for key, (value, what) in PAPER_SCENARIO.items():
         if key == "sim.duration":
             continue
@@ -1031,40 +1088,62 @@ def definitions_markdown(table: pd.DataFrame) -> str:
     header = ["Treatment", "Controller", "Runs", *_QUANTITY_HEADER]
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * 5) + " |"]
     for row in table.to_dict("records"):
-        lines.append("| " + " | ".join([f"`{_md_escape(row['definition'])}`", _md_escape(controller_label(row["controller"])),
-                                        f"{row['n']}/{row['n_runs']}", *_quantity_cells(row)]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    f"`{_md_escape(row['definition'])}`",
+                    _md_escape(controller_label(row["controller"])),
+                    f"{row['n']}/{row['n_runs']}",
+                    *_quantity_cells(row),
+                ]
+            )
+            + " |"
+        )
     return "\n".join(lines) + (
         "\n\n`ramped` (ours, the default): GL of the error times a smooth fade-in; `caputo`: GL of the error "
         "less its Taylor start terms; `gl`: the paper's plain Grünwald–Letnikov derivative. Means over the "
         "completed runs; peak |τ| is the largest wheel torque, energy ∫‖τ‖² dt, chattering the total variation "
-        "of τ per second (mean of both wheels).\n")
+        "of τ per second (mean of both wheels).\n"
+    )
 
 
-def _tradeoff_outputs(frame: pd.DataFrame, out: Path, formats: Sequence[str], studies: "_Studies") -> None:
+def _tradeoff_outputs(frame: pd.DataFrame, out: Path, formats: Sequence[str], studies: _Studies) -> None:
     from nhmr_exp.report import studies as study_tables
 
     table = study_tables.tradeoff_table(frame)
     if table is None:
         return
     studies.tradeoff = table
-    studies.table_files = [*studies.table_files,
-                           _write_text(out / "tradeoff.csv", table.to_csv(index=False, lineterminator="\n"))]
+    studies.table_files = [
+        *studies.table_files,
+        _write_text(out / "tradeoff.csv", table.to_csv(index=False, lineterminator="\n")),
+    ]
     from nhmr_exp.report import plots
 
     studies.figures = [*studies.figures, ("tradeoff", plots.tradeoff_figure(table, out, formats=formats))]
 
 
-def _long_horizon_outputs(frame: pd.DataFrame, jobs: Sequence[Job], loader, out: Path,
-                          formats: Sequence[str], studies: "_Studies", max_runs: int = 24) -> None:
+def _long_horizon_outputs(
+    frame: pd.DataFrame,
+    jobs: Sequence[Job],
+    loader,
+    out: Path,
+    formats: Sequence[str],
+    studies: _Studies,
+    max_runs: int = 24,
+) -> None:
     from nhmr_exp.report import plots
     from nhmr_exp.report import studies as study_tables
 
     table = study_tables.long_horizon_table(frame)
     studies.long_horizon = table
     md = "# Long horizon\n\n" + long_horizon_markdown(table)
-    studies.table_files = [*studies.table_files,
-                           _write_text(out / "long_horizon.csv", table.to_csv(index=False, lineterminator="\n")),
-                           _write_text(out / "long_horizon.md", md)]
+    studies.table_files = [
+        *studies.table_files,
+        _write_text(out / "long_horizon.csv", table.to_csv(index=False, lineterminator="\n")),
+        _write_text(out / "long_horizon.md", md),
+    ]
     runs: dict[str, pd.DataFrame] = {}
     diverged: dict[str, float] = {}
     for job in jobs:
@@ -1076,7 +1155,9 @@ def _long_horizon_outputs(frame: pd.DataFrame, jobs: Sequence[Job], loader, out:
         if label in runs:
             continue
         try:
-            runs[label] = _signals_frame(_signals_of(loader(job.path / "run.mcap")), _as_float(job.metrics.get("t_end")))
+            runs[label] = _signals_frame(
+                _signals_of(loader(job.path / "run.mcap")), _as_float(job.metrics.get("t_end"))
+            )
         except Exception:  # noqa: BLE001 - a bad recording is listed on the job's line; skip it here
             continue
         if job.status == "diverged":
@@ -1096,14 +1177,24 @@ def long_horizon_markdown(table: pd.DataFrame) -> str:
     for row in table.to_dict("records"):
         t_div = float(row["t_diverged"])
         status = str(row["status"])
-        lines.append("| " + " | ".join([
-            _md_escape(controller_label(row["controller"])), f"`{_md_escape(row['adaptation'])}`" if row["adaptation"] else "—",
-            f"**{_md_escape(status)}**" if "diverged" in status else _md_escape(status),
-            f"{t_div:.4g}" if math.isfinite(t_div) else "—", *_quantity_cells({**row, "n_diverged": 0})]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    _md_escape(controller_label(row["controller"])),
+                    f"`{_md_escape(row['adaptation'])}`" if row["adaptation"] else "—",
+                    f"**{_md_escape(status)}**" if "diverged" in status else _md_escape(status),
+                    f"{t_div:.4g}" if math.isfinite(t_div) else "—",
+                    *_quantity_cells({**row, "n_diverged": 0}),
+                ]
+            )
+            + " |"
+        )
     return "\n".join(lines) + (
         "\n\nL², energy and chattering are over the whole horizon of the completed runs; a diverged run "
         "(|sin θ| or |τ| past its limit) has none and is shown by its divergence time. Under `paper` (eq. 20 as "
-        "printed) φ̂ only grows and δ → 0, so μ̂ and the torque grow without bound.\n")
+        "printed) φ̂ only grows and δ → 0, so μ̂ and the torque grow without bound.\n"
+    )
 
 
 @dataclass
@@ -1141,8 +1232,9 @@ def _study_outputs(frame: pd.DataFrame, out: Path, formats: Sequence[str]) -> _S
         summary = param_summary(frame, param)
         if summary[[f"{q}_mean" for q in ROBUST_QUANTITIES]].notna().any().any():
             _, xlabel, logx = SENSITIVITY_PARAMS[param]
-            figures.append((stem, plots.param_figure(summary, out, stem=stem, xlabel=xlabel, logx=logx,
-                                                     formats=formats)))
+            figures.append(
+                (stem, plots.param_figure(summary, out, stem=stem, xlabel=xlabel, logx=logx, formats=formats))
+            )
     studies.figures = figures
     return studies
 
@@ -1208,11 +1300,18 @@ def _report_markdown(
 
     L += ["", "## Table 1", ""]
     if studies is not None and studies.definitions is not None:
-        L += [f"Rows use the default start-up treatment `{DEFAULT_DEFINITION}` only; every treatment is "
-              "compared under *Start-up treatment* below.", ""]
+        L += [
+            f"Rows use the default start-up treatment `{DEFAULT_DEFINITION}` only; every treatment is "
+            "compared under *Start-up treatment* below.",
+            "",
+        ]
     if studies is not None and studies.scenario:
-        L += ["**These runs differ from the scenario beside whose numbers they are printed:** "
-              + "; ".join(_md_escape(n) for n in studies.scenario) + ".", ""]
+        L += [
+            "**These runs differ from the scenario beside whose numbers they are printed:** "
+            + "; ".join(_md_escape(n) for n in studies.scenario)
+            + ".",
+            "",
+        ]
     L += [table1_markdown(table).rstrip("\n"), ""]
     L.append("Files: " + ", ".join(f"[{p.name}]({_link(p, out)})" for p in table_files) + ".")
     if studies is not None:
@@ -1250,9 +1349,7 @@ def _report_markdown(
                 if png:
                     L.append(f"![fig{k}]({_link(fig_dir / png[0], out)})")
                     L.append("")
-                links = " ".join(
-                    f"[{Path(n).suffix.lstrip('.').upper()}]({_link(fig_dir / n, out)})" for n in others
-                )
+                links = " ".join(f"[{Path(n).suffix.lstrip('.').upper()}]({_link(fig_dir / n, out)})" for n in others)
                 L.append(f"*Figure {k}: {caption}*" + (f" ({links})" if links else ""))
     return "\n".join(L) + "\n"
 
@@ -1271,10 +1368,18 @@ def _studies_markdown(studies: _Studies, out: Path) -> list[str]:
     if studies.tradeoff is not None:
         dom = studies.tradeoff[studies.tradeoff["dominated"]]
         L += ["", "## Trade-off", ""]
-        L.append("Dominated on L² η1, L² η2, energy and chattering together: "
-                 + (", ".join(_md_escape(controller_label(r["controller"]) + (f" [{r['adaptation']}]" if r["adaptation"] else ""))
-                              for r in dom.to_dict("records")) if len(dom) else "none")
-                 + " (see tradeoff.csv and the trade-off figure).")
+        L.append(
+            "Dominated on L² η1, L² η2, energy and chattering together: "
+            + (
+                ", ".join(
+                    _md_escape(controller_label(r["controller"]) + (f" [{r['adaptation']}]" if r["adaptation"] else ""))
+                    for r in dom.to_dict("records")
+                )
+                if len(dom)
+                else "none"
+            )
+            + " (see tradeoff.csv and the trade-off figure)."
+        )
     if studies.robustness is not None:
         L += ["", "## Robustness (Monte-Carlo over seeds)", ""]
         if studies.fixed:

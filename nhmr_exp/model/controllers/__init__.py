@@ -7,5 +7,4 @@ from nhmr_exp.model.controllers.fosmc_rbf_nochi import FOSMCRBFNoChi
 from nhmr_exp.model.controllers.smc import SMC
 from nhmr_exp.model.controllers.smc_rbf import SMCRBF
 
-__all__ = ["CompiledController", "NeuralSlidingModeController", "CTCPD", "FOSMCRBF", "FOSMCRBFNoChi",
-           "SMC", "SMCRBF"]
+__all__ = ["CompiledController", "NeuralSlidingModeController", "CTCPD", "FOSMCRBF", "FOSMCRBFNoChi", "SMC", "SMCRBF"]

@@ -33,12 +33,20 @@ Adaptive states (forward Euler at the control rate ``dt``):
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-from nhmr_exp.model.controllers.law import (ADAPTATION_CODES, DEFINITION_CODES, HAVE_NUMBA, NEURAL,
-                                            SWITCHING_CODES, Law, law_step)
+from nhmr_exp.model.controllers.law import (
+    ADAPTATION_CODES,
+    DEFINITION_CODES,
+    HAVE_NUMBA,
+    NEURAL,
+    SWITCHING_CODES,
+    Law,
+    law_step,
+)
 from nhmr_exp.model.neural import RBFNetwork, make_centres
 
 SWITCHING = tuple(SWITCHING_CODES)
@@ -75,9 +83,15 @@ def _positive(name: str, value) -> float:
 
 def allocate_log(n: int) -> dict[str, np.ndarray]:
     """The controller's per-step logs for ``n`` control instants (the law writes row k)."""
-    return {"s": np.zeros((n, 2)), "frac1": np.zeros((n, 2)), "frac2": np.zeros((n, 2)),
-            "chi": np.zeros((n, 2)), "w_hat_norm": np.zeros(n), "mu_hat": np.zeros(n),
-            "delta": np.zeros(n)}
+    return {
+        "s": np.zeros((n, 2)),
+        "frac1": np.zeros((n, 2)),
+        "frac2": np.zeros((n, 2)),
+        "chi": np.zeros((n, 2)),
+        "w_hat_norm": np.zeros(n),
+        "mu_hat": np.zeros(n),
+        "delta": np.zeros(n),
+    }
 
 
 def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
@@ -85,15 +99,51 @@ def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
     (the types stay the same for every controller, so the kernel compiles once)."""
     z1, z2 = np.zeros(1), np.zeros((1, 2))
     base = dict(
-        kind=NEURAL, fractional=0, definition=0, compensator=0, switching=0, adaptation=0,
-        dt=float(dt), bl=1.0, delta0=1.0, beta=1.0, dz_width=1.0, sigma=0.0,
-        lam=np.ones(2), k1=np.zeros(2), k2=np.zeros(2), kp=np.zeros(2), kd=np.zeros(2),
-        centres=np.zeros((0, 4)), inv_sigma2=np.zeros(0), in_scale=np.ones(4), gain=0.0,
-        w_hat=np.zeros((0, 2)), yv=None, xi=None, gamma_phi=np.zeros(4), phi=np.zeros(4),
-        phi_max=np.full(4, np.inf), ramp=z1, poly=np.zeros((2, 2)), hist=z2, wn1=z1, wn2=z1,
-        acc1=z2, acc2=z2, scale1=0.0, scale2=0.0, model=np.zeros(9),
-        S=log["s"], F1=log["frac1"], F2=log["frac2"], CHI=log["chi"], WN=log["w_hat_norm"],
-        MU=log["mu_hat"], DEL=log["delta"])
+        kind=NEURAL,
+        fractional=0,
+        definition=0,
+        compensator=0,
+        switching=0,
+        adaptation=0,
+        dt=float(dt),
+        bl=1.0,
+        delta0=1.0,
+        beta=1.0,
+        dz_width=1.0,
+        sigma=0.0,
+        lam=np.ones(2),
+        k1=np.zeros(2),
+        k2=np.zeros(2),
+        kp=np.zeros(2),
+        kd=np.zeros(2),
+        centres=np.zeros((0, 4)),
+        inv_sigma2=np.zeros(0),
+        in_scale=np.ones(4),
+        gain=0.0,
+        w_hat=np.zeros((0, 2)),
+        yv=None,
+        xi=None,
+        gamma_phi=np.zeros(4),
+        phi=np.zeros(4),
+        phi_max=np.full(4, np.inf),
+        ramp=z1,
+        poly=np.zeros((2, 2)),
+        hist=z2,
+        wn1=z1,
+        wn2=z1,
+        acc1=z2,
+        acc2=z2,
+        scale1=0.0,
+        scale2=0.0,
+        model=np.zeros(9),
+        S=log["s"],
+        F1=log["frac1"],
+        F2=log["frac2"],
+        CHI=log["chi"],
+        WN=log["w_hat_norm"],
+        MU=log["mu_hat"],
+        DEL=log["delta"],
+    )
     base.update(fields)
     for key in ("kind", "fractional", "definition", "compensator", "switching", "adaptation"):
         base[key] = int(base[key])
@@ -101,8 +151,9 @@ def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
         base[key] = float(base[key])
     base["yv"] = np.zeros(base["in_scale"].size)
     base["xi"] = np.zeros(base["centres"].shape[0])
-    return Law(**{k: (np.ascontiguousarray(v, dtype=float) if isinstance(v, np.ndarray) else v)
-                  for k, v in base.items()})
+    return Law(
+        **{k: (np.ascontiguousarray(v, dtype=float) if isinstance(v, np.ndarray) else v) for k, v in base.items()}
+    )
 
 
 class CompiledController:
@@ -162,8 +213,9 @@ class CompiledController:
         """The compiled loop must call :meth:`far_update` at multiples of this (or ``None``)."""
         return None if self._far is None else self._far.block
 
-    def step(self, eta: np.ndarray, eta_dot: np.ndarray, nu: np.ndarray, *, theta: float = 0.0,
-             acc=(0.0, 0.0)) -> np.ndarray:
+    def step(
+        self, eta: np.ndarray, eta_dot: np.ndarray, nu: np.ndarray, *, theta: float = 0.0, acc=(0.0, 0.0)
+    ) -> np.ndarray:
         """Control law at the current instant; advances the adaptive states.
 
         Parameters
@@ -184,9 +236,21 @@ class CompiledController:
         """
         k = self._k
         self.far_update(k)
-        tb = law_step(k, float(eta[0]), float(eta[1]), float(eta_dot[0]), float(eta_dot[1]),
-                      float(nu[0]), float(nu[1]), float(theta), float(acc[0]), float(acc[1]), self._law,
-                      self._law.yv, self._law.xi)
+        tb = law_step(
+            k,
+            float(eta[0]),
+            float(eta[1]),
+            float(eta_dot[0]),
+            float(eta_dot[1]),
+            float(nu[0]),
+            float(nu[1]),
+            float(theta),
+            float(acc[0]),
+            float(acc[1]),
+            self._law,
+            self._law.yv,
+            self._law.xi,
+        )
         self._k = k + 1
         return np.array(tb)
 
@@ -281,9 +345,7 @@ class NeuralSlidingModeController(CompiledController):
         known = {"kind", "n_nodes", "low", "high", "levels", "explicit", "width", "gain", "input_scale"}
         unknown = set(rbf) - known
         if unknown:
-            raise ValueError(
-                f"controller.rbf: unknown key(s) {sorted(unknown)}; allowed: {', '.join(sorted(known))}"
-            )
+            raise ValueError(f"controller.rbf: unknown key(s) {sorted(unknown)}; allowed: {', '.join(sorted(known))}")
         width = rbf.pop("width", 2.0)
         gain = rbf.pop("gain", 1.0)
         input_scale = self._input_scale(rbf.pop("input_scale", None))
@@ -291,8 +353,9 @@ class NeuralSlidingModeController(CompiledController):
             centres = make_centres(n_in=self.n_in, **rbf)
         else:
             centres = np.zeros((0, self.n_in))
-        self.rbf = RBFNetwork(centres=centres, widths=width, n_out=2, gain=gain, input_scale=input_scale,
-                              allow_empty=not self.network)
+        self.rbf = RBFNetwork(
+            centres=centres, widths=width, n_out=2, gain=gain, input_scale=input_scale, allow_empty=not self.network
+        )
         self.phi_hat = self.phi0.copy()
         self.log: dict[str, np.ndarray] = {}
 
@@ -326,13 +389,29 @@ class NeuralSlidingModeController(CompiledController):
     def _make_law(self, dt: float, n_steps: int, robot) -> Law:
         rbf = self.rbf
         return make_law(
-            self.log, dt=dt, switching=SWITCHING_CODES[self.switching], bl=self.boundary_layer,
-            compensator=int(self.compensator), adaptation=ADAPTATION_CODES[self.adaptation],
-            dz_width=self.deadzone, sigma=self.sigma, phi_max=self.phi_max,
-            delta0=self.delta0, beta=self.beta, lam=self.lam, k1=self.k1, k2=self.k2,
-            centres=rbf.centres, inv_sigma2=rbf.inv_sigma2, in_scale=rbf.input_scale,
-            gain=rbf.gain, w_hat=rbf.w_hat, gamma_phi=self.gamma_phi, phi=self.phi_hat,
-            **self._surface_law(dt, n_steps))
+            self.log,
+            dt=dt,
+            switching=SWITCHING_CODES[self.switching],
+            bl=self.boundary_layer,
+            compensator=int(self.compensator),
+            adaptation=ADAPTATION_CODES[self.adaptation],
+            dz_width=self.deadzone,
+            sigma=self.sigma,
+            phi_max=self.phi_max,
+            delta0=self.delta0,
+            beta=self.beta,
+            lam=self.lam,
+            k1=self.k1,
+            k2=self.k2,
+            centres=rbf.centres,
+            inv_sigma2=rbf.inv_sigma2,
+            in_scale=rbf.input_scale,
+            gain=rbf.gain,
+            w_hat=rbf.w_hat,
+            gamma_phi=self.gamma_phi,
+            phi=self.phi_hat,
+            **self._surface_law(dt, n_steps),
+        )
 
 
 class FractionalSurfaceMixin:
@@ -351,8 +430,7 @@ class FractionalSurfaceMixin:
     n_in = 8
     input_families = ("eta", "eta_dot", "frac1", "frac2")
 
-    def _init_fractional(self, alpha: float, definition: str, memory_s: float | None,
-                         ramp_s: float = 0.5) -> None:
+    def _init_fractional(self, alpha: float, definition: str, memory_s: float | None, ramp_s: float = 0.5) -> None:
         self.ramp_s = float(ramp_s)
         if not (math.isfinite(self.ramp_s) and self.ramp_s > 0):
             raise ValueError(f"controller.ramp_s={ramp_s!r}: must be > 0 [s]")
@@ -388,7 +466,16 @@ class FractionalSurfaceMixin:
         self._far = far
         B = min(GL_BLOCK, window)
         definition = DEFINITION_CODES[self.definition]
-        ramp = (smooth_ramp(np.arange(n_rec) * dt, self.ramp_s) if definition == 2 else np.ones(1))
-        return dict(fractional=1, definition=definition, ramp=ramp, hist=np.zeros((n_rec, 2)),
-                    wn1=w1[:B].copy(), wn2=w2[:B].copy(), acc1=far.acc[0], acc2=far.acc[1],
-                    scale1=dt ** (-(self.alpha + 1.0)), scale2=dt ** (-(self.alpha + 2.0)))
+        ramp = smooth_ramp(np.arange(n_rec) * dt, self.ramp_s) if definition == 2 else np.ones(1)
+        return dict(
+            fractional=1,
+            definition=definition,
+            ramp=ramp,
+            hist=np.zeros((n_rec, 2)),
+            wn1=w1[:B].copy(),
+            wn2=w2[:B].copy(),
+            acc1=far.acc[0],
+            acc2=far.acc[1],
+            scale1=dt ** (-(self.alpha + 1.0)),
+            scale2=dt ** (-(self.alpha + 2.0)),
+        )

@@ -47,6 +47,17 @@ class CTCPD(CompiledController):
         if robot is None:
             raise ValueError("CTCPD.reset needs robot= (its nominal model)")
         p = robot.nominal
-        model = np.array([p.m, p.inertia, p.h, p.r, p.b, p.friction_viscous, p.friction_coulomb,
-                          p.friction_eps, 1.0 if robot.reduction == "y_theta" else 0.0])
+        model = np.array(
+            [
+                p.m,
+                p.inertia,
+                p.h,
+                p.r,
+                p.b,
+                p.friction_viscous,
+                p.friction_coulomb,
+                p.friction_eps,
+                1.0 if robot.reduction == "y_theta" else 0.0,
+            ]
+        )
         return make_law(self.log, dt=dt, kind=CTC_PD, kp=self.kp, kd=self.kd, lam=self.lam, model=model)

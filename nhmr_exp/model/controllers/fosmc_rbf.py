@@ -30,7 +30,14 @@ class FOSMCRBF(FractionalSurfaceMixin, NeuralSlidingModeController):
 
     compensator = True
 
-    def __init__(self, *, alpha: float = 0.5, definition: str = "ramped",
-                 memory_s: float | None = None, ramp_s: float = 0.5, **gains) -> None:
+    def __init__(
+        self,
+        *,
+        alpha: float = 0.5,
+        definition: str = "ramped",
+        memory_s: float | None = None,
+        ramp_s: float = 0.5,
+        **gains,
+    ) -> None:
         self._init_fractional(alpha, definition, memory_s, ramp_s)
         super().__init__(**gains)

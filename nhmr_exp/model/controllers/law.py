@@ -60,7 +60,9 @@ except ImportError:  # pragma: no cover
     def njit(*args, **kwargs):
         def deco(f):
             return f
+
         return deco if not (args and callable(args[0])) else args[0]
+
 
 #: Law.kind
 NEURAL, CTC_PD = 0, 1
@@ -75,16 +77,55 @@ ADAPTATION_CODES = {"paper": PAPER, "deadzone": DEADZONE, "projection": PROJECTI
 #: Every parameter and state array of one controller, as the compiled law reads them.
 #: Scalars are floats or ints; arrays are float64 and updated in place (``w_hat``,
 #: ``phi``, ``poly``, ``hist`` and the logs ``S .. DEL``, one row per control instant).
-Law = namedtuple("Law", [
-    "kind", "fractional", "definition", "compensator", "switching", "adaptation",
-    "dt", "bl", "delta0", "beta", "dz_width", "sigma",
-    "lam", "k1", "k2", "kp", "kd",
-    "centres", "inv_sigma2", "in_scale", "gain", "w_hat", "yv", "xi",
-    "gamma_phi", "phi", "phi_max",
-    "ramp", "poly", "hist", "wn1", "wn2", "acc1", "acc2", "scale1", "scale2",
-    "model",
-    "S", "F1", "F2", "CHI", "WN", "MU", "DEL",
-])
+Law = namedtuple(
+    "Law",
+    [
+        "kind",
+        "fractional",
+        "definition",
+        "compensator",
+        "switching",
+        "adaptation",
+        "dt",
+        "bl",
+        "delta0",
+        "beta",
+        "dz_width",
+        "sigma",
+        "lam",
+        "k1",
+        "k2",
+        "kp",
+        "kd",
+        "centres",
+        "inv_sigma2",
+        "in_scale",
+        "gain",
+        "w_hat",
+        "yv",
+        "xi",
+        "gamma_phi",
+        "phi",
+        "phi_max",
+        "ramp",
+        "poly",
+        "hist",
+        "wn1",
+        "wn2",
+        "acc1",
+        "acc2",
+        "scale1",
+        "scale2",
+        "model",
+        "S",
+        "F1",
+        "F2",
+        "CHI",
+        "WN",
+        "MU",
+        "DEL",
+    ],
+)
 
 _nominal = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(nominal_terms)
 
@@ -119,8 +160,9 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
     S, F1, F2, CHI = c.S, c.F1, c.F2, c.CHI
     if c.kind == CTC_PD:
         md = c.model
-        m11, m22, vn1, vn2, f1, f2 = _nominal(th, nu1, nu2, md[0], md[1], md[2], md[3], md[4],
-                                              md[5], md[6], md[7], md[8] != 0.0)
+        m11, m22, vn1, vn2, f1, f2 = _nominal(
+            th, nu1, nu2, md[0], md[1], md[2], md[3], md[4], md[5], md[6], md[7], md[8] != 0.0
+        )
         tb1 = m11 * (a1 + c.kd[0] * ed1 + c.kp[0] * e1) + vn1 + f1
         tb2 = m22 * (a2 + c.kd[1] * ed2 + c.kp[1] * e2) + vn2 + f2
         S[k, 0] = ed1 + c.lam[0] * e1
@@ -156,7 +198,7 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
         a12 = 0.0
         a21 = 0.0
         a22 = 0.0
-        for j in range(m_near):   # near lags of the GL sums; the far ones are in acc1, acc2
+        for j in range(m_near):  # near lags of the GL sums; the far ones are in acc1, acc2
             f1 = hist[k - j, 0]
             f2 = hist[k - j, 1]
             a11 += wn1[j] * f1
@@ -222,27 +264,27 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
     if c.compensator:
         phi, gp, mode = c.phi, c.gamma_phi, c.adaptation
         nnu = math.hypot(nu1, nu2)
-        mu = phi[0] + nnu * phi[1] + phi[2] + phi[3]                     # (15)
+        mu = phi[0] + nnu * phi[1] + phi[2] + phi[3]  # (15)
         if mode == DEADZONE:
-            g = mu / max(ns, c.dz_width)                                 # boundary layer on chi
+            g = mu / max(ns, c.dz_width)  # boundary layer on chi
         else:
-            g = mu * mu / (mu * ns + delta)                              # (16)
+            g = mu * mu / (mu * ns + delta)  # (16)
         c1 = g * s1
         c2 = g * s2
         tb1 = tb1 + c1
         tb2 = tb2 + c2
-        if mode == SIGMA:                                                # sigma-modification
+        if mode == SIGMA:  # sigma-modification
             sg = c.sigma
             phi[0] += dt * gp[0] * (ns - sg * phi[0])
             phi[1] += dt * gp[1] * (nnu * ns - sg * phi[1])
             phi[2] += dt * gp[2] * (ns - sg * phi[2])
             phi[3] += dt * gp[3] * (ns - sg * phi[3])
-        elif mode != DEADZONE or ns > c.dz_width:                        # (20); dead zone
+        elif mode != DEADZONE or ns > c.dz_width:  # (20); dead zone
             phi[0] += dt * gp[0] * ns
             phi[1] += dt * gp[1] * nnu * ns
             phi[2] += dt * gp[2] * ns
             phi[3] += dt * gp[3] * ns
-            if mode == PROJECTION:                                       # onto 0 <= phi <= phi_max
+            if mode == PROJECTION:  # onto 0 <= phi <= phi_max
                 for i in range(4):
                     phi[i] = min(phi[i], c.phi_max[i])
     else:
@@ -264,7 +306,7 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
     c.MU[k] = mu
     c.DEL[k] = delta
     gw = dt * c.gain
-    for i in range(n_nodes):                                             # (19)
+    for i in range(n_nodes):  # (19)
         w_hat[i, 0] += gw * xi[i] * s1
         w_hat[i, 1] += gw * xi[i] * s2
     return tb1, tb2

@@ -23,6 +23,7 @@ class SMC(NeuralSlidingModeController):
     network = False
     n_in = 4
 
-    def __init__(self, *, lam=(2.0, 2.0), k1=(20.0, 20.0), k2=(0.5, 0.5), switching: str = "sign",
-                 boundary_layer: float = 0.05) -> None:
+    def __init__(
+        self, *, lam=(2.0, 2.0), k1=(20.0, 20.0), k2=(0.5, 0.5), switching: str = "sign", boundary_layer: float = 0.05
+    ) -> None:
         super().__init__(lam=lam, k1=k1, k2=k2, switching=switching, boundary_layer=boundary_layer)
