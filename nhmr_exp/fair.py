@@ -597,7 +597,7 @@ sampler_seed, startup_trials, controllers, overrides
     # 3. the report
     from nhmr_exp.report.fair import write_report
 
-    md = write_report(out)
+    md = write_report(out, {p.name: study_budget(p) for p in sorted((out / "tune").iterdir()) if p.is_dir()})
     say(f"report: {md} ({time.perf_counter() - t0:.0f} s in all)")
     return md
 

@@ -337,10 +337,11 @@ def heldout_figure(table: pd.DataFrame, out_dir: Path, *, formats: Sequence[str]
     return paths
 
 
-def write_report(out: Path) -> Path:
-    """Write ``fair.md``, the CSVs and the figure into the flow's folder ``out``; return ``fair.md``."""
-    from nhmr_exp.fair import study_budget
+def write_report(out: Path, budgets: Mapping[str, dict]) -> Path:
+    """Write ``fair.md``, the CSVs and the figure into the flow's folder ``out``; return ``fair.md``.
 
+    ``budgets`` maps each controller to the budget its study actually used, as read back from its
+    trial folders by the flow (:func:`nhmr_exp.fair.study_budget`)."""
     out = Path(out)
     manifest = _read_json(out / "fair.json") or {}
     settings = manifest.get("settings") or {}
@@ -348,7 +349,7 @@ def write_report(out: Path) -> Path:
     controllers = sorted(
         settings.get("controllers") or [p.name for p in (out / "tune").iterdir()], key=controller_sort_key
     )
-    budgets = {c: study_budget(out / "tune" / c) for c in controllers}
+    budgets = {c: budgets.get(c, {}) for c in controllers}
     frame = heldout_frame(out, energy_weight=w)
     table = heldout_table(frame)
     ranking = ranking_frequency(frame)
