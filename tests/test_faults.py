@@ -109,6 +109,7 @@ def test_sigkill_leaves_a_readable_log(cli, tmp_path):
     assert "incomplete" in md
 
 
+@pytest.mark.slow  # end to end with reports (~30-80 s): CI runs it in make test-slow
 def test_resume_skips_completed_jobs(cli, tmp_path):
     args = [*SHORT, "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf"]
     assert cli("sweep", *args, "hydra.sweep.dir=sw").exit_code == 0

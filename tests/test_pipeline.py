@@ -160,6 +160,7 @@ def test_cfg_job_flag_passes_through(cli):
     assert "nhmr_exp.model.controllers.smc_rbf.SMCRBF" in res.output
 
 
+@pytest.mark.slow  # end to end with reports (~30-80 s): CI runs it in make test-slow
 def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
     """`nhmr-exp paper` (the main job, `make run`): three runs, Table 1 and the figures; with
     -j 2 (nhmr_pool launcher) the same numbers as one after the other."""
@@ -185,6 +186,7 @@ def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
         ("log=fast", ["/step"]),
     ],
 )
+@pytest.mark.slow  # end to end with reports (~30-80 s): CI runs it in make test-slow
 def test_cdr_log_holds_the_same_run_and_feeds_the_report(cli, tmp_path, log, topics):
     """log=json (JSON-schema families) and log=fast (CDR, one /step channel, uncompressed chunks)
     hold the same signals bit for bit as the default log (CDR /step, zstd; the run is finite),

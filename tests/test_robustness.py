@@ -312,6 +312,7 @@ def test_a_sensitivity_sweep_gets_its_figure_only(tmp_path, param, values, stem)
 # --------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # end to end with reports (~30-80 s): CI runs it in make test-slow
 def test_robustness_bundle_end_to_end(cli, tmp_path):
     res = cli(
         "sweep",
@@ -341,6 +342,7 @@ def test_robustness_bundle_end_to_end(cli, tmp_path):
         assert (tmp_path / "rob" / "report" / name).is_file()
 
 
+@pytest.mark.slow  # end to end with reports (~30-80 s): CI runs it in make test-slow
 def test_alpha_and_nodes_bundles_end_to_end(cli, tmp_path):
     res = cli(
         "sweep",

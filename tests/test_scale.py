@@ -42,6 +42,7 @@ def _jobs(sweep: Path) -> dict[int, dict]:
 # --------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # end to end with reports (~30-80 s): CI runs it in make test-slow
 def test_submitit_local_sweep_writes_the_sweep_layout_and_its_report(cli, tmp_path):
     res = cli(
         "sweep",
