@@ -24,6 +24,7 @@ import threading
 import time
 from importlib import metadata
 from pathlib import Path
+from typing import cast
 
 import typer
 
@@ -222,7 +223,7 @@ def _check_paths(hydra_node) -> None:
     """Refuse ``..`` (and absolute sub-folders) that would write outside the folder the user named."""
     from omegaconf import OmegaConf
 
-    raw = OmegaConf.to_container(hydra_node, resolve=False)
+    raw = cast(dict, OmegaConf.to_container(hydra_node, resolve=False))  # hydra_node: a DictConfig
     values = {
         "hydra.sweep.subdir": str(raw["sweep"]["subdir"]),
         "hydra.job.name": str(raw["job"]["name"]),

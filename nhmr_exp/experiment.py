@@ -28,7 +28,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -503,7 +503,10 @@ def check_config(resolved: Mapping, *, concurrent: int = 1, n_sims: int = 1) -> 
     s = resolved.get("sim", {})
     try:
         # every field of SimSettings comes from sim.* (the typed schema adds steady_state_from)
-        sim = SimSettings(**{f.name: s[f.name] if f.name in s else f.default for f in dataclasses.fields(SimSettings)})
+        fields: dict[str, Any] = {
+            f.name: s[f.name] if f.name in s else f.default for f in dataclasses.fields(SimSettings)
+        }
+        sim = SimSettings(**fields)
     except (ValueError, TypeError) as exc:
         raise ConfigError(_first_line(exc)) from None
     check_sizes(resolved, sim, concurrent=concurrent, n_sims=n_sims)
@@ -619,10 +622,11 @@ def build(cfg, *, concurrent: int = 1, n_sims: int = 1, objects: Mapping[str, An
     except ValueError as exc:
         raise ConfigError(_first_line(exc)) from None
     ini = resolved["initial"]
+    # pairs: the schema (InitialConf) types them, the config does not tell the type checker
     initial = InitialCondition(
-        offset=tuple(map(float, ini["offset"])),
-        nu0=tuple(map(float, ini["nu0"])),
-        offset_std=tuple(map(float, ini["offset_std"])),
+        offset=cast("tuple[float, float]", tuple(map(float, ini["offset"]))),
+        nu0=cast("tuple[float, float]", tuple(map(float, ini["nu0"]))),
+        offset_std=cast("tuple[float, float]", tuple(map(float, ini["offset_std"]))),
         x0=float(ini["x0"]),
         y0=float(ini["y0"]),
     )
@@ -811,7 +815,7 @@ def _is_own_log(name: str) -> bool:
 def clear_logs(out_dir: Path) -> list[str]:
     """Remove the MCAP logs of an earlier run of this job folder (a re-run replaces all of its
     files: no stale log beside a new ``metrics.json``). Returns the names removed."""
-    removed = []
+    removed: list[str] = []
     try:
         entries = list(os.scandir(out_dir))
     except OSError:
@@ -1201,8 +1205,13 @@ def batch_plan(cfg: DictConfig, *, overrides: Sequence[str] = ()) -> BatchPlan |
                         _instantiate(node, res[node])  # the constructors validate the value
             except ConfigError as exc:
                 raise _axis_error(key, f"value {_show(val)}: {exc}") from None
-    affects = {n: tuple(a for a in axes if a in keys) for n, keys in affects.items() if keys}
-    return BatchPlan(cfg=cfg, axes=axes, runs=runs, base=base, affects=affects)
+    return BatchPlan(
+        cfg=cfg,
+        axes=axes,
+        runs=runs,
+        base=base,
+        affects={n: tuple(a for a in axes if a in keys) for n, keys in affects.items() if keys},
+    )
 
 
 def batch_threads(requested: int, n_sims: int) -> int:
@@ -1222,7 +1231,8 @@ def batch_threads(requested: int, n_sims: int) -> int:
 
         if HydraConfig.initialized():
             hc = HydraConfig.get()
-            n_jobs = OmegaConf.select(hc, "launcher.n_jobs", default=None)
+            # HydraConfig.get() is the config node, typed by its schema (HydraConf)
+            n_jobs = OmegaConf.select(cast(DictConfig, hc), "launcher.n_jobs", default=None)
             if hc.mode == RunMode.MULTIRUN and isinstance(n_jobs, int) and n_jobs != 0:
                 share = cpus if n_jobs < 0 else n_jobs  # joblib: -1 = every CPU
     except Exception:  # pragma: no cover - no Hydra context
@@ -1391,8 +1401,9 @@ def run_batch(
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
                 for fut in pending:
-                    if fut.done() and not fut.cancelled() and fut.exception() is None and fut.result() is not None:
-                        runs[fut.result()["index"]] = fut.result()
+                    if fut.done() and not fut.cancelled() and fut.exception() is None:
+                        if (res := fut.result()) is not None:
+                            runs[res["index"]] = res
     finally:
         summarise(final=True, interrupted=interrupted)
     return record

@@ -44,6 +44,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 from nhmr_exp.files import atomic_write_text
 
@@ -309,7 +310,7 @@ def tuned_gains(study_dir: Path) -> tuple[dict[str, float], float] | None:
     path = Path(study_dir) / "optimization_results.yaml"
     if not path.is_file():
         return None
-    res = OmegaConf.to_container(OmegaConf.load(path))
+    res = cast(dict, OmegaConf.to_container(OmegaConf.load(path)))  # a mapping, written by the sweeper
     return {str(k): float(v) for k, v in (res.get("best_params") or {}).items()}, float(res["best_value"])
 
 
@@ -327,7 +328,7 @@ def study_budget(study_dir: Path) -> dict:
     """
     from omegaconf import OmegaConf
 
-    out = {
+    out: dict[str, Any] = {  # counters and sets of the values seen
         "trials": 0,
         "n_trials": set(),
         "sampler_seed": set(),
@@ -578,7 +579,8 @@ sampler_seed, startup_trials, controllers, overrides
     steps = []
     for g in GAIN_SETS:
         for c in s.controllers:
-            gains = tuned_gains(out / "tune" / c)[0] if g == "tuned" else {}
+            # every study finished in step 1 (tune() raised otherwise): tuned_gains is not None
+            gains = cast("tuple[dict[str, float], float]", tuned_gains(out / "tune" / c))[0] if g == "tuned" else {}
             steps.append((g, c, gains))
     env_eval = dict(env, NHMR_RESUME="1")
 

@@ -48,7 +48,7 @@ def _unknown_key_hint(text: str, base_overrides: list[str]) -> str:
     except Exception:
         return text
     if isinstance(node, DictConfig):
-        allowed = ", ".join(k for k in node.keys() if k != "_target_")
+        allowed = ", ".join(str(k) for k in node.keys() if k != "_target_")
         return f"{key}: unknown key under {parent or 'the root'}; allowed: {allowed}"
     return text
 

@@ -684,7 +684,8 @@ class RunWriter:
     def _reference(self, t, x, y, mats) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference pose (x_d, y_d, theta_d) [m, m, rad] at every sample of the block (class Notes)."""
         if self._planar:
-            return tuple(np.asarray(self._col(mats, k), dtype=float) for k in ("x_ref", "y_ref", "theta_ref"))
+            xr, yr, thr = (np.asarray(self._col(mats, k), dtype=float) for k in ("x_ref", "y_ref", "theta_ref"))
+            return xr, yr, thr
         vd1, thd, vdot1 = (self._col(mats, k) for k in ("vd1", "vd2", "vd_dot1"))
         if self._reduction == "y_theta":
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -745,13 +746,14 @@ class RunWriter:
             return
         self._closed = True
         try:
-            if self._path_poses and "/reference_path" in self._viz_ids:
+            t0 = self._path_t0  # set with the first pose
+            if self._path_poses and t0 is not None and "/reference_path" in self._viz_ids:
                 poses = self._path_poses
                 if len(poses) > MAX_PATH_POSES:
                     idx = np.linspace(0, len(poses) - 1, MAX_PATH_POSES).round().astype(int).tolist()
                     poses = [poses[i] for i in idx]
-                lt = int(round(self._path_t0 * 1e9))
-                msg = {"timestamp": _stamp(self._path_t0), "frame_id": "world", "poses": [_pose(*p) for p in poses]}
+                lt = int(round(t0 * 1e9))
+                msg = {"timestamp": _stamp(t0), "frame_id": "world", "poses": [_pose(*p) for p in poses]}
                 self._writer.add_message(
                     self._viz_ids["/reference_path"], lt, json.dumps(msg, separators=(",", ":")).encode(), lt, 0
                 )
@@ -1068,7 +1070,7 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
         fields = _schema_fields(schema)
         datas = scan.data.get(cid, [])
         if channel.message_encoding == CDR_MESSAGE_ENCODING:
-            if fields is None or schema.encoding != CDR_SCHEMA_ENCODING:
+            if fields is None or schema is None or schema.encoding != CDR_SCHEMA_ENCODING:
                 continue
             arr = _decode_cdr(datas, len(fields))
             t = arr[:, 0].copy()
@@ -1214,12 +1216,12 @@ def export_runs(
     NotAnMcapFile
         If an input is not an MCAP file.
     """
-    paths = [Path(p) for p in paths]
-    if not paths:
+    run_paths = [Path(p) for p in paths]
+    if not run_paths:
         raise ValueError("paths: at least one run to export")
-    prefixes = list(prefixes) if prefixes is not None else [f"/run{i}" for i in range(len(paths))]
-    if len(prefixes) != len(paths):
-        raise ValueError(f"prefixes: {len(prefixes)} given for {len(paths)} runs")
+    prefixes = list(prefixes) if prefixes is not None else [f"/run{i}" for i in range(len(run_paths))]
+    if len(prefixes) != len(run_paths):
+        raise ValueError(f"prefixes: {len(prefixes)} given for {len(run_paths)} runs")
     for p in prefixes:
         if not isinstance(p, str) or not p.startswith("/") or p.endswith("/") or len(p) < 2:
             raise ValueError(f"prefix={p!r}: must start with '/' and not end with '/', e.g. '/run0'")
@@ -1227,11 +1229,11 @@ def export_runs(
         raise ValueError(f"prefixes={prefixes!r}: must be unique")
     if compression not in COMPRESSIONS:
         raise ValueError(f"compression={compression!r}: must be one of {', '.join(COMPRESSIONS)}")
-    scans = [_scan(p, keep_data=True) for p in paths]
+    scans = [_scan(p, keep_data=True) for p in run_paths]
     counts: dict[str, int] = {}
     # written beside OUT and renamed at the end: a failure never leaves a half file or clobbers OUT
     atomic_write(out, lambda fh: _write_export(fh, scans, prefixes, compression, counts), binary=True)
-    return {"messages": counts, "incomplete": [str(p) for p, s in zip(paths, scans) if not s.complete]}
+    return {"messages": counts, "incomplete": [str(p) for p, s in zip(run_paths, scans) if not s.complete]}
 
 
 def _write_export(fh, scans: list, prefixes: list[str], compression: str, counts: dict[str, int]) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -33,7 +33,16 @@ def _sim_conf():
     return cls
 
 
-SimConf = _sim_conf()
+if TYPE_CHECKING:  # the type checker's view of the class built at import time
+
+    class SimConf:
+        """``sim.*``: the fields of ``SimSettings`` plus ``steady_state_from`` (see :func:`_sim_conf`)."""
+
+        def __init__(self, **fields: Any) -> None: ...
+        def __getattr__(self, name: str) -> Any: ...
+
+else:
+    SimConf = _sim_conf()
 
 
 @dataclass

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from nhmr_exp.model.controllers.law import HAVE_NUMBA, law_step, njit
+from nhmr_exp.model.controllers.law import HAVE_NUMBA, JitOptions, law_step, njit
 from nhmr_exp.model.guidance import reference_step
 from nhmr_exp.model.hardware import WS_SAT, WS_TAU, actuate, measure
 from nhmr_exp.model.robot import rhs_scalar, wheel_torques_scalar
@@ -35,7 +35,7 @@ __all__ = ["HAVE_NUMBA", "run"]
 # status codes returned by the kernel
 OK, DONE, NONFINITE_TAU, TAU_MAX, NONFINITE_STATE, STATE_MAX, SINGULAR = range(7)
 
-_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+_JIT = JitOptions(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 #: the plant of nhmr_exp.model.robot, compiled (one source for both loops); numpy's error model
 #: turns a division by zero into inf/nan, which the kernel reports as a non-finite state

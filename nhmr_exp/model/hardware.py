@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from nhmr_exp.model.controllers.law import njit
+from nhmr_exp.model.controllers.law import JitOptions, njit
 
 #: layout of the workspace ``ws``
 WS_TAU = 0  # applied wheel torques (right, left) [N m], held
@@ -45,7 +45,7 @@ WS_NSAT = 14  # number of saturated control instants
 WS_SAT = 15  # 1.0 while the held torque is saturated
 WS_SIZE = 16
 
-_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+_JIT = JitOptions(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 
 def workspace(z0: np.ndarray) -> np.ndarray:

@@ -382,7 +382,12 @@ def simulate(
     n_ctrl = n // ratio + 1
     t = np.arange(n_rec) * dt
     vd, vdd, vddd = trajectory.evaluate(t)
-    pr = np.ascontiguousarray(trajectory.evaluate_planar(t)) if planar else np.zeros((1, 7))
+    # isinstance again (= planar) so that the type checker narrows the trajectory
+    pr = (
+        np.ascontiguousarray(trajectory.evaluate_planar(t))
+        if isinstance(trajectory, PlanarTrajectory)
+        else np.zeros((1, 7))
+    )
     td = np.zeros((n_rec, 3))
     # independent streams: the disturbance, the sensor noise and the initial offset do not
     # shift each other when one of them changes (horizon, dt, noise on/off)
@@ -417,7 +422,7 @@ def simulate(
     sig = allocate_signals(controller, t, vd, vdd, vddd, td, ratio=ratio, pr=pr if planar else None)
     user_block = on_block
 
-    def on_block(sg, k0, k1):  # noqa: F811 - the controller's logs to the plant grid first
+    def block_done(sg, k0, k1):  # the controller's logs to the plant grid first, then the caller's
         expand_logs(sg, controller.log, k0, k1, ratio)
         if user_block is not None:
             user_block(sg, k0, k1)
@@ -436,12 +441,12 @@ def simulate(
             z0=z,
             sim=sim,
             sig=sig,
-            on_block=on_block,
+            on_block=block_done,
             block_steps=block_steps,
             should_stop=should_stop,
             setup=setup,
         )
-        return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, info)
+        return _finish(sig, status, reason, k_done, k_block, n_rec, block_done, sim, reduction, controller, info)
 
     state_cols = [sig["x"], sig["y"], sig["theta"], sig["arc"], sig["nu1"], sig["nu2"]]
     eta_c = (sig["eta1"], sig["eta2"], sig["eta_dot1"], sig["eta_dot2"])
@@ -553,12 +558,12 @@ def simulate(
             break
         z = z_new
         if (k + 1) % block_steps == 0:
-            on_block(sig, k_block, k + 1)
+            block_done(sig, k_block, k + 1)
             k_block = k + 1
             if should_stop is not None and should_stop():
                 status, reason, k_done = "interrupted", f"stopped by request at t={t[k + 1]:.6g} s", k + 1
                 break
-    return _finish(sig, status, reason, k_done, k_block, n_rec, on_block, sim, reduction, controller, info)
+    return _finish(sig, status, reason, k_done, k_block, n_rec, block_done, sim, reduction, controller, info)
 
 
 #: signal -> (controller log key, column or None)

@@ -17,6 +17,7 @@ returns the Markdown to append to ``report.md`` ("" otherwise).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -203,9 +204,9 @@ def implementation_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _paths(jobs: Iterable[Any]) -> dict[str, dict[str, dict]]:
+def _paths(jobs: Iterable[Any]) -> dict[str, dict[str, Mapping]]:
     """trajectory -> controller -> the first completed run's ``path`` (from metrics.json)."""
-    out: dict[str, dict[str, dict]] = {}
+    out: dict[str, dict[str, Mapping]] = {}
     for job in jobs:
         m = job.metrics
         params = m.get("sweep_params") if isinstance(m.get("sweep_params"), Mapping) else {}
@@ -263,7 +264,7 @@ def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Se
     files = []
     for fmt in formats:
         path = out / f"cartesian_xy.{fmt}"
-        atomic_write(path, lambda fh, fmt=fmt: fig.savefig(fh, format=fmt, dpi=130), binary=True)
+        atomic_write(path, functools.partial(fig.savefig, format=fmt, dpi=130), binary=True)
         files.append(path)
     plt.close(fig)
     return files

@@ -15,11 +15,13 @@ The cost of a simulation is ``J = L2[eta1] + L2[eta2] + w * energy``
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import cast
 
 import matplotlib
 import numpy as np
@@ -227,7 +229,7 @@ def gains_table(
         res_path = Path(out) / "tune" / c / "optimization_results.yaml"
         if not res_path.is_file():
             continue
-        res = OmegaConf.to_container(OmegaConf.load(res_path))
+        res = cast(dict, OmegaConf.to_container(OmegaConf.load(res_path)))  # a mapping (the sweeper's)
         for key, val in (res.get("best_params") or {}).items():
             paper = _paper_value(Path(out) / "eval" / "paper" / c / ".hydra" / "config.yaml", str(key))
             if isinstance(paper, list):
@@ -332,7 +334,7 @@ def heldout_figure(table: pd.DataFrame, out_dir: Path, *, formats: Sequence[str]
         np.atleast_1d(axes)[0].legend(handles=handles, loc="best")
         for fmt in formats:
             path = Path(out_dir) / f"fair_heldout.{fmt}"
-            atomic_write(path, lambda fh, fmt=fmt: fig.savefig(fh, format=fmt, dpi=200), binary=True)
+            atomic_write(path, functools.partial(fig.savefig, format=fmt, dpi=200), binary=True)
             paths.append(path)
     return paths
 

@@ -18,6 +18,7 @@ import os
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 import numpy as np
@@ -26,6 +27,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from nhmr_exp.report.common import ReportIOError, atomic_write, controller_label, controller_sort_key
+
+if TYPE_CHECKING:
+    from matplotlib.typing import RcKeyType
 
 __all__ = [
     "ENVELOPE_BUCKETS",
@@ -76,7 +80,7 @@ FONT_SIZE = 8
 PNG_DPI = 200
 _LEGEND_ROW = 0.17  # inches per legend entry (outside, above the panels)
 
-_RC = {
+_RC: dict[RcKeyType, Any] = {
     "font.size": FONT_SIZE,
     "axes.titlesize": FONT_SIZE,
     "axes.labelsize": FONT_SIZE,
@@ -98,7 +102,7 @@ _RC = {
 # the rest cycle (in display order) through the remaining ones.
 _FIXED_COLORS = {"fosmc_rbf": "#0072B2", "fosmc_rbf_nochi": "#009E73", "smc_rbf": "#D55E00"}
 _OTHER_COLORS = ("#CC79A7", "#E69F00", "#56B4E9", "#882255", "#999933", "#44AA99", "#332288", "#AA4499")
-_REF_STYLE = {"color": "black", "linestyle": "--", "linewidth": 0.9}
+_REF_STYLE: dict[str, Any] = {"color": "black", "linestyle": "--", "linewidth": 0.9}
 
 # Symbol and unit of each reduced coordinate, per reduction (mathtext).
 _REDUCTIONS: dict[str, dict[str, tuple[str, str]]] = {
@@ -115,7 +119,12 @@ _GENERIC = {"v1": ("{v_1}", ""), "v2": ("{v_2}", ""), "nu1": (r"{\nu_1}", ""), "
 
 
 # Grayscale-safe: every controller also gets its own line style and marker.
-_FIXED_STYLES = {"fosmc_rbf": ("-", "o"), "fosmc_rbf_nochi": ("--", "^"), "smc_rbf": (":", "s")}
+#: (line style: a name or matplotlib's (offset, on-off dash sequence), marker)
+_FIXED_STYLES: dict[str, tuple[str | tuple[int, tuple[int, ...]], str]] = {
+    "fosmc_rbf": ("-", "o"),
+    "fosmc_rbf_nochi": ("--", "^"),
+    "smc_rbf": (":", "s"),
+}
 _OTHER_STYLES = (
     ("-.", "D"),
     ((0, (5, 1, 1, 1, 1, 1)), "v"),
@@ -376,10 +385,11 @@ def _inset(ax, curves: Sequence[tuple[np.ndarray, np.ndarray, dict]]) -> None:
         if keep.sum() >= 2:
             _plot(ins, t[keep], y[keep], **{**style, "markevery": (0.05, 0.25)})
             shown.append(y[keep])
-    if not shown:
+    rng = _finite_range(shown)  # None exactly when no curve was shown
+    if rng is None:
         ins.remove()
         return
-    lo, hi = _finite_range(shown)
+    lo, hi = rng
     pad = 0.08 * (hi - lo) if hi > lo else max(abs(hi), 1e-12) * 0.1
     ins.set_xlim(t0, t1)
     ins.set_ylim(lo - pad, hi + pad)
@@ -476,7 +486,7 @@ def reference_path(frame: pd.DataFrame, reduction: str) -> tuple[np.ndarray, np.
     the initial error η(0) along the path (for ``y_theta`` y_d(0) is recorded, x_d(0) = x(0))."""
     t, vd1, vd2, vdd1 = (_series(frame, c) for c in ("time", "vd1", "vd2", "vd_dot1"))
     x, y = _series(frame, "x"), _series(frame, "y")
-    if any(a is None for a in (t, vd1, vd2, vdd1, x, y)) or t.size < 2:
+    if t is None or vd1 is None or vd2 is None or vdd1 is None or x is None or y is None or t.size < 2:
         return None
 
     def integrate(rate: np.ndarray, start: float) -> np.ndarray:

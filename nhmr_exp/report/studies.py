@@ -50,7 +50,7 @@ def _summary(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
         status = _status_array(sub)
         done = status == "completed"
         values = _per_run(sub[done])
-        row = dict(zip(keys, (str(k) for k in key)))
+        row: dict[str, str | int | float] = dict(zip(keys, (str(k) for k in key)))
         row.update(n_runs=int(len(sub)), n=int(done.sum()), n_diverged=int((status == "diverged").sum()))
         for q in QUANTITIES:
             v = np.asarray(values[q], dtype=float)
@@ -99,7 +99,8 @@ def definitions_sentence(table: pd.DataFrame | None) -> str:
     """One plain sentence: which treatment gives the paper's ordering, and what the others do."""
     if table is None:
         return ""
-    holds, fails = [], []
+    holds: list[tuple[str, tuple[bool, bool], pd.DataFrame]] = []
+    fails: list[tuple[str, tuple[bool, bool], pd.DataFrame]] = []
     for d in sorted(table["definition"].unique(), key=lambda d: _order_key(d, DEFINITION_ORDER)):
         sub = table[table["definition"] == d]
         res = _ordering_holds(sub)

@@ -380,7 +380,7 @@ def table1_latex(table: pd.DataFrame) -> str:
     ``\usepackage{booktabs,siunitx}``.
     """
     rows = table.to_dict("records")
-    paper_vals = {0: [], 1: []}
+    paper_vals: dict[int, list[float]] = {0: [], 1: []}
     for row in rows:
         pp = _paper(row)
         if pp:
@@ -1283,11 +1283,15 @@ def _report_markdown(
         if reason:
             line += f" — {_md_escape(reason)}"
         if job.batched:
-            batch = job.metrics.get("batch") if isinstance(job.metrics.get("batch"), Mapping) else {}
-            counts = batch.get("counts") if isinstance(batch.get("counts"), Mapping) else {}
+            batch = job.metrics.get("batch")
+            batch = batch if isinstance(batch, Mapping) else {}
+            by_status = batch.get("counts")
+            by_status = by_status if isinstance(by_status, Mapping) else {}
             line += f"; batch of {len(job.runs or ())} simulations"
-            if counts:
-                line += " (" + ", ".join(f"{_md_escape(str(v))} {_md_escape(str(k))}" for k, v in counts.items()) + ")"
+            if by_status:
+                line += (
+                    " (" + ", ".join(f"{_md_escape(str(v))} {_md_escape(str(k))}" for k, v in by_status.items()) + ")"
+                )
         for note in job.notes:
             line += f"; {_md_escape(note)}"
         if rec.state == "missing":

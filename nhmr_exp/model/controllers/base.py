@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -48,6 +48,9 @@ from nhmr_exp.model.controllers.law import (
     law_step,
 )
 from nhmr_exp.model.neural import RBFNetwork, make_centres
+
+if TYPE_CHECKING:
+    from nhmr_exp.model.fractional import FarField
 
 SWITCHING = tuple(SWITCHING_CODES)
 ADAPTATIONS = tuple(ADAPTATION_CODES)
@@ -98,7 +101,7 @@ def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
     """A :class:`Law` record with every field this law does not use set to a neutral value
     (the types stay the same for every controller, so the kernel compiles once)."""
     z1, z2 = np.zeros(1), np.zeros((1, 2))
-    base = dict(
+    base: dict[str, Any] = dict(
         kind=NEURAL,
         fractional=0,
         definition=0,
@@ -164,6 +167,8 @@ class CompiledController:
 
     #: True if :meth:`reset` needs the plant (``robot=``) for a nominal model
     uses_model: bool = False
+    #: the far history of the GL sums (fractional surfaces only; set by the law's builder)
+    _far: FarField | None
 
     # -- to be provided by the subclasses -----------------------------------
     def _make_law(self, dt: float, n_steps: int, robot) -> Law:
@@ -428,7 +433,8 @@ class FractionalSurfaceMixin:
     """
 
     n_in = 8
-    input_families = ("eta", "eta_dot", "frac1", "frac2")
+    input_families: tuple[str, ...] = ("eta", "eta_dot", "frac1", "frac2")
+    _far: FarField | None
 
     def _init_fractional(self, alpha: float, definition: str, memory_s: float | None, ramp_s: float = 0.5) -> None:
         self.ramp_s = float(ramp_s)

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
+from typing import Literal, TypedDict
 
 from nhmr_exp.model.robot import nominal_terms
 
@@ -57,11 +58,22 @@ try:  # numba is a dependency, but keep the reference path usable without it
 except ImportError:  # pragma: no cover
     HAVE_NUMBA = False
 
-    def njit(*args, **kwargs):
+    # stand-in decorator; mypy keeps checking every call against numba's own stub
+    def njit(*args, **kwargs):  # type: ignore[no-redef]  # redefines the import on purpose
         def deco(f):
             return f
 
         return deco if not (args and callable(args[0])) else args[0]
+
+
+class JitOptions(TypedDict, total=False):
+    """The keyword options of ``njit`` used by the compiled kernels (numba's ``_JITOptions``)."""
+
+    cache: bool
+    nogil: bool
+    fastmath: bool
+    error_model: Literal["python", "numpy"]
+    inline: Literal["never", "always"]
 
 
 #: Law.kind
