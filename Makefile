@@ -31,7 +31,10 @@ setup: $(TEST_STAMP) ## Create .venv and install the project with its test extra
 run: $(RUN_STAMP) ## Reproduce Table 1 and Figures 1-6 of the paper (nhmr-exp paper), report under runs/paper/
 	$(BIN)/nhmr-exp paper
 
-test: $(TEST_STAMP) ## Run the default test suite (slow ones are in test-slow)
+test: $(TEST_STAMP) ## Lint (ruff), type-check (mypy), then run the default test suite (slow ones: test-slow)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest $(PYTEST_FLAGS)
 
 test-slow: $(TEST_STAMP) ## Run only the tests marked slow (CI runs them too)

@@ -37,9 +37,7 @@ def test_every_readme_example_runs(tmp_path):
         if "<stamp>" in line:
             assert last_run is not None, line
             line = line.replace("runs/single/<stamp>", str(last_run.relative_to(tmp_path)))
-        proc = subprocess.run(
-            shlex.split(line), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1200
-        )
+        proc = subprocess.run(shlex.split(line), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=1200)
         assert proc.returncode == 0, f"{line}\n{proc.stderr[-3000:]}"
         found = re.search(r"run folder: (\S+)", proc.stderr)
         if found and (tmp_path / found.group(1) / "run.mcap").is_file():

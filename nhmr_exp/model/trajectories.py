@@ -175,26 +175,8 @@ class FigureEight(Trajectory):
         dsp2 = 2 * (xd * xdd + yd * ydd)
         thdd = (dcross * sp2 - cross * dsp2) / sp2**2
         spd = (xd * xdd + yd * ydd) / sp
-        # arc length: composite 8-point Gauss-Legendre between the sorted
-        # requested times and knots every 0.3/omega (round-off accurate on
-        # every panel, whatever the spacing of the requested times)
-        h_max = 0.3 / self.omega
-        t_flat = t.ravel()
-        lo_t = min(float(t_flat.min()), 0.0) if t_flat.size else 0.0
-        hi_t = max(float(t_flat.max()), 0.0) if t_flat.size else 0.0
-        k_lo = math.floor(lo_t / h_max)
-        knots = np.arange(k_lo, math.ceil(hi_t / h_max) + 1) * h_max  # includes 0
-        allt = np.concatenate([t_flat, knots])
-        order = np.argsort(allt, kind="stable")
-        ts = allt[order]
-        xg, wg = np.polynomial.legendre.leggauss(8)
-        mid, half = 0.5 * (ts[1:] + ts[:-1]), 0.5 * (ts[1:] - ts[:-1])
-        nodes = mid[:, None] + half[:, None] * xg[None, :]
-        cum = np.concatenate([[0.0], np.cumsum((self._speed(nodes) * wg[None, :]).sum(axis=1) * half)])
-        i_zero = int(np.flatnonzero(order == t_flat.size - k_lo)[0])  # position of the knot t = 0
-        s_all = np.empty_like(allt)
-        s_all[order] = cum - cum[i_zero]
-        s_d = s_all[: t_flat.size].reshape(t.shape)
+        # arc length: composite 8-point Gauss-Legendre with knots every 0.3/omega (arc_length)
+        s_d = arc_length(self._speed, t, 0.3 / self.omega)
         vd = np.stack([s_d, theta], axis=-1)
         return vd, np.stack([sp, thd], axis=-1), np.stack([spd, thdd], axis=-1)
 
