@@ -131,6 +131,10 @@ def task(cfg: DictConfig) -> float:
     """
     from nhmr_exp.experiment import ConfigError, completed_record, objective, run_job
 
+    # A log line that cannot be written (app.log on a full disk) must not print a traceback
+    # over the one-line error: logging's public switch for handler errors, in this job's process.
+    logging.raiseExceptions = False
+
     start_parent_watchdog()
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)

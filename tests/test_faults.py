@@ -215,3 +215,37 @@ def test_sigkill_of_a_parallel_sweep_leaves_no_worker_and_resume_finishes_it(tmp
     assert res.returncode == 0, err
     assert "4 jobs: 4 completed" in err
     assert (out + err).count("skipped: already completed") == len(done_before)
+
+
+@pytest.mark.slow
+def test_a_full_disk_is_one_line_and_exit_1(tmp_path):
+    """The log fills a 300 kB tmpfs mid-run: one error line naming the cause, exit 1, no traceback
+    (app.log's own failure included), and metrics.json left whole (the last record written)."""
+    import shutil
+    import subprocess
+    import sys
+
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("needs root and mount(8) to make a small full file system (tmpfs)")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    made = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)], capture_output=True, text=True
+    )
+    if made.returncode != 0:
+        pytest.skip(f"mount -t tmpfs failed: {made.stderr.strip().splitlines()[:1]}")
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "nhmr_exp.cli", "run", "sim.duration=20", f"hydra.run.dir={disk / 'r'}"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert proc.returncode == 1, proc.stderr
+        lines = [line for line in proc.stderr.splitlines() if line.strip()]
+        assert lines == [lines[0]] and "No space left on device" in lines[0], proc.stderr[-2000:]
+        assert "Traceback" not in proc.stderr
+        json.loads((disk / "r" / "metrics.json").read_text())  # whole, not a part
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)

@@ -182,7 +182,10 @@ def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
 @pytest.mark.parametrize(
     "log, topics",
     [
-        ("log=json", ["/state", "/reference", "/error", "/sliding", "/control", "/adaptation", "/disturbance"]),
+        (
+            "log=json",
+            ["/state", "/reference", "/error", "/sliding", "/control", "/adaptation", "/disturbance", "/planar"],
+        ),
         ("log=fast", ["/step"]),
     ],
 )

@@ -14,7 +14,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from nhmr_exp.report import tables as report
 from nhmr_exp.report.tables import NotASweep, build_report, find_jobs, metrics_frame, table1, write_tables
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -551,8 +550,10 @@ def test_build_report_rejects_non_sweep(tmp_path):
 
 
 def test_atomic_write_reports_one_line_error_naming_path(tmp_path):
+    from nhmr_exp.report.common import atomic_write
+
     (tmp_path / "a_file").write_text("not a folder")
     target = tmp_path / "a_file" / "x.txt"  # its folder cannot be made: a file is in the way
     with pytest.raises(OSError) as info:
-        report.atomic_write(target, lambda fh: fh.write("x"))
+        atomic_write(target, lambda fh: fh.write("x"))
     assert str(target) in str(info.value) and "\n" not in str(info.value)
