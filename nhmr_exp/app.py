@@ -201,4 +201,9 @@ def _energy_weight(cfg: DictConfig) -> float | None:
 main = hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")(task)
 
 if __name__ == "__main__":
-    main()
+    # Run the task of the *imported* module: launchers that pickle the task function (submitit,
+    # Ray) then pickle it by reference (nhmr_exp.app.task); from __main__, cloudpickle would
+    # pickle it by value with its globals (the watchdog's lock cannot be pickled).
+    from nhmr_exp.app import main as imported_main
+
+    imported_main()

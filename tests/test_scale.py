@@ -182,3 +182,30 @@ def test_tune_gains_runs_optuna_on_the_task_objective(cli, tmp_path):
 
 
 # The real SLURM and Ray sweeps (a one-node SLURM, a local Ray in .venv-ray) are in tests/test_cluster.py.
+
+
+@pytest.mark.slow
+def test_the_hydra_entry_point_pickles_its_task_by_reference(tmp_path):
+    """`python -m nhmr_exp.app -m` with a launcher that pickles the task (submitit, Ray): the task
+    must travel by reference, not by value from __main__ with the module's globals (a lock)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "nhmr_exp.app",
+            "-m",
+            "hydra/launcher=submitit_local",
+            *TINY,
+            "seed=0,1",
+            f"hydra.sweep.dir={tmp_path / 'sw'}",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert sorted(m["status"] for m in _jobs(tmp_path / "sw").values()) == ["completed", "completed"]
