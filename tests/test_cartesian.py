@@ -167,6 +167,7 @@ def _app(args, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
+@pytest.mark.slow  # end to end (sweeps, subprocesses, reports): CI runs it in make test-slow
 def test_cartesian_experiment_end_to_end(tmp_path):
     from nhmr_exp.report import build_report
 
@@ -192,6 +193,7 @@ def test_cartesian_experiment_end_to_end(tmp_path):
     assert "## Cartesian tracking" in Path(report).read_text()
 
 
+@pytest.mark.slow  # end to end (sweeps, subprocesses, reports): CI runs it in make test-slow
 def test_implementation_experiment_end_to_end(tmp_path):
     from nhmr_exp.report import build_report
 

@@ -199,6 +199,7 @@ def test_a_bad_callback_target_is_hydras_compact_error(tmp_path):
         assert "nomod.P" in proc.stderr and "Traceback" not in proc.stderr, (cmd, proc.stderr)
 
 
+@pytest.mark.slow  # end to end (sweeps, subprocesses, reports): CI runs it in make test-slow
 def test_console_entry_point_survives_closed_output_streams(tmp_path):
     import subprocess
     import sys
@@ -290,6 +291,7 @@ def test_config_dir_adds_a_config_group_option(cli, tmp_path):
     assert res.exit_code == 2 and "stiff" in res.output
 
 
+@pytest.mark.slow  # end to end (sweeps, subprocesses, reports): CI runs it in make test-slow
 def test_debug_shows_the_traceback_of_an_error_during_the_run(tmp_path):
     import subprocess
     import sys

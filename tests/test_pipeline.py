@@ -81,6 +81,7 @@ def test_mcap_round_trip_equals_simulation(cli, tmp_path):
     np.testing.assert_array_equal(sig["time"], result.time)
 
 
+@pytest.mark.slow  # end to end (sweeps, subprocesses, reports): CI runs it in make test-slow
 def test_multirun_joblib_and_report(cli, tmp_path):
     res = cli(
         "sweep",

@@ -125,6 +125,7 @@ def test_single_simulation_job_reads_as_one_row(tmp_path):
     assert frame.loc[0, "l2.eta1"] == pytest.approx(0.01)
 
 
+@pytest.mark.slow  # end to end (sweeps, subprocesses, reports): CI runs it in make test-slow
 @pytest.mark.parametrize("reduction", ["../../escape", "/abs/path", ["y_theta"], "no such reduction", 7])
 def test_unexpected_reduction_is_a_report_line_and_never_a_path(tmp_path, reduction):
     root = tmp_path / "sweep"

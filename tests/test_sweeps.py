@@ -51,6 +51,7 @@ def test_sweep_runs_on_hydras_basic_sweeper_and_launcher(cli, tmp_path):
     assert "sweep folder: sw  (4 jobs: 4 completed)" in res.output
 
 
+@pytest.mark.slow  # end to end (sweeps, subprocesses, reports): CI runs it in make test-slow
 def test_jobs_option_is_hydras_joblib_launcher_and_gives_the_serial_numbers(cli, tmp_path):
     args = ["--no-report", *SHORT, "controller=smc_rbf,fosmc_rbf_nochi,fosmc_rbf", "seed=0,1"]
     res = cli("sweep", "-j", "2", *args, "hydra.sweep.dir=par")
