@@ -46,7 +46,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
-from nhmr_exp.files import atomic_write_text
+from nhmr_exp.files import atomic_write_text, read_json
 
 __all__ = [
     "CONTROLLERS",
@@ -296,13 +296,6 @@ def eval_command(
 # ---------------------------------------------------------------------------
 
 
-def _read_json(path: Path):
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def tuned_gains(study_dir: Path) -> tuple[dict[str, float], float] | None:
     """``(best_params, best_value)`` of a finished study (``optimization_results.yaml``), else None."""
     from omegaconf import OmegaConf
@@ -339,7 +332,7 @@ def study_budget(study_dir: Path) -> dict:
         "simulations": 0,
     }
     for job in sorted(Path(study_dir).iterdir()) if Path(study_dir).is_dir() else ():
-        rec = _read_json(job / "metrics.json") if job.name.isdigit() else None
+        rec = read_json(job / "metrics.json") if job.name.isdigit() else None
         if rec is None:
             continue
         out["trials"] += 1
@@ -541,7 +534,7 @@ sampler_seed, startup_trials, controllers, overrides
     for c in s.controllers:
         sdir = out / "tune" / c
         spec = s.study(c)
-        have = _read_json(sdir / "study.json")
+        have = read_json(sdir / "study.json")
         if tuned_gains(sdir) is not None:
             if have == spec:
                 say(f"tune {c}: done before, kept ({sdir})")
@@ -589,7 +582,7 @@ sampler_seed, startup_trials, controllers, overrides
         rdir = out / "eval" / g / c
         rdir.mkdir(parents=True, exist_ok=True)
         rc = runner(eval_command(s, c, rdir, gains, threads=threads), rdir / "eval.log", env_eval)
-        rec = _read_json(rdir / "metrics.json")
+        rec = read_json(rdir / "metrics.json")
         if rc != 0 or rec is None or rec.get("status") != "completed":
             raise FairError(f"eval/{g}/{c}: the evaluation failed (exit code {rc}); see {rdir / 'eval.log'}")
         say(f"eval {g} {c}: done")

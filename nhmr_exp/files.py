@@ -6,6 +6,7 @@ the project.
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 from collections.abc import Callable
@@ -79,3 +80,12 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[Any]], object], *,
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write`)."""
     atomic_write(path, lambda fh: fh.write(text))
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """The JSON content of ``path``, or ``None`` if it cannot be read or parsed (a job folder that
+    is missing its file, or holds a half-written or foreign one)."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None

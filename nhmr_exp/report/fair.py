@@ -30,6 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from nhmr_exp.files import read_json
 from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
 from nhmr_exp.report.plots import controller_colors
 from nhmr_exp.report.tables import CI_LEVEL, PAPER_RANKING, t_interval
@@ -70,13 +71,6 @@ def mean_ci(values: Sequence[float] | np.ndarray, level: float = CI_LEVEL) -> tu
     return (float(v.mean()), lo, hi, int(v.size))
 
 
-def _read_json(path: Path):
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def heldout_frame(out: Path, *, energy_weight: float) -> pd.DataFrame:
     """One row per held-out simulation: ``gains`` (tuned | paper), ``controller``, ``seed``,
     ``scale`` (disturbance amplitude), ``status``, ``L2_eta1`` [m], ``L2_eta2`` [rad],
@@ -87,7 +81,7 @@ def heldout_frame(out: Path, *, energy_weight: float) -> pd.DataFrame:
     for g in GAIN_SETS:
         base = Path(out) / "eval" / g
         for cdir in sorted(base.iterdir()) if base.is_dir() else ():
-            rec = _read_json(cdir / "metrics.json")
+            rec = read_json(cdir / "metrics.json")
             if not rec:
                 continue
             for run in rec.get("runs") or []:
@@ -345,7 +339,7 @@ def write_report(out: Path, budgets: Mapping[str, dict]) -> Path:
     ``budgets`` maps each controller to the budget its study actually used, as read back from its
     trial folders by the flow (:func:`nhmr_exp.fair.study_budget`)."""
     out = Path(out)
-    manifest = _read_json(out / "fair.json") or {}
+    manifest = read_json(out / "fair.json") or {}
     settings = manifest.get("settings") or {}
     w = float(settings.get("energy_weight", 0.0))
     controllers = sorted(
