@@ -350,6 +350,11 @@ def check_values(resolved: Mapping, located: Mapping[str, Any] | None = None) ->
     for key, val in _walk({k: v for k, v in resolved.items() if k != "batch"}, ""):
         if isinstance(val, float) and math.isnan(val):
             raise ConfigError(f"{key}=nan: must be a number (NaN is never a valid value)")
+    w = (resolved.get("objective") or {}).get("energy_weight", 0.0)
+    _check(
+        _is_number(w) and math.isfinite(float(w)) and float(w) >= 0,
+        f"objective.energy_weight={_show(w)}: must be a finite number >= 0",
+    )
     gains = resolved.get("gains")
     if isinstance(gains, dict):
         for sub, spec in _GAIN_SPECS.items():

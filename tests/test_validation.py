@@ -98,6 +98,7 @@ def test_limits_can_be_raised():
         ("gains.rbf.n_nodes=2.5", "gains.rbf.n_nodes=2.5: must be a whole number"),
         ("initial.x0=nan", "initial.x0=nan: must be a number"),
         ("initial.x0=inf", "initial.x0=inf: must be a finite number"),
+        ("objective.energy_weight=-1", "objective.energy_weight=-1.0: must be a finite number >= 0"),
         ("initial.offset=[0.1,inf]", "initial.offset=[0.1, inf]: must be 2 finite numbers"),
         ("initial.offset=[0.1]", "initial.offset=[0.1]: must be 2 finite numbers"),
         ("measurement.std_v=[1,2,3]", "measurement.std_v=[1.0, 2.0, 3.0]"),
