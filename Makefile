@@ -5,6 +5,8 @@ BIN    := $(VENV)/bin
 RUN_STAMP  := $(VENV)/.run-stamp
 TEST_STAMP := $(VENV)/.test-stamp
 PYTEST_FLAGS ?=
+# workers of the default suite (pytest-xdist): auto = one per core; 0 runs it in this process
+PYTEST_WORKERS ?= auto
 
 .DEFAULT_GOAL := help
 .PHONY: help setup run test test-slow test-all lint bench clean
@@ -35,7 +37,7 @@ test: $(TEST_STAMP) ## Lint (ruff), type-check (mypy), then run the default test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest $(PYTEST_FLAGS)
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadscope $(PYTEST_FLAGS)
 
 test-slow: $(TEST_STAMP) ## Run only the tests marked slow (CI runs them too)
 	$(BIN)/python -m pytest -m slow $(PYTEST_FLAGS) || test $$? -eq 5

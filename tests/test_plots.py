@@ -75,28 +75,35 @@ def _png_size(path: Path) -> tuple[int, int]:
     return width, height
 
 
-def test_make_figures_writes_8_figures_in_every_format(runs, tmp_path):
+@pytest.fixture(scope="module")
+def drawn(runs, tmp_path_factory):
+    """One make_figures call in the default formats (PNG and PDF), shared by the tests of its files."""
     import matplotlib.pyplot as plt
 
+    out = tmp_path_factory.mktemp("figs")
     open_before = plt.get_fignums()
-    paths = make_figures(runs, tmp_path / "figs", formats=("png", "pdf"))
+    paths = make_figures(runs, out, formats=("png", "pdf"))
+    return out, paths, open_before, plt.get_fignums()
+
+
+def test_make_figures_writes_8_figures_in_every_format(drawn):
+    out, paths, open_before, open_after = drawn
     assert [p.name for p in paths] == [f"{s}.{ext}" for s in STEMS for ext in ("png", "pdf")]
     assert list(FIGURES) == STEMS
     for p in paths:
         assert p.is_file() and p.stat().st_size > 1000
         head = p.read_bytes()[:8]
         assert head == PNG_SIGNATURE if p.suffix == ".png" else head.startswith(b"%PDF-")
-    assert sorted(x.name for x in (tmp_path / "figs").iterdir()) == sorted(p.name for p in paths)  # no temp files
-    assert plt.get_fignums() == open_before  # nothing left open in pyplot's registry
+    assert sorted(x.name for x in out.iterdir()) == sorted(p.name for p in paths)  # no temp files
+    assert open_after == open_before  # nothing left open in pyplot's registry
 
 
-def test_png_is_paper_sized_at_200_dpi(runs, tmp_path):
-    paths = make_figures(runs, tmp_path, formats=("png",))
-    assert len(paths) == 8
-    w, h = _png_size(tmp_path / "fig1_position_errors.png")
+def test_png_is_paper_sized_at_200_dpi(drawn):
+    out = drawn[0]
+    w, h = _png_size(out / "fig1_position_errors.png")
     assert w == round(3.5 * 200)  # one column wide
     assert h >= 2 * 2.6 * 200  # two stacked panels
-    w3, h3 = _png_size(tmp_path / "fig3_v1_tracking.png")
+    w3, h3 = _png_size(out / "fig3_v1_tracking.png")
     assert w3 == 700 and 2 * 2.6 * 200 <= h3  # tracking panel + error panel
 
 
@@ -105,7 +112,11 @@ def test_formats_are_validated_and_runs_required(runs, tmp_path):
         make_figures(runs, tmp_path, formats=("bmpx",))
     with pytest.raises(ValueError):
         make_figures({}, tmp_path)
-    paths = make_figures(runs, tmp_path / "svg", formats=(".SVG",))
+    assert not list(tmp_path.iterdir())  # refused before anything is drawn
+    assert plots._check_formats([".SVG", "png", "PNG"]) == ["svg", "png"]  # normalised, duplicates dropped
+    # any format matplotlib writes goes through the same path: one figure set in SVG
+    one = {"fosmc_rbf": runs["fosmc_rbf"]}
+    paths = make_figures(one, tmp_path / "svg", formats=(".SVG",))
     assert [p.suffix for p in paths] == [".svg"] * 8
     assert paths[0].read_text(encoding="utf-8").lstrip().startswith("<?xml")
 
@@ -155,8 +166,9 @@ def test_axis_labels_follow_the_reduction(reduction, v1, nu2):
 # --------------------------------------------------------------------------
 
 
-def test_pdf_embeds_truetype_fonts_not_type3(runs, tmp_path):
-    paths = make_figures(runs, tmp_path, formats=("pdf",))
+def test_pdf_embeds_truetype_fonts_not_type3(drawn):
+    paths = [p for p in drawn[1] if p.suffix == ".pdf"]
+    assert len(paths) == 8
     for path in paths:
         data = path.read_bytes()
         subtypes = set(re.findall(rb"/Subtype\s*/(Type3|TrueType|Type0|CIDFontType2|Type1)", data))

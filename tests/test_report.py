@@ -512,7 +512,24 @@ def test_build_report_survives_missing_recordings(sweep, tmp_path):
     assert text.count("no run.mcap") == N_JOBS
 
 
-def test_build_report_reports_unreadable_recording_and_falls_back(sweep, tmp_path):
+@pytest.fixture
+def drawn_runs(monkeypatch):
+    """make_figures replaced by a recorder (the figures themselves: test_plots and `built`)."""
+    from nhmr_exp.report import plots
+
+    calls: list[dict] = []
+
+    def record(runs, out_dir, *, reduction, formats, diverged):
+        calls.append(dict(runs))
+        path = Path(out_dir) / "fig1_position_errors.png"
+        path.write_bytes(PNG_SIGNATURE)
+        return [path]
+
+    monkeypatch.setattr(plots, "make_figures", record)
+    return calls
+
+
+def test_build_report_reports_unreadable_recording_and_falls_back(sweep, tmp_path, drawn_runs):
     def loader(path):
         if Path(path).parent.name == "0":
             raise ValueError("not an MCAP file")
@@ -523,10 +540,12 @@ def test_build_report_reports_unreadable_recording_and_falls_back(sweep, tmp_pat
     (line0,) = [ln for ln in text.splitlines() if ln.startswith("- `0`")]
     assert "unreadable run.mcap" in line0 and "not an MCAP file" in line0
     assert "`1` (completed)" in text  # the next completed fosmc_rbf run is plotted instead
-    assert (tmp_path / "r" / "fig1_position_errors.png").read_bytes()[:8] == PNG_SIGNATURE
+    (runs,) = drawn_runs
+    assert "fosmc_rbf" in runs and len(runs["fosmc_rbf"]) > 0
+    assert "![fig1](fig1_position_errors.png)" in text
 
 
-def test_build_report_default_loader_is_recording_read_run(sweep, tmp_path, monkeypatch):
+def test_build_report_default_loader_is_recording_read_run(sweep, tmp_path, monkeypatch, drawn_runs):
     fake = types.ModuleType("nhmr_exp.recording")
     calls = []
 
