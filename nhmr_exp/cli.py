@@ -22,6 +22,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import cast
@@ -98,6 +99,10 @@ POSITIVE_LAUNCHER_KEYS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nod
 STATUSES_FINAL = ("completed", "diverged", "failed", "interrupted")
 #: [s] idle loky workers of Hydra's joblib launcher exit after this (joblib's default: 300 s)
 LOKY_IDLE_S = 10.0
+
+
+DEFAULT_FORMATS = "png,pdf"
+FORMATS_HELP = "Figure formats of the report, comma-separated: png, pdf, svg, or any other that matplotlib writes."
 
 
 def _err(msg: str, code: int = 2) -> None:
@@ -681,6 +686,7 @@ def sweep(
     overrides: list[str] | None = OVERRIDES_ARG,
     debug: bool = typer.Option(False, "--debug", help="Show full tracebacks."),
     report: bool = typer.Option(True, "--report/--no-report", help="Build the report when the sweep ends."),
+    formats: str = typer.Option(DEFAULT_FORMATS, "--formats", help=FORMATS_HELP),
     resume: Path | None = typer.Option(
         None,
         "--resume",
@@ -698,19 +704,20 @@ def sweep(
 ) -> None:
     """A Hydra multirun (same as `run -m`), e.g. `nhmr-exp sweep -j 2 controller=smc_rbf,fosmc_rbf seed=0,1,2`."""
     args = list(overrides or [])
+    fmts = _figure_formats(formats) if report else []
     if jobs is not None:
         if _has(args, "hydra/launcher") or _has(args, "hydra.launcher.n_jobs"):
             _err(f"--jobs {jobs}: pass either --jobs or hydra/launcher / hydra.launcher.n_jobs, not both")
         args += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={jobs}"]
     out = _launch(args, multirun=True, debug=debug, default_dir="sweeps", resume=resume)
     if out is not None:
-        _finish_sweep(out, build=report)
+        _finish_sweep(out, build=report, formats=fmts)
 
 
-def _finish_sweep(out: Path, *, build: bool = True) -> None:
+def _finish_sweep(out: Path, *, build: bool = True, formats: Sequence[str] = ("png", "pdf")) -> None:
     counts = _statuses(out)
     if build and counts:
-        _build_report(out, None)
+        _build_report(out, None, formats)
     total = sum(counts.values())
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
     typer.echo(f"sweep folder: {out}  ({total} jobs: {summary or 'none'})", err=True)
@@ -718,11 +725,22 @@ def _finish_sweep(out: Path, *, build: bool = True) -> None:
         raise typer.Exit(1)
 
 
-def _build_report(sweep_dir: Path, out: Path | None) -> Path:
+def _figure_formats(value: str) -> list[str]:
+    """``--formats`` as a list, checked before any job runs (one line, exit 2)."""
+    from nhmr_exp.report.plots import check_formats
+
+    try:
+        return check_formats([v.strip() for v in value.split(",") if v.strip()])
+    except ValueError as exc:
+        _err(f"--formats={value}: {exc}")
+    raise AssertionError("unreachable")
+
+
+def _build_report(sweep_dir: Path, out: Path | None, formats: Sequence[str] = ("png", "pdf")) -> Path:
     from nhmr_exp.report.tables import NotASweep, build_report
 
     try:
-        return build_report(sweep_dir, out)
+        return build_report(sweep_dir, out, formats=formats)
     except NotASweep as exc:
         _err(str(exc))
     except OSError as exc:
@@ -734,12 +752,14 @@ def _build_report(sweep_dir: Path, out: Path | None) -> Path:
 def paper(
     out: Path | None = typer.Option(None, "--out", help="Sweep folder (default runs/paper/<timestamp>)."),
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Parallel jobs (Hydra's joblib launcher when > 1)."),
+    formats: str = typer.Option(DEFAULT_FORMATS, "--formats", help=FORMATS_HELP),
     overrides: list[str] | None = typer.Argument(
         None, autocompletion=complete_override, help="Extra Hydra overrides for every job."
     ),
 ) -> None:
     """The main job: Table 1 and Figures 1-6 of the paper (three controller variants), the same variants under
     each GL start-up treatment (report/definitions.md), then the report."""
+    fmts = _figure_formats(formats)
     out = out or Path("runs") / "paper" / _stamp()
     args = ["experiment=paper_table1", f"hydra.sweep.dir={out}"] + list(overrides or [])
     if jobs > 1:
@@ -752,13 +772,13 @@ def paper(
     )
     _launch(args, multirun=True, debug=False, default_dir="paper")
     counts = _statuses(out)
-    report_md = _build_report(out, None)
+    report_md = _build_report(out, None, fmts)
     table = Path(report_md).parent / "table1.md"
     if table.is_file():
         typer.echo(table.read_text())
     typer.echo(f"report:  {report_md}", err=True)
     typer.echo(f"tables:  {table.parent / 'table1.csv'}, {table}, {table.parent / 'table1.tex'}", err=True)
-    typer.echo(f"figures: {table.parent}/fig*.png (and .pdf)", err=True)
+    typer.echo(f"figures: {', '.join(f'{table.parent}/fig*.{f}' for f in fmts)}", err=True)
     typer.echo(f"logs:    {out}/<job>/run.mcap, metrics.json", err=True)
     summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
     typer.echo(f"done in {time.perf_counter() - t0:.1f} s ({summary})", err=True)
@@ -770,11 +790,13 @@ def paper(
 def report(
     sweep_dir: Path = typer.Argument(..., help="A sweep folder (holds one sub-folder per job)."),
     out: Path | None = typer.Option(None, "--out", help="Report folder (default SWEEP_DIR/report)."),
+    formats: str = typer.Option(DEFAULT_FORMATS, "--formats", help=FORMATS_HELP),
 ) -> None:
     """(Re)build the report of a sweep from its job folders alone."""
+    fmts = _figure_formats(formats)
     if not sweep_dir.exists():
         _err(f"{sweep_dir}: no such folder")
-    path = _build_report(sweep_dir, out)
+    path = _build_report(sweep_dir, out, fmts)
     typer.echo(f"report: {path}", err=True)
 
 

@@ -86,6 +86,21 @@ def test_report_on_a_folder_that_is_not_a_sweep(cli, tmp_path):
     assert res.exit_code == 2 and "missing" in res.output
 
 
+@pytest.mark.parametrize(
+    "command", [["paper", "--out", "p"], ["sweep", "seed=0,1", "hydra.sweep.dir=p"], ["report", "p"]]
+)
+def test_an_unknown_figure_format_is_one_line_before_anything_runs(cli, tmp_path, command):
+    res = cli(*command[:1], "--formats", "png,bmpx", *command[1:])
+    assert res.exit_code == 2, res.output
+    (line,) = res.output.strip().splitlines()
+    assert line.startswith("error: --formats=png,bmpx: unsupported figure format 'bmpx'; supported: ")
+    assert "pdf" in line and "svg" in line
+    assert not (tmp_path / "p").exists()  # no job ran, no folder was made
+    assert cli(*command[:1], "--formats", " , ", *command[1:]).output.startswith(
+        "error: --formats= , : no figure format"
+    )
+
+
 def test_inspect_on_a_file_that_is_not_mcap(cli, tmp_path):
     (tmp_path / "notes.mcap").write_text("hello\n")
     res = cli("inspect", "notes.mcap")

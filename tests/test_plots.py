@@ -113,7 +113,7 @@ def test_formats_are_validated_and_runs_required(runs, tmp_path):
     with pytest.raises(ValueError):
         make_figures({}, tmp_path)
     assert not list(tmp_path.iterdir())  # refused before anything is drawn
-    assert plots._check_formats([".SVG", "png", "PNG"]) == ["svg", "png"]  # normalised, duplicates dropped
+    assert plots.check_formats([".SVG", "png", "PNG"]) == ["svg", "png"]  # normalised, duplicates dropped
     # any format matplotlib writes goes through the same path: one figure set in SVG
     one = {"fosmc_rbf": runs["fosmc_rbf"]}
     paths = make_figures(one, tmp_path / "svg", formats=(".SVG",))

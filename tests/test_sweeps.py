@@ -230,3 +230,17 @@ def test_sweep_prints_progress_lines(tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("progress: ")]
     assert lines and lines[-1].startswith("progress: 4/4 done, 0 failed, 0 diverged"), proc.stderr
     assert "sweep folder: sw  (4 jobs: 4 completed)" in proc.stderr
+
+
+def test_formats_option_picks_the_report_figure_formats(cli, tmp_path):
+    logged = ["sim.duration=0.5", "sim.steady_state_from=0.25"]  # a run.mcap to plot
+    res = cli("sweep", "--formats", ".SVG", *logged, "controller=smc_rbf,fosmc_rbf", "hydra.sweep.dir=sw")
+    assert res.exit_code == 0, res.output
+    report = tmp_path / "sw" / "report"
+    assert (report / "fig1_position_errors.svg").is_file() and (report / "tradeoff.svg").is_file()
+    assert not list(report.glob("*.png")) and not list(report.glob("*.pdf"))
+    assert "fig1_position_errors.svg" in (report / "report.md").read_text(encoding="utf-8")
+    res = cli("report", "sw", "--out", "again", "--formats", "png")
+    assert res.exit_code == 0, res.output
+    figs = sorted(p.suffix for p in (tmp_path / "again").glob("fig*"))
+    assert figs == [".png"] * 8

@@ -36,6 +36,7 @@ __all__ = [
     "FIGURES",
     "STUDY_FIGURES",
     "box_figure",
+    "check_formats",
     "controller_colors",
     "controller_styles",
     "envelope_indices",
@@ -633,7 +634,8 @@ def _save(fig: Figure, out_dir: Path, stem: str, formats: Sequence[str]) -> list
     return paths
 
 
-def _check_formats(formats: Sequence[str] | str) -> list[str]:
+def check_formats(formats: Sequence[str] | str) -> list[str]:
+    """The figure formats lower-cased, without dots and repeats; ValueError names one matplotlib cannot write."""
     if isinstance(formats, str):
         formats = [formats]
     supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
@@ -673,7 +675,7 @@ def make_figures(
     """
     if not runs:
         raise ValueError("make_figures: no runs to plot")
-    fmts = _check_formats(formats)
+    fmts = check_formats(formats)
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -756,7 +758,7 @@ def box_figure(
     grouped by its values (numeric order) along x.  Returns the written paths."""
     if not len(runs):
         raise ValueError("box_figure: no runs to plot")
-    fmts = _check_formats(formats)
+    fmts = check_formats(formats)
     out = Path(out_dir)
     order = sorted(runs["controller"].astype(str).unique(), key=controller_sort_key)
     colors = controller_colors(order)
@@ -832,7 +834,7 @@ def param_figure(
     """
     if not len(summary):
         raise ValueError("param_figure: nothing to plot")
-    fmts = _check_formats(formats)
+    fmts = check_formats(formats)
     out = Path(out_dir)
     order = sorted(summary["controller"].astype(str).unique(), key=controller_sort_key)
     colors = controller_colors(order)
@@ -918,7 +920,7 @@ def tradeoff_figure(
     """L²[η1] and L²[η2] (rows) against control energy and chattering (columns), one point per
     row of ``table`` (:func:`nhmr_exp.report.studies.tradeoff_table`): filled markers on the
     Pareto front of that plane, hollow markers for dominated points.  Returns the written paths."""
-    fmts = _check_formats(formats)
+    fmts = check_formats(formats)
     rows = table.to_dict("records")
     order = sorted({str(r["controller"]) for r in rows}, key=controller_sort_key)
     styles = controller_styles(order)
@@ -1020,7 +1022,7 @@ def long_horizon_figures(
     ``controller [adaptation]``): ``long_mu_hat`` (the adaptive bound μ̂(t) of eq. 15, log scale)
     and ``long_peak_tau`` (peak |τ| of both wheels per ``window`` s, log scale).  ``diverged``
     maps the labels of diverged runs to their divergence time [s] (marked ×).  Returns the paths."""
-    fmts = _check_formats(formats)
+    fmts = check_formats(formats)
     diverged = dict(diverged or {})
     labels = list(runs)
     styles_by_ctrl = controller_styles(sorted({lab.split(" [")[0] for lab in labels}, key=controller_sort_key))
