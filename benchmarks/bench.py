@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  per simulated second     {slope:8.4f} s   target <= ~0.015 s; start-up {startup:.2f} s")
 
         # ---------------------------------------------------------------- paper
-        print("`nhmr-exp paper` (the `make run` job: three runs, Table 1, figures; warm cache)")
+        print("`nhmr-exp paper` (the `make run` job: nine runs, Table 1, figures in PNG and PDF; warm cache)")
         if not quick:
             cli(["paper", "--out", "paper_warm"], tmp, figures, "paper warm-up")
             shutil.rmtree(tmp / "paper_warm", ignore_errors=True)
@@ -227,6 +227,11 @@ def main(argv: list[str] | None = None) -> int:
         if tp is not None:
             figures["paper_s"] = tp
             print(f"  paper                    {tp:8.3f} s   target <= ~10 s")
+        tpng = cli(["paper", "--formats", "png", "--out", "paper_png"], tmp, figures, "paper --formats png")
+        shutil.rmtree(tmp / "paper_png", ignore_errors=True)
+        if tpng is not None:
+            figures["paper_png_s"] = tpng
+            print(f"  paper --formats png      {tpng:8.3f} s   (figures in PNG only)")
 
         # ---------------------------------------------------------------- robustness
         if not quick:
