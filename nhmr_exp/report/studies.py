@@ -39,6 +39,18 @@ def _order_key(value: str, order: Sequence[str]) -> tuple:
     return (order.index(value), "") if value in order else (len(order), str(value))
 
 
+def _in_order(table: pd.DataFrame, keys: list, cols: list[str]) -> pd.DataFrame:
+    """The rows of ``table`` sorted by ``keys`` (one display-order key per row), columns ``cols``."""
+    return table.assign(_k=keys).sort_values("_k")[cols].reset_index(drop=True)
+
+
+def _by_controller_and_adaptation(table: pd.DataFrame) -> list:
+    return [
+        (controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
+        for c, a in zip(table["controller"], table["adaptation"])
+    ]
+
+
 def _summary(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     """Mean of each quantity over the completed runs with a finite value, per ``keys``."""
     from nhmr_exp.report.jobs import per_run as _per_run  # one definition
@@ -76,11 +88,11 @@ def definitions_table(frame: pd.DataFrame) -> pd.DataFrame | None:
         return None
     table = _summary(frame, [col, "controller"]).rename(columns={col: "definition"})
     table = table.drop(columns="t_diverged")
-    table["_k"] = [
+    keys = [
         (_order_key(d, DEFINITION_ORDER), controller_sort_key(c))
         for d, c in zip(table["definition"], table["controller"])
     ]
-    return table.sort_values("_k").drop(columns="_k").reset_index(drop=True)
+    return _in_order(table, keys, list(table.columns))
 
 
 def _ordering_holds(sub: pd.DataFrame) -> tuple[bool, bool] | None:
@@ -177,10 +189,6 @@ def tradeoff_table(frame: pd.DataFrame) -> pd.DataFrame | None:
         for comp in ("eta1", "eta2"):
             table[f"dominated_{cost}_{comp}"] = dominated([f"L2_{comp}", cost])
     table["dominated"] = dominated(["L2_eta1", "L2_eta2", "energy", "chattering"])
-    table["_k"] = [
-        (controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
-        for c, a in zip(table["controller"], table["adaptation"])
-    ]
     cols = [
         "controller",
         "adaptation",
@@ -193,7 +201,7 @@ def tradeoff_table(frame: pd.DataFrame) -> pd.DataFrame | None:
         "peak_tau",
         *[c for c in table.columns if c.startswith("dominated")],
     ]
-    return table.sort_values("_k")[cols].reset_index(drop=True)
+    return _in_order(table, _by_controller_and_adaptation(table), cols)
 
 
 def is_long_horizon(frame: pd.DataFrame, threshold_s: float = 100.0) -> bool:
@@ -225,10 +233,6 @@ def long_horizon_table(frame: pd.DataFrame) -> pd.DataFrame:
     table["status"] = status
     dur = frame.groupby(keys, sort=False)["duration"].max().to_numpy() if len(frame) else []
     table["duration"] = pd.to_numeric(pd.Series(dur), errors="coerce").to_numpy()
-    table["_k"] = [
-        (controller_sort_key(c), _order_key(a, ADAPTATION_ORDER))
-        for c, a in zip(table["controller"], table["adaptation"])
-    ]
     cols = [
         "controller",
         "adaptation",
@@ -244,4 +248,4 @@ def long_horizon_table(frame: pd.DataFrame) -> pd.DataFrame:
         "chattering",
         "peak_tau",
     ]
-    return table.sort_values("_k")[cols].reset_index(drop=True)
+    return _in_order(table, _by_controller_and_adaptation(table), cols)
