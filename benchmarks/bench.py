@@ -24,8 +24,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
-
 QUIET = ["hydra/hydra_logging=disabled", "hydra/job_logging=disabled"]
 
 
@@ -67,18 +65,7 @@ def simulate_cfg(cfg):
 
 def simulate_exp(exp):
     """Simulate an already built experiment (``experiment.build``: config -> objects)."""
-    from nhmr_exp.model.simulate import simulate
-
-    return simulate(
-        robot=exp.robot,
-        controller=exp.controller,
-        trajectory=exp.trajectory,
-        disturbance=exp.disturbance,
-        sim=exp.sim,
-        initial=exp.initial,
-        measurement=exp.measurement,
-        rng=np.random.default_rng(exp.seed),
-    )
+    return exp.simulate()
 
 
 def write_log(path: Path, result, log_cfg, reduction: str) -> None:

@@ -36,7 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 from nhmr_exp.files import STATUSES, atomic_write_text
 from nhmr_exp.model.disturbances import Disturbance, MeasurementNoise
 from nhmr_exp.model.robot import Robot
-from nhmr_exp.model.simulate import InitialCondition, SimSettings, simulate
+from nhmr_exp.model.simulate import InitialCondition, SimSettings, SimulationResult, simulate
 from nhmr_exp.model.trajectories import PlanarTrajectory, Trajectory
 
 log = logging.getLogger("nhmr_exp")
@@ -153,6 +153,23 @@ class Experiment:
     log_compression: str = "zstd"
     log_viz_rate_hz: float = 50.0
     guidance: Any = None
+
+    def simulate(self, *, rng: np.random.Generator | None = None, **kwargs: Any) -> SimulationResult:
+        """Run the closed loop on these objects (the one place that hands every part to
+        :func:`~nhmr_exp.model.simulate.simulate`); ``rng`` defaults to one seeded with ``seed``,
+        ``kwargs`` (``on_block``, ``block_steps``, ``should_stop``) pass through."""
+        return simulate(
+            robot=self.robot,
+            controller=self.controller,
+            trajectory=self.trajectory,
+            disturbance=self.disturbance,
+            sim=self.sim,
+            initial=self.initial,
+            measurement=self.measurement,
+            guidance=self.guidance,
+            rng=np.random.default_rng(self.seed) if rng is None else rng,
+            **kwargs,
+        )
 
 
 def _first_line(exc: BaseException) -> str:
@@ -905,20 +922,7 @@ def _simulate(
                 viz_rate_hz=exp.log_viz_rate_hz,
                 metadata=dict(metadata or {}),
             )
-        result = simulate(
-            robot=exp.robot,
-            controller=exp.controller,
-            trajectory=exp.trajectory,
-            disturbance=exp.disturbance,
-            sim=exp.sim,
-            initial=exp.initial,
-            measurement=exp.measurement,
-            guidance=exp.guidance,
-            rng=rng,
-            on_block=on_block,
-            block_steps=block_steps,
-            should_stop=stop,
-        )
+        result = exp.simulate(rng=rng, on_block=on_block, block_steps=block_steps, should_stop=stop)
         t0 = time.perf_counter()
         metrics = compute_metrics(result, steady_state_from=exp.steady_state_from)
         into["wall_metrics_s"] = time.perf_counter() - t0

@@ -13,8 +13,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 GOLDEN = Path(__file__).resolve().parent / "golden" / "paper_table1.json"
 VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
 #: relative tolerances per variant.  The variants without the compensator are smooth in
@@ -37,7 +35,6 @@ def run_variant(controller: str, extra: list[str] | None = None):
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
     from nhmr_exp.model.metrics import compute_metrics
-    from nhmr_exp.model.simulate import simulate
     from nhmr_exp.paths import CONF_DIR
 
     schema.register()
@@ -45,16 +42,7 @@ def run_variant(controller: str, extra: list[str] | None = None):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"controller={controller}"] + list(extra or []))
     exp = build(cfg)
-    res = simulate(
-        robot=exp.robot,
-        controller=exp.controller,
-        trajectory=exp.trajectory,
-        disturbance=exp.disturbance,
-        sim=exp.sim,
-        initial=exp.initial,
-        measurement=exp.measurement,
-        rng=np.random.default_rng(exp.seed),
-    )
+    res = exp.simulate()
     return res, compute_metrics(res, steady_state_from=exp.steady_state_from)
 
 

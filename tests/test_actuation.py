@@ -14,7 +14,6 @@ from nhmr_exp import schema
 from nhmr_exp.experiment import ConfigError, build
 from nhmr_exp.model import hardware as hw
 from nhmr_exp.model.metrics import compute_metrics
-from nhmr_exp.model.simulate import simulate
 
 schema.register()
 BASE = ("robot=vomega", "trajectory=eight_xy", "guidance=kinematic", "sim.duration=2", "log=off")
@@ -26,17 +25,7 @@ def _exp(*overrides):
 
 
 def _run(exp):
-    return simulate(
-        robot=exp.robot,
-        controller=exp.controller,
-        trajectory=exp.trajectory,
-        disturbance=exp.disturbance,
-        sim=exp.sim,
-        initial=exp.initial,
-        measurement=exp.measurement,
-        guidance=exp.guidance,
-        rng=np.random.default_rng(0),
-    )
+    return exp.simulate(rng=np.random.default_rng(0))
 
 
 def test_saturation_is_never_exceeded_and_counted():

@@ -14,7 +14,6 @@ from nhmr_exp import schema
 from nhmr_exp.experiment import ConfigError, build
 from nhmr_exp.model.guidance import Kanayama, kanayama_step, pose_error
 from nhmr_exp.model.metrics import compute_metrics, planar_errors
-from nhmr_exp.model.simulate import simulate
 
 schema.register()
 
@@ -25,18 +24,7 @@ def _exp(*overrides):
 
 
 def _run(exp, **kw):
-    return simulate(
-        robot=exp.robot,
-        controller=exp.controller,
-        trajectory=exp.trajectory,
-        disturbance=exp.disturbance,
-        sim=exp.sim,
-        initial=exp.initial,
-        measurement=exp.measurement,
-        guidance=exp.guidance,
-        rng=np.random.default_rng(0),
-        **kw,
-    )
+    return exp.simulate(rng=np.random.default_rng(0), **kw)
 
 
 def test_kanayama_against_a_hand_computed_step():

@@ -52,7 +52,6 @@ def test_mcap_round_trip_equals_simulation(cli, tmp_path):
 
     from nhmr_exp import schema
     from nhmr_exp.experiment import build
-    from nhmr_exp.model.simulate import simulate
     from nhmr_exp.paths import CONF_DIR
     from nhmr_exp.recording import read_run
 
@@ -64,16 +63,7 @@ def test_mcap_round_trip_equals_simulation(cli, tmp_path):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="config", overrides=overrides)
     exp = build(cfg)
-    result = simulate(
-        robot=exp.robot,
-        controller=exp.controller,
-        trajectory=exp.trajectory,
-        disturbance=exp.disturbance,
-        sim=exp.sim,
-        initial=exp.initial,
-        measurement=exp.measurement,
-        rng=np.random.default_rng(exp.seed),
-    )
+    result = exp.simulate()
     sig = read_run(tmp_path / "out" / "rt" / "run.mcap").signals()
     for fields in CHANNELS.values():
         for f in fields:
