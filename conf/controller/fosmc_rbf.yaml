@@ -4,6 +4,9 @@ alpha: ${gains.alpha}
 definition: ${gains.definition}
 ramp_s: ${gains.ramp_s}
 memory_s: ${gains.memory_s}
+surface: ${gains.surface}
+lam2: ${gains.lam2}
+oustaloup: ${gains.oustaloup}
 lam: ${gains.lam}
 k1: ${gains.k1}
 k2: ${gains.k2}
@@ -22,6 +25,7 @@ sigma_phi: ${gains.bounded.sigma_phi}
 w_max: ${gains.bounded.w_max}
 phi_max: ${gains.bounded.phi_max}
 deadzone: ${gains.bounded.deadzone}
+antiwindup: ${gains.antiwindup}
 display:                   # how the report shows this controller (checked, never passed to the class)
   label: 'Proposed (RBF FO-SMC)'  # Markdown tables and figure legends
   label_tex: 'Proposed (RBF FO-SMC)'  # table1.tex

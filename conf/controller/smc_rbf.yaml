@@ -14,6 +14,7 @@ sigma_phi: ${gains.bounded.sigma_phi}
 w_max: ${gains.bounded.w_max}
 phi_max: ${gains.bounded.phi_max}
 deadzone: ${gains.bounded.deadzone}
+antiwindup: ${gains.antiwindup}
 display:                   # how the report shows this controller (checked, never passed to the class)
   label: 'Stand-in for [32] (integer-order RBF SMC)'  # Markdown tables and figure legends
   label_tex: 'Stand-in for [32] (integer-order RBF SMC)'  # table1.tex

@@ -1,9 +1,15 @@
 # Gains shared by every controller variant (the paper gives none: all values are ours, see docs/paper-notes.md).
 alpha: 0.5                 # fractional order, in (0, 1): the surface uses D^{alpha+1} (fractional variants only)
-definition: ramped         # start-up handling of the GL derivatives: ramped (default) | caputo | gl (the paper's plain GL)
+surface: paper             # sliding surface: paper (eq. 7, D^{alpha+1} eta; default) | integral (eta_dot + lam eta + lam2 D^{alpha-1} eta)
+definition: ramped         # the fractional operators: ramped (default) | caputo | gl (the paper's plain GL) | oustaloup (band-limited; integral surface only)
 ramp_s: 0.5                # [s] fade-in time of `ramped`
 memory_s: null             # [s] short-memory window of the GL sums; null = full memory
+oustaloup:                 # band-limited operator (definition=oustaloup): Oustaloup's approximation of s^gamma
+  w_b: 0.01                # [rad/s] lower edge of the band, 0 < w_b < w_h
+  w_h: 100.0               # [rad/s] upper edge; above 2 / control period it is clamped (WARNING); 100 = 2 / 20 ms
+  order: 5                 # N >= 1: 2N + 1 zeros and poles
 lam: [2.0, 2.0]            # [1/s] lambda = diag(l1, l2) > 0 of eq. (7)
+lam2: [1.0, 1.0]           # [1/s^(2-alpha)] lambda2 = diag > 0 of the integral surface (unused by `paper`; docs/controllers.md: why 1)
 k1: [50.0, 50.0]           # K1 = diag > 0 of eq. (17) [N, N m per unit S]
 k2: [0.5, 0.5]             # K2 = diag >= 0 of eq. (17) [N, N m]: switching gain
 switching: sign            # sign (paper) | sat | tanh
@@ -26,6 +32,7 @@ compensator:               # proposed controller only (eq. 15, 16, 20)
   delta0: 1.0                      # delta(0) > 0 of eq. (16)
   beta: 0.2                        # [1/s] delta_dot = -beta delta
 adaptation: paper          # update of W_hat (19), phi_hat (20) and chi (16): paper (as printed, unbounded) | emod | sigma | projection | deadzone
+antiwindup: none           # none | freeze: no adaptation at an instant whose command saturates a wheel (conditional integration)
 bounded:                   # parameters of the bounded laws (gains.adaptation; ours, reasons in docs/controllers.md)
   kappa_w: 0.03            # kappa > 0 of emod on W_hat [1 / (N or N m)]: at rest ||W_hat||_F <= ||xi|| / kappa_w
   kappa_phi: 0.3           # kappa > 0 of emod on phi_hat [1 / units of phi_hat]: at rest phi_hat_i <= H_i / kappa_phi

@@ -20,8 +20,8 @@ Discretised by the bilinear (Tustin) transform at the control period ``T_s``
 ``w_h > 2 / T_s`` is clamped to ``2 / T_s`` with a WARNING, as FOMCON does.
 
 :func:`design` builds an :class:`OustaloupFilter`; :func:`sos_step` is the per-step update as a
-compiled scalar function (direct form II transposed per section), usable from inside a compiled
-law; :meth:`OustaloupFilter.lfilter` runs a whole series.
+compiled scalar function (direct form II transposed per section), defined beside the compiled
+law that calls it (``gains.definition=oustaloup``); :meth:`OustaloupFilter.lfilter` runs a whole series.
 """
 
 from __future__ import annotations
@@ -32,13 +32,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nhmr_exp.model.controllers.law import JitOptions, njit
+from nhmr_exp.model.controllers.law import njit, sos_step  # the law steps the same sections
 
 log = logging.getLogger(__name__)
 
 __all__ = ["OustaloupFilter", "design", "sos_step", "zpk"]
-
-_JIT = JitOptions(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
 
 
 def _check(gamma: float, wb: float, wh: float, n: int) -> None:
@@ -130,19 +128,6 @@ def design(*, gamma: float, w_b: float, w_h: float, order: int, dt: float) -> Ou
     sos = np.ascontiguousarray(zpk2sos(zd, pd, kd, pairing="nearest"))
     return OustaloupFilter(gamma=float(gamma), w_b=float(w_b), w_h=float(w_h), order=int(order), dt=float(dt),
                            z=z, p=p, k=k, sos=sos)  # fmt: skip
-
-
-@njit(**_JIT)
-def sos_step(sos, st, x):
-    """One sample through the cascade of second-order sections ``sos`` ((n, 6)) with state
-    ``st`` ((n, 2), updated in place; direct form II transposed).  Returns the output."""
-    for i in range(sos.shape[0]):
-        b0, b1, b2, a1, a2 = sos[i, 0], sos[i, 1], sos[i, 2], sos[i, 4], sos[i, 5]
-        y = b0 * x + st[i, 0]
-        st[i, 0] = b1 * x - a1 * y + st[i, 1]
-        st[i, 1] = b2 * x - a2 * y
-        x = y
-    return x
 
 
 @njit(cache=True, nogil=True, fastmath=False, error_model="numpy")

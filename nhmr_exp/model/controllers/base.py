@@ -44,7 +44,9 @@ from nhmr_exp.model.controllers.law import (
     ADAPTATION_CODES,
     DEFINITION_CODES,
     HAVE_NUMBA,
+    INTEGRAL_SURFACE,
     NEURAL,
+    PAPER_SURFACE,
     SWITCHING_CODES,
     Law,
     law_step,
@@ -58,6 +60,12 @@ log = logging.getLogger(__name__)
 
 SWITCHING = tuple(SWITCHING_CODES)
 ADAPTATIONS = tuple(ADAPTATION_CODES)
+#: anti-windup of the adaptive states: none, or frozen while a wheel torque saturates (law.py)
+ANTIWINDUP = ("none", "freeze")
+#: the fractional sliding surfaces: (7) as printed, or the fractional-integral surface
+SURFACES = {"paper": PAPER_SURFACE, "integral": INTEGRAL_SURFACE}
+#: the start-up treatments of the GL sums and the band-limited operator
+DEFINITIONS = tuple(DEFINITION_CODES)
 #: the law recommended for runs longer than the paper's horizon (docs/controllers.md, measured)
 RECOMMENDED_ADAPTATION = "sigma"
 #: [s] the horizon of the paper scenario (conf/sim/default.yaml, Table 1)
@@ -130,6 +138,7 @@ def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
         kappa_w=0.0,
         w_max=1.0,
         lam=np.ones(2),
+        lam2=np.zeros(2),
         k1=np.zeros(2),
         k2=np.zeros(2),
         kp=np.zeros(2),
@@ -151,6 +160,10 @@ def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
         wn2=z1,
         acc1=z2,
         acc2=z2,
+        ou_sos=np.zeros((2, 1, 6)),
+        ou_st=np.zeros((2, 2, 1, 2)),
+        aw_lim=0.0,
+        aw_geo=np.zeros(3),
         scale1=0.0,
         scale2=0.0,
         model=np.zeros(9),
@@ -165,7 +178,7 @@ def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
     base.update(fields)
     for key in ("kind", "fractional", "definition", "compensator", "switching", "adaptation"):
         base[key] = int(base[key])
-    for key in ("bl", "delta0", "beta", "dz_width", "sigma", "sigma_w", "kappa", "kappa_w", "w_max"):
+    for key in ("bl", "delta0", "beta", "dz_width", "sigma", "sigma_w", "kappa", "kappa_w", "w_max", "aw_lim"):
         base[key] = float(base[key])
     for key in ("gain", "scale1", "scale2"):
         base[key] = float(base[key])
@@ -327,6 +340,10 @@ class NeuralSlidingModeController(CompiledController):
         Upper bounds > 0 of phi_hat for ``projection`` and ``deadzone``.
     deadzone : float
         eps > 0 [units of S] of ``deadzone``: boundary layer of chi and dead zone of W_hat and phi_hat.
+    antiwindup : {"none", "freeze"}
+        ``freeze``: W_hat and phi_hat are not updated at a control instant whose command saturates
+        a wheel (``|tau_i| > robot.tau_limit``; conditional integration, law.py); no effect
+        without a torque limit.
     """
 
     #: whether the adaptive compensator chi (16) and phi_hat (20) are on
@@ -359,6 +376,7 @@ class NeuralSlidingModeController(CompiledController):
         w_max: float = 14.0,
         phi_max=1.0,
         deadzone: float = 0.05,
+        antiwindup: str = "none",
     ) -> None:
         self.lam = _vec2("controller.lam", lam)
         self.k1 = _vec2("controller.k1", k1)
@@ -381,6 +399,9 @@ class NeuralSlidingModeController(CompiledController):
         self.w_max = _positive("controller.w_max", w_max)
         self.phi_max = _vec("controller.phi_max", phi_max, 4)
         self.deadzone = _positive("controller.deadzone", deadzone)
+        if antiwindup not in ANTIWINDUP:
+            raise ValueError(f"controller.antiwindup={antiwindup!r}: must be one of {', '.join(ANTIWINDUP)}")
+        self.antiwindup = antiwindup
         if adaptation in ("projection", "deadzone") and np.any(self.phi0 > self.phi_max):
             raise ValueError(f"controller.phi0={phi0!r}: must lie in [0, controller.phi_max={phi_max!r}]")
         rbf = dict(rbf or {})
@@ -446,6 +467,11 @@ class NeuralSlidingModeController(CompiledController):
             "for long runs (docs/controllers.md)"
         )
 
+    @property
+    def uses_model(self) -> bool:  # type: ignore[override]  # a class constant elsewhere
+        """Anti-windup needs the plant's torque limit and known wheel geometry at reset."""
+        return self.antiwindup != "none"
+
     def reset(self, *, dt: float, n_steps: int, robot=None) -> None:
         self.rbf.reset()
         self.phi_hat = self.phi0.copy()
@@ -454,6 +480,17 @@ class NeuralSlidingModeController(CompiledController):
     def _surface_law(self, dt: float, n_steps: int) -> dict:
         """Fields of the Law record for the sliding surface (integer surface here)."""
         return {}
+
+    def _antiwindup_law(self, robot) -> dict:
+        """Fields of the Law record for the anti-windup: the torque limit [N m] (0: off) and the
+        known geometry ``[r, b, y_theta]`` of ``tau = (P^T B)^{-1} tau_bar``."""
+        if self.antiwindup == "none":
+            return {}
+        if robot is None:
+            raise ValueError("controller.antiwindup='freeze': reset needs robot= (its torque limit)")
+        lim = float(getattr(robot, "tau_limit", None) or 0.0)
+        geo = robot.params_at(0.0)
+        return dict(aw_lim=lim, aw_geo=np.array([geo.r, geo.b, 1.0 if robot.reduction == "y_theta" else 0.0]))
 
     def _make_law(self, dt: float, n_steps: int, robot) -> Law:
         rbf = self.rbf
@@ -483,12 +520,17 @@ class NeuralSlidingModeController(CompiledController):
             w_hat=rbf.w_hat,
             gamma_phi=self.gamma_phi,
             phi=self.phi_hat,
+            **self._antiwindup_law(robot),
             **self._surface_law(dt, n_steps),
         )
 
 
 class FractionalSurfaceMixin:
-    """Fractional-order sliding surface (7): ``S = D^{alpha+1} eta + eta_dot + lam eta``.
+    """Fractional-order sliding surface: (7) ``S = D^{alpha+1} eta + eta_dot + lam eta``
+    (``surface="paper"``; network input ``[eta, eta_dot, D^{alpha+1} eta, D^{alpha+2} eta]``), or
+    the fractional-integral surface ``S = eta_dot + lam eta + lam2 D^{alpha-1} eta``
+    (``surface="integral"``; input ``[eta, eta_dot, D^{alpha-1} eta, D^{alpha} eta]``, so that no
+    measured signal is differentiated more than once; docs/controllers.md).
 
     The fractional derivatives are GL sums (:mod:`nhmr_exp.model.fractional`):
     ``definition="ramped"`` (default) differentiates ``rho(t) eta(t)`` with a
@@ -498,28 +540,70 @@ class FractionalSurfaceMixin:
     ``t^{-alpha}`` start-up term remains); ``"gl"`` is the paper's plain GL.
     The last :data:`GL_BLOCK` lags are summed by the compiled law, the far
     history exactly by blocked FFT (:class:`~nhmr_exp.model.fractional.FarField`).
+    With the integral surface, ``caputo`` removes ``eta(0)`` only (both orders are below 1), and
+    ``"oustaloup"`` replaces the GL sums by Oustaloup's band-limited approximations of
+    ``s^{alpha-1}`` and ``s^alpha`` (:mod:`nhmr_exp.model.oustaloup`; band and order in
+    ``oustaloup = {w_b, w_h, order}``), which the paper surface's orders above 1 cannot use.
     """
 
     n_in = 8
     input_families: tuple[str, ...] = ("eta", "eta_dot", "frac1", "frac2")
     _far: FarField | None
 
-    def _init_fractional(self, alpha: float, definition: str, memory_s: float | None, ramp_s: float = 0.5) -> None:
+    def _init_fractional(
+        self,
+        alpha: float,
+        definition: str,
+        memory_s: float | None,
+        ramp_s: float = 0.5,
+        *,
+        surface: str = "paper",
+        lam2=(1.0, 1.0),
+        oustaloup: Mapping[str, Any] | None = None,
+    ) -> None:
         self.ramp_s = float(ramp_s)
         if not (math.isfinite(self.ramp_s) and self.ramp_s > 0):
             raise ValueError(f"controller.ramp_s={ramp_s!r}: must be > 0 [s]")
-        from nhmr_exp.model.fractional import DEFINITIONS
-
         alpha = float(alpha)
         if not (0.0 < alpha < 1.0):
             raise ValueError(f"controller.alpha={alpha!r}: must lie in the open interval (0, 1)")
+        if surface not in SURFACES:
+            raise ValueError(f"controller.surface={surface!r}: must be one of {', '.join(SURFACES)}")
         if definition not in DEFINITIONS:
             raise ValueError(f"controller.definition={definition!r}: must be one of {', '.join(DEFINITIONS)}")
+        if definition == "oustaloup" and surface == "paper":
+            raise ValueError(
+                "controller.definition='oustaloup': needs controller.surface=integral (Oustaloup approximates "
+                f"s^gamma for gamma in (-1, 1); the paper surface's orders {alpha + 1:g}, {alpha + 2:g} are not)"
+            )
         if memory_s is not None and not (math.isfinite(memory_s) and memory_s > 0):
             raise ValueError(f"controller.memory_s={memory_s!r}: must be > 0 or null (full memory)")
+        if memory_s is not None and definition == "oustaloup":
+            raise ValueError(f"controller.memory_s={memory_s!r}: the Oustaloup operator has no memory window (null)")
         self.alpha = alpha
         self.definition = definition
         self.memory_s = memory_s
+        self.surface = surface
+        self.lam2 = _vec2("controller.lam2", lam2)
+        ou = dict(oustaloup or {})
+        known = {"w_b", "w_h", "order"}
+        if set(ou) - known:
+            raise ValueError(
+                f"controller.oustaloup: unknown key(s) {sorted(set(ou) - known)}; allowed: {', '.join(sorted(known))}"
+            )
+        self.oustaloup = {"w_b": ou.get("w_b", 0.01), "w_h": ou.get("w_h", 100.0), "order": ou.get("order", 5)}
+        if definition == "oustaloup":  # the band and order checked now, with a dummy period
+            from nhmr_exp.model.oustaloup import zpk
+
+            for gamma in self.orders:
+                zpk(gamma, self.oustaloup["w_b"], self.oustaloup["w_h"], self.oustaloup["order"])
+
+    @property
+    def orders(self) -> tuple[float, float]:
+        """The orders of the two fractional signals (frac1, frac2) the network reads."""
+        if self.surface == "paper":
+            return self.alpha + 1.0, self.alpha + 2.0
+        return self.alpha - 1.0, self.alpha
 
     def _check_surface(self, *, dt: float, duration: float) -> None:
         mem = self.memory_s
@@ -532,17 +616,34 @@ class FractionalSurfaceMixin:
     def _surface_law(self, dt: float, n_steps: int) -> dict:
         from nhmr_exp.model.fractional import FarField, gl_weights, smooth_ramp
 
+        code = SURFACES[self.surface]
+        o1, o2 = self.orders
+        if self.definition == "oustaloup":
+            from nhmr_exp.model.oustaloup import design
+
+            ou = self.oustaloup
+            f1, f2 = (design(gamma=g, w_b=ou["w_b"], w_h=ou["w_h"], order=ou["order"], dt=dt) for g in (o1, o2))
+            sos = np.stack([f1.sos, f2.sos])  # the same order N: the same number of sections
+            self._far = None
+            return dict(
+                fractional=code,
+                definition=DEFINITION_CODES["oustaloup"],
+                lam2=self.lam2,
+                ou_sos=sos,
+                ou_st=np.zeros((2, 2, sos.shape[1], 2)),
+            )
         n_rec = n_steps
         window = n_rec if self.memory_s is None else min(int(round(self.memory_s / dt)) + 1, n_rec)
-        w1 = gl_weights(self.alpha + 1.0, window)
-        w2 = gl_weights(self.alpha + 2.0, window)
+        w1 = gl_weights(o1, window)
+        w2 = gl_weights(o2, window)
         far = FarField(np.stack([w1, w2]), n_max=n_rec, width=2, block=GL_BLOCK)
         self._far = far
         B = min(GL_BLOCK, window)
         definition = DEFINITION_CODES[self.definition]
         ramp = smooth_ramp(np.arange(n_rec) * dt, self.ramp_s) if definition == 2 else np.ones(1)
         return dict(
-            fractional=1,
+            fractional=code,
+            lam2=self.lam2,
             definition=definition,
             ramp=ramp,
             hist=np.zeros((n_rec, 2)),
@@ -550,6 +651,6 @@ class FractionalSurfaceMixin:
             wn2=w2[:B].copy(),
             acc1=far.acc[0],
             acc2=far.acc[1],
-            scale1=dt ** (-(self.alpha + 1.0)),
-            scale2=dt ** (-(self.alpha + 2.0)),
+            scale1=dt ** (-o1),
+            scale2=dt ** (-o2),
         )

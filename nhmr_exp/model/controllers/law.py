@@ -12,7 +12,8 @@ Laws (``Law.kind``):
 
 ``NEURAL`` -- RBF-network sliding mode control (the paper's eq. 7, 11-12, 15-17, 19, 20)::
 
-    S       = D^{alpha+1} eta + eta_dot + lam eta          (7)   (fractional surface)
+    S       = D^{alpha+1} eta + eta_dot + lam eta          (7)   (fractional surface, ``paper``)
+            = eta_dot + lam eta + lam2 D^{alpha-1} eta           (fractional-integral surface, ``integral``)
             = eta_dot + lam eta                                  (integer surface)
     tau_bar = W_hat^T xi(y) + K1 S + K2 sw(S) + chi        (17)
     mu_hat  = H^T phi_hat,  H = [1, ||nu||, 1, 1]          (15)
@@ -49,7 +50,16 @@ Laws (``Law.kind``):
 
     tau_bar = M_bar(q) (v_d_ddot + Kd eta_dot + Kp eta) + V_bar(q, nu) nu + F_bar(nu)   (model of eq. 6)
 
-The fractional derivatives are the GL sums of :mod:`nhmr_exp.model.fractional`:
+``Law.aw_lim`` > 0 (anti-windup ``freeze``): W_hat and phi_hat are frozen at every control
+instant whose command saturates a wheel, ``max |tau_i| > tau_limit`` with ``tau = (P^T B)^{-1}
+tau_bar`` -- conditional integration (Astrom & Hagglund, *Advanced PID Control*, ISA 2006,
+Sec. 3.5: the integrator is not updated while the actuator saturates), applied to the adaptive
+states, which are the integrators of this law.
+
+The fractional operators (``Law.fractional`` 1: orders alpha+1, alpha+2 of eq. 7; 2: orders
+alpha-1, alpha of the integral surface) are either Grunwald-Letnikov sums or (``definition`` =
+``oustaloup``) Oustaloup's band-limited filters of :mod:`nhmr_exp.model.oustaloup` (sections
+``ou_sos``, state ``ou_st``).  The GL sums are those of :mod:`nhmr_exp.model.fractional`:
 the last ``B`` lags summed here at every step, the far history added by
 :class:`~nhmr_exp.model.fractional.FarField` (``acc1, acc2``) between chunks of
 ``B`` steps (the caller's job: :meth:`NeuralSlidingModeController.far_update`).
@@ -61,7 +71,7 @@ import math
 from collections import namedtuple
 from typing import Literal, TypedDict
 
-from nhmr_exp.model.robot import nominal_terms
+from nhmr_exp.model.robot import nominal_terms, wheel_torques_scalar
 
 try:  # numba is a dependency, but keep the reference path usable without it
     from numba import njit
@@ -91,7 +101,9 @@ class JitOptions(TypedDict, total=False):
 #: Law.kind
 NEURAL, CTC_PD = 0, 1
 #: Law.definition (start-up treatment of the GL sums)
-DEFINITION_CODES = {"gl": 0, "caputo": 1, "ramped": 2}
+DEFINITION_CODES = {"gl": 0, "caputo": 1, "ramped": 2, "oustaloup": 3}
+#: Law.fractional: the sliding surface
+INTEGER_SURFACE, PAPER_SURFACE, INTEGRAL_SURFACE = 0, 1, 2
 #: Law.switching
 SWITCHING_CODES = {"sign": 0, "sat": 1, "tanh": 2}
 #: Law.adaptation
@@ -124,6 +136,7 @@ Law = namedtuple(
         "kappa_w",
         "w_max",
         "lam",
+        "lam2",
         "k1",
         "k2",
         "kp",
@@ -145,6 +158,10 @@ Law = namedtuple(
         "wn2",
         "acc1",
         "acc2",
+        "ou_sos",
+        "ou_st",
+        "aw_lim",
+        "aw_geo",
         "scale1",
         "scale2",
         "model",
@@ -159,6 +176,22 @@ Law = namedtuple(
 )
 
 _nominal = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(nominal_terms)
+_wheel = njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(wheel_torques_scalar)
+
+
+@njit(cache=True, nogil=True, fastmath=False, error_model="numpy", inline="always")
+def sos_step(sos, st, x):
+    """One sample through the cascade of second-order sections ``sos`` ((n, 6), scipy's layout
+    ``b0 b1 b2 a0 a1 a2``, ``a0 = 1``) with state ``st`` ((n, 2), updated in place; direct form II
+    transposed).  Returns the output.  (The law's own copy is the one
+    :mod:`nhmr_exp.model.oustaloup` re-exports.)"""
+    for i in range(sos.shape[0]):
+        b0, b1, b2, a1, a2 = sos[i, 0], sos[i, 1], sos[i, 2], sos[i, 4], sos[i, 5]
+        y = b0 * x + st[i, 0]
+        st[i, 0] = b1 * x - a1 * y + st[i, 1]
+        st[i, 1] = b2 * x - a2 * y
+        x = y
+    return x
 
 
 # inline="always": inlined into the kernel's loop (no per-step call with the whole record)
@@ -204,44 +237,57 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
         c.DEL[k] = 0.0
         return tb1, tb2
     lam = c.lam
-    # ---- sliding surface (7) ---------------------------------------------------
+    # ---- sliding surface (7) or the integral surface ------------------------------------
     if c.fractional:
-        hist, poly, definition = c.hist, c.poly, c.definition
-        if k == 0 and definition == 1:  # caputo: Taylor polynomial from the measured start
-            poly[0, 0] = e1
-            poly[0, 1] = e2
-            poly[1, 0] = ed1
-            poly[1, 1] = ed2
-        h1 = e1
-        h2 = e2
-        if definition == 2:  # ramped
-            h1 *= c.ramp[k]
-            h2 *= c.ramp[k]
-        elif definition == 1:
-            tk = k * dt
-            h1 = h1 - poly[0, 0] - poly[1, 0] * tk
-            h2 = h2 - poly[0, 1] - poly[1, 1] * tk
-        hist[k, 0] = h1
-        hist[k, 1] = h2
-        wn1, wn2 = c.wn1, c.wn2
-        m_near = min(k + 1, wn1.size)
-        a11 = 0.0
-        a12 = 0.0
-        a21 = 0.0
-        a22 = 0.0
-        for j in range(m_near):  # near lags of the GL sums; the far ones are in acc1, acc2
-            f1 = hist[k - j, 0]
-            f2 = hist[k - j, 1]
-            a11 += wn1[j] * f1
-            a12 += wn1[j] * f2
-            a21 += wn2[j] * f1
-            a22 += wn2[j] * f2
-        d11 = c.scale1 * (a11 + c.acc1[k, 0])
-        d12 = c.scale1 * (a12 + c.acc1[k, 1])
-        d21 = c.scale2 * (a21 + c.acc2[k, 0])
-        d22 = c.scale2 * (a22 + c.acc2[k, 1])
-        s1 = d11 + ed1 + lam[0] * e1
-        s2 = d12 + ed2 + lam[1] * e2
+        definition = c.definition
+        if definition == 3:  # Oustaloup: band-limited filters from rest, one per operator and channel
+            sos, ost = c.ou_sos, c.ou_st
+            d11 = sos_step(sos[0], ost[0, 0], e1)
+            d12 = sos_step(sos[0], ost[0, 1], e2)
+            d21 = sos_step(sos[1], ost[1, 0], e1)
+            d22 = sos_step(sos[1], ost[1, 1], e2)
+        else:
+            hist, poly = c.hist, c.poly
+            if k == 0 and definition == 1:  # caputo: Taylor polynomial from the measured start
+                poly[0, 0] = e1
+                poly[0, 1] = e2
+                if c.fractional == 1:  # orders above 1 remove eta_dot(0) t too
+                    poly[1, 0] = ed1
+                    poly[1, 1] = ed2
+            h1 = e1
+            h2 = e2
+            if definition == 2:  # ramped
+                h1 *= c.ramp[k]
+                h2 *= c.ramp[k]
+            elif definition == 1:
+                tk = k * dt
+                h1 = h1 - poly[0, 0] - poly[1, 0] * tk
+                h2 = h2 - poly[0, 1] - poly[1, 1] * tk
+            hist[k, 0] = h1
+            hist[k, 1] = h2
+            wn1, wn2 = c.wn1, c.wn2
+            m_near = min(k + 1, wn1.size)
+            a11 = 0.0
+            a12 = 0.0
+            a21 = 0.0
+            a22 = 0.0
+            for j in range(m_near):  # near lags of the GL sums; the far ones are in acc1, acc2
+                f1 = hist[k - j, 0]
+                f2 = hist[k - j, 1]
+                a11 += wn1[j] * f1
+                a12 += wn1[j] * f2
+                a21 += wn2[j] * f1
+                a22 += wn2[j] * f2
+            d11 = c.scale1 * (a11 + c.acc1[k, 0])
+            d12 = c.scale1 * (a12 + c.acc1[k, 1])
+            d21 = c.scale2 * (a21 + c.acc2[k, 0])
+            d22 = c.scale2 * (a22 + c.acc2[k, 1])
+        if c.fractional == 1:  # (7): S = D^{alpha+1} eta + eta_dot + lam eta
+            s1 = d11 + ed1 + lam[0] * e1
+            s2 = d12 + ed2 + lam[1] * e2
+        else:  # integral surface: S = eta_dot + lam eta + lam2 D^{alpha-1} eta
+            s1 = ed1 + lam[0] * e1 + c.lam2[0] * d11
+            s2 = ed2 + lam[1] * e2 + c.lam2[1] * d12
         yv[0] = e1
         yv[1] = e2
         yv[2] = ed1
@@ -304,6 +350,19 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
         c2 = g * s2
         tb1 = tb1 + c1
         tb2 = tb2 + c2
+    else:
+        nnu = 0.0
+        mu = 0.0
+        c1 = 0.0
+        c2 = 0.0
+    # ---- anti-windup: no adaptation at an instant whose command saturates a wheel -------
+    frozen = False
+    if c.aw_lim > 0.0:
+        geo = c.aw_geo
+        tr, tl = _wheel(tb1, tb2, th, geo[0], geo[1], geo[2] != 0.0)
+        frozen = abs(tr) > c.aw_lim or abs(tl) > c.aw_lim
+    if c.compensator and not frozen:
+        phi, gp, mode = c.phi, c.gamma_phi, c.adaptation
         if mode == PAPER:  # (20)
             phi[0] += dt * gp[0] * ns
             phi[1] += dt * gp[1] * nnu * ns
@@ -335,10 +394,6 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
             phi[1] = min(phi[1] + dt * gp[1] * nnu * ns, c.phi_max[1])
             phi[2] = min(phi[2] + dt * gp[2] * ns, c.phi_max[2])
             phi[3] = min(phi[3] + dt * gp[3] * ns, c.phi_max[3])
-    else:
-        mu = 0.0
-        c1 = 0.0
-        c2 = 0.0
     S[k, 0] = s1
     S[k, 1] = s2
     F1[k, 0] = d11
@@ -356,7 +411,9 @@ def law_step(k, e1, e2, ed1, ed2, nu1, nu2, th, a1, a2, c, yv, xi):
     # ---- (19) or its bounded variant ------------------------------------------------
     gw = dt * c.gain
     mode = c.adaptation
-    if mode == PAPER:  # (19)
+    if frozen:
+        pass
+    elif mode == PAPER:  # (19)
         for i in range(n_nodes):
             w_hat[i, 0] += gw * xi[i] * s1
             w_hat[i, 1] += gw * xi[i] * s2
