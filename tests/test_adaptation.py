@@ -286,3 +286,11 @@ def test_compiled_loop_runs_the_same_law_as_the_reference(law):
         np.testing.assert_allclose(fast[name], ref[name], rtol=1e-9, atol=1e-12)
     if law in ("projection", "deadzone"):
         assert fast["w_hat_norm"].max() <= 0.5 * (1 + 1e-12) and fast["w_hat_norm"].max() > 0.45
+
+
+def test_long_run_warning_only_for_a_controller_that_adapts():
+    from nhmr_exp.model.controllers import SMC
+
+    assert FOSMCRBF(adaptation="paper").long_run_warning(100.0) is not None
+    assert FOSMCRBF(adaptation="sigma").long_run_warning(100.0) is None
+    assert SMC().long_run_warning(100.0) is None  # no network, no compensator: nothing to bound

@@ -201,7 +201,7 @@ def test_implementation_experiment_end_to_end(tmp_path):
     _app(
         [
             "experiment=implementation",
-            "controller=fosmc_rbf,smc",
+            "controller=fosmc_rbf,fosmc_rbf_hw,smc",
             "sim.control_dt=1e-3,2e-2",
             "batch.axes.measurement.encoder_cpr=[0,1024]",
             "batch.axes.sim.control_delay=[1]",
@@ -211,8 +211,11 @@ def test_implementation_experiment_end_to_end(tmp_path):
         tmp_path,
     )
     recs = [json.loads(p.read_text()) for p in sorted(sweep.glob("*/metrics.json"))]
-    assert len(recs) == 4 and all(len(r["runs"]) == 4 for r in recs)  # 2 encoders x 2 torque limits x 1 delay
+    assert len(recs) == 6 and all(len(r["runs"]) == 4 for r in recs)  # 2 encoders x 2 torque limits x 1 delay
     report = build_report(sweep, formats=("png",))
     md = (Path(report).parent / "implementation.md").read_text()
     assert md.count("| Proposed (RBF FO-SMC) |") == 8
     assert "Where each controller breaks" in md
+    verdict = (Path(report).parent / "implementation_vs_baselines.md").read_text()
+    assert "| Proposed, implementable (integral surface, Oustaloup, anti-windup) | 8 |" in verdict
+    assert (Path(report).parent / "implementation_l2.png").is_file()

@@ -148,6 +148,16 @@ def test_colors_are_fixed_per_controller_and_distinct():
     assert len(set(b.values())) == len(b)
 
 
+def test_a_colour_or_marker_claimed_by_a_display_node_is_not_handed_out_again():
+    # every built-in controller at once: those without their own colour or marker (smc, ctc_pd)
+    # get free ones, never one of fosmc_rbf_hw's
+    names = ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "fosmc_rbf_hw", "smc", "ctc_pd", "fierro_lewis"]
+    colors = controller_colors(names)
+    styles = plots.controller_styles(names)
+    assert len(set(colors.values())) == len(names), colors
+    assert len({s["marker"] for s in styles.values()}) == len(names), styles
+
+
 @pytest.mark.parametrize(
     ("reduction", "v1", "nu2"),
     [("y_theta", "$y$ [m]", r"$\dot{\theta}$ [rad/s]"), ("v_omega", "$s$ [m]", r"$\omega$ [rad/s]")],
@@ -181,7 +191,7 @@ def test_pdf_embeds_truetype_fonts_not_type3(drawn):
 
 
 def test_every_controller_has_its_own_line_style_and_marker():
-    names = ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "ctc_pd", "smc", "mine", "other"]
+    names = ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "fosmc_rbf_hw", "ctc_pd", "smc", "mine", "other"]
     styles = plots.controller_styles(names)
     pairs = {(str(s["linestyle"]), s["marker"]) for s in styles.values()}
     assert len(pairs) == len(names)

@@ -1,7 +1,7 @@
 # @package _global_
 # Implementation limits: control rate x encoder quantization x torque saturation x computation delay for every
-# controller, on the figure-eight with the kinematic guidance. 6 controllers x 3 control periods = 18 jobs,
-# each a batch of 3 encoders x 2 limits x 3 delays = 18 simulations (324 in all). The report adds
+# controller, on the figure-eight with the kinematic guidance. 7 controllers x 3 control periods = 21 jobs,
+# each a batch of 3 encoders x 2 limits x 3 delays = 18 simulations (378 in all). The report adds
 # implementation.md|.csv.
 defaults:
   - override /robot: vomega
@@ -24,5 +24,5 @@ batch:
 hydra:
   sweeper:
     params:
-      controller: smc_rbf,fosmc_rbf_nochi,fosmc_rbf,smc,ctc_pd,fierro_lewis
+      controller: smc_rbf,fosmc_rbf_nochi,fosmc_rbf,fosmc_rbf_hw,smc,ctc_pd,fierro_lewis
       sim.control_dt: 1.0e-3,5.0e-3,2.0e-2     # 1 kHz, 200 Hz, 50 Hz

@@ -59,8 +59,9 @@ def compute_metrics(result, *, steady_state_from: float = 10.0) -> dict[str, flo
         ``peak_tau.right, peak_tau.left`` [N m], ``peak_tau`` (max of both),
         ``energy`` (int ||tau||^2 dt [N^2 m^2 s]),
         ``chattering.right, chattering.left`` (total variation of tau per
-        second [N m / s]), ``rms.frac1, rms.frac2`` (RMS of ||D^{alpha+1} eta||,
-        ||D^{alpha+2} eta||; 0 for integer surfaces), ``sat_frac`` (fraction of control instants whose wheel torque was
+        second [N m / s]), ``rms.frac1, rms.frac2`` (RMS of the fractional signals the
+        network reads: ||D^{alpha+1} eta||, ||D^{alpha+2} eta|| on the paper surface, ||D^{alpha-1} eta||,
+        ||D^{alpha} eta|| on the integral one; 0 for integer surfaces), ``sat_frac`` (fraction of control instants whose wheel torque was
         saturated, ``robot.tau_limit``), on a planar reference the
         :func:`planar_metrics`, and on a plant that slips the :func:`slip_metrics`.
     """

@@ -7,9 +7,12 @@
 * ``cartesian_xy.<fmt>``: one column per reference, the x-y paths (reference dashed, start
   marked) over the position error |p_d - p|(t) on a log scale (from the decimated ``path`` in
   ``metrics.json``, so no recording is needed);
-* ``implementation.md|.csv``: per controller, control period, encoder resolution and torque
-  limit: status, ``l2.pos``, ``peak.pos``, ``sat_frac``, RMS of ||D^{alpha+2} eta||, and where each
-  controller breaks (diverged, or ``l2.pos`` above :data:`BREAK_POS`).
+* ``implementation.md|.csv``: per controller, control period, encoder resolution, torque
+  limit and delay: status (and the time of a divergence), ``l2.pos``, ``peak.pos``, ``sat_frac``,
+  RMS of each fractional signal the network reads (``rms.frac1``, ``rms.frac2``: D^{alpha+1} eta,
+  D^{alpha+2} eta on the paper surface, D^{alpha-1} eta, D^{alpha} eta on the integral one), peak
+  torque, and where each controller breaks (diverged, or ``l2.pos`` above :data:`BREAK_POS`); then
+  the verdict of :mod:`nhmr_exp.report.implementation` (against the integer-order baselines).
 
 :func:`report_section` writes them for a sweep whose metrics frame has planar metrics and
 returns the Markdown to append to ``report.md`` ("" otherwise).
@@ -106,8 +109,9 @@ def _rate(dt_text: str) -> str:
 
 def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
     """One row per (controller, control period, encoder, torque limit, delay): status counts and
-    the means of l2.pos, peak.pos, sat_frac, rms.frac2, peak_tau; ``broken`` when a run diverged
-    or l2.pos > :data:`BREAK_POS`."""
+    the means of l2.pos, peak.pos, sat_frac, rms.frac1, rms.frac2, peak_tau over the completed
+    runs; ``t_end`` the earliest end of a run that did not complete (NaN if all did); ``broken``
+    when a run diverged or l2.pos > :data:`BREAK_POS`."""
     f = frame.assign(**{k: _param(frame, k) for k in IMPLEMENTATION_KEYS})
     rows = []
     for keys, g in f.groupby(["controller", *IMPLEMENTATION_KEYS], sort=False):
@@ -123,9 +127,11 @@ def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
             "n_runs": len(g),
             "status": "completed" if len(ok) == len(g) else ", ".join(sorted(set(g["status"]) - {"completed"})),
         }
-        for key in ("l2.pos", "peak.pos", "sat_frac", "rms.frac2", "peak_tau"):
+        for key in ("l2.pos", "peak.pos", "sat_frac", "rms.frac1", "rms.frac2", "peak_tau"):
             vals = pd.to_numeric(ok.get(key, pd.Series(dtype=float)), errors="coerce")
             row[key] = float(vals.mean()) if vals.notna().any() else math.nan
+        ends = pd.to_numeric(g.loc[g["status"] != "completed"].get("t_end", pd.Series(dtype=float)), errors="coerce")
+        row["t_end"] = float(ends.min()) if ends.notna().any() else math.nan
         row["broken"] = len(ok) < len(g) or not (row["l2.pos"] <= BREAK_POS)
         rows.append(row)
     out = pd.DataFrame(rows)
@@ -163,12 +169,21 @@ def implementation_markdown(table: pd.DataFrame) -> str:
         "L² pos [m]",
         "peak pos [m]",
         "sat. frac",
-        "RMS ‖D^{α+2}η‖",
+        "RMS ‖frac1‖",
+        "RMS ‖frac2‖",
         "peak \\|τ\\| [N·m]",
     ]
-    lines = ["| " + " | ".join(head) + " |", "| " + " | ".join([":--", ":--", "--:", ":--"] + ["--:"] * 5) + " |"]
+    lines = [
+        "frac1, frac2: the fractional signals the network reads, D^{α+1}η and D^{α+2}η on the paper's "
+        "surface (7), D^{α−1}η and D^{α}η on the fractional-integral surface (0 for integer-order controllers).",
+        "",
+        "| " + " | ".join(head) + " |",
+        "| " + " | ".join([":--", ":--", "--:", ":--"] + ["--:"] * 6) + " |",
+    ]
     for r in table.to_dict("records"):
         status = r["status"] + (" (broken)" if r["broken"] and r["status"] == "completed" else "")
+        if r["status"] != "completed" and math.isfinite(r.get("t_end", math.nan)):
+            status += f" at {r['t_end']:.3g} s"
         lines.append(
             "| "
             + " | ".join(
@@ -180,6 +195,7 @@ def implementation_markdown(table: pd.DataFrame) -> str:
                     _fmt(r["l2.pos"]),
                     _fmt(r["peak.pos"]),
                     _fmt(r["sat_frac"]),
+                    _fmt(r["rms.frac1"]),
                     _fmt(r["rms.frac2"]),
                     _fmt(r["peak_tau"]),
                 ]
@@ -280,6 +296,11 @@ def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats:
             "",
             md,
         ]
+        from nhmr_exp.report import implementation
+
+        text.append(
+            implementation.report_section(table, out, [f for f in formats if f in ("png", "pdf", "svg")] or ["png"])
+        )
         return "\n".join(text) + "\n"
     table = cartesian_table(frame)
     md = cartesian_markdown(table)

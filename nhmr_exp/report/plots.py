@@ -124,13 +124,16 @@ def controller_styles(names: Sequence[str]) -> dict[str, dict]:
     so that markers of different curves do not coincide), distinguishable in grayscale."""
     colors = controller_colors(names)
     styles: dict[str, dict] = {}
+    # the markers a display node claims are not handed out again
+    claimed = {DISPLAYS[n]["marker"] for n in names if "marker" in DISPLAYS.get(n, {})}
+    free = [st for st in _OTHER_STYLES if st[1] not in claimed] or list(_OTHER_STYLES)
     k = 0
     for i, name in enumerate(sorted(names, key=controller_sort_key)):
         own = DISPLAYS.get(name, {})
         if "linestyle" in own and "marker" in own:
             ls, marker = _linestyle(own["linestyle"]), own["marker"]
         else:
-            ls, marker = _OTHER_STYLES[k % len(_OTHER_STYLES)]
+            ls, marker = free[k % len(free)]
             k += 1
         styles[name] = {
             "color": colors[name],
@@ -145,12 +148,15 @@ def controller_styles(names: Sequence[str]) -> dict[str, dict]:
 def controller_colors(names: Sequence[str]) -> dict[str, str]:
     """A fixed colour per controller: the paper's variants always get the same one."""
     colors: dict[str, str] = {}
+    # the colours a display node claims are not handed out again
+    claimed = {str(DISPLAYS[n]["color"]).lower() for n in names if "color" in DISPLAYS.get(n, {})}
+    free = [c for c in _OTHER_COLORS if c.lower() not in claimed] or list(_OTHER_COLORS)
     k = 0
     for name in sorted(names, key=controller_sort_key):
         if "color" in DISPLAYS.get(name, {}):
             colors[name] = DISPLAYS[name]["color"]
         else:
-            colors[name] = _OTHER_COLORS[k % len(_OTHER_COLORS)]
+            colors[name] = free[k % len(free)]
             k += 1
     return colors
 

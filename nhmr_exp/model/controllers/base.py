@@ -457,8 +457,10 @@ class NeuralSlidingModeController(CompiledController):
         """Checks of the sliding surface (none for the integer surface)."""
 
     def long_run_warning(self, duration: float) -> str | None:
-        """A warning for a run of ``duration`` [s] under the paper's unbounded law, else ``None``."""
-        if self.adaptation != "paper" or duration <= PAPER_HORIZON_S * (1 + 1e-9):
+        """A warning for a run of ``duration`` [s] under the paper's unbounded law, else ``None``
+        (none for a controller with nothing adaptive: no network and no compensator)."""
+        adapts = self.rbf.n_nodes > 0 or self.compensator
+        if not adapts or self.adaptation != "paper" or duration <= PAPER_HORIZON_S * (1 + 1e-9):
             return None
         return (
             f"gains.adaptation=paper over sim.duration={duration:g} s (the paper's horizon is "
