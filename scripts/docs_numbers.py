@@ -38,6 +38,10 @@ SOURCES: dict[str, tuple[list[str], str]] = {
         ["sweep", "-j", "2", "experiment=cartesian", "hydra.sweep.dir={dir}", "--formats", "png"],
         "the Cartesian study, minutes",
     ),
+    "implementation": (
+        ["sweep", "-j", "2", "experiment=implementation", "hydra.sweep.dir={dir}", "--formats", "png"],
+        "7 controllers x 54 settings of 30 s, ~6 min",
+    ),
     "long_horizon": (
         ["sweep", "-j", "2", "experiment=long_horizon", "hydra.sweep.dir={dir}", "--formats", "png"],
         "an hour of simulated time per controller and law, ~15 min",
