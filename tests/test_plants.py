@@ -133,6 +133,66 @@ def p_b(robot):
     return robot.params.b
 
 
+def test_sensed_pose_follows_the_chassis_while_the_wheels_roll():
+    """Within the traction limit the encoders' (theta, s) are the chassis' own, and the hinge
+    rates are its (u, theta_dot): r (phi_R' + phi_L') / 2 = u, r (phi_R' - phi_L') / (2 b) =
+    theta_dot (the wheel kinematics of hardware.measure).  A swapped wheel, a sign or an offset
+    of the hinge angles, or an initial pose other than z0 would be off by far more than the
+    soft contact's creep (0.3-0.5 % here)."""
+    robot = rb.make_robot(reduction="v_omega", changes=[])  # with the robot's wheel friction
+    p = robot.params
+    z0 = [0.3, -0.2, 2.5, 0.1, 0.0, 0.0]
+    plant = MujocoPlant()
+    state = plant.start(robot=robot, sim=_sim(0.5), z0=np.asarray(z0, dtype=float), encoders=True)
+    np.testing.assert_array_equal(plant.sensed(state), z0)  # the odometry starts at the true pose
+    true, seen, rates = [], [], []
+    for k in range(500):  # 0.4 and 0.1 N m: below mu N r = 1.84 N m, turning left
+        true.append(np.array(plant.step(state, k, 0.4, 0.1, np.zeros(3))))
+        seen.append(np.array(plant.sensed(state)))
+        wr, wl = state.qvel[6], state.qvel[7]
+        rates.append((p.r * (wr + wl) / 2, p.r * (wr - wl) / (2 * p.b)))
+    true, seen, rates = np.array(true), np.array(seen), np.array(rates)
+    np.testing.assert_array_equal(seen[:, [0, 1, 4, 5]], true[:, [0, 1, 4, 5]])  # only theta, s are read
+    d_th, d_s = true[-1, 2] - z0[2], true[-1, 3] - z0[3]
+    assert d_th > 0.05 and d_s > 0.05  # [rad], [m]: it moved and turned
+    assert np.max(np.abs(seen[:, 2] - true[:, 2])) < 0.01 * d_th
+    assert np.max(np.abs(seen[:, 3] - true[:, 3])) < 0.01 * d_s
+    np.testing.assert_allclose(rates[100:], true[100:, 4:6], rtol=0.01)
+
+
+def _cartesian_encoders(compose, plant, duration, *extra):
+    """The Cartesian study's run (figure-eight, kinematic guidance, v_omega) of ctc_pd with
+    1024-count encoders on ``plant``: the result and its metrics."""
+    from nhmr_exp.experiment import build
+
+    overrides = ["experiment=cartesian", "controller=ctc_pd", f"sim.duration={duration}"]
+    exp = build(compose([*overrides, "measurement.encoder_cpr=1024", "log=off", f"plant={plant}", *extra]))
+    res = exp.simulate()
+    return res, compute_metrics(res, steady_state_from=exp.steady_state_from)
+
+
+def test_encoder_odometry_on_the_figure_eight_agrees_with_lagrange_when_the_wheels_grip(compose):
+    """With the traction the start asks for (mu = 1.5: mu N r = 2.8 N m against the 2.2 N m the
+    left wheel gets), the encoders' odometry through the kinematic guidance runs on MuJoCo as on
+    the Euler-Lagrange plant (docs/plants.md, "Encoders at the traction limit")."""
+    a, ma = _cartesian_encoders(compose, "lagrange", 5)
+    b, mb = _cartesian_encoders(compose, "mujoco", 5, "plant.friction=1.5")
+    assert a.status == b.status == "completed", b.reason
+    for key in ("l2.pos", "l2.eta1"):  # measured: +0.8 %, +1.4 %
+        assert mb[key] == pytest.approx(ma[key], rel=0.05), key
+
+
+def test_encoders_on_a_wheel_past_its_traction_limit_see_the_wheel_not_the_robot(compose):
+    """At mu = 1 the figure-eight's start asks the left wheel for 2.14 N m, above the
+    mu N r = 1.84 N m its contact transmits: that wheel spins while the chassis barely turns,
+    so the encoders' heading leaves the chassis' and the loop, closed through the encoders
+    around the bare wheel's spin inertia, stops as diverged (docs/plants.md)."""
+    res, _ = _cartesian_encoders(compose, "mujoco", 0.3, "plant.friction=1.0")
+    assert res.status == "diverged" and "sim.tau_max" in res.reason
+    k = int(np.argmax(np.abs(res["slip_left"]) > 0.5))  # the left wheel breaks loose [m/s]
+    assert 0 < k < 40 and np.max(np.abs(res["slip_right"][:k])) < 0.05  # within 40 ms; the right one grips
+    assert abs(res["theta"][k] - res["theta"][0]) < 1e-3  # [rad]: the chassis has not turned
+
 # ---------------------------------------------------------------------------------------------
 # closed loop: the loop, the engine, agreement with the Euler-Lagrange plant, slip
 # ---------------------------------------------------------------------------------------------

@@ -426,7 +426,8 @@ class MujocoPlant(Plant):
         if not state.encoders:
             return state.z
         # the pose the encoders see: (s, theta) from the hinge angles (hardware.measure turns them
-        # back into the same wheel angles)
+        # back into the same wheel angles); a wheel past its traction limit turns its hinge
+        # without moving the chassis, and the encoders then report the wheel (docs/plants.md)
         r_, b_ = state.consts[1], state.consts[2]
         a = state.aux
         dr = state.qpos[7] - a[_A_PHI0]
