@@ -193,6 +193,7 @@ def test_encoders_on_a_wheel_past_its_traction_limit_see_the_wheel_not_the_robot
     assert 0 < k < 40 and np.max(np.abs(res["slip_right"][:k])) < 0.05  # within 40 ms; the right one grips
     assert abs(res["theta"][k] - res["theta"][0]) < 1e-3  # [rad]: the chassis has not turned
 
+
 # ---------------------------------------------------------------------------------------------
 # closed loop: the loop, the engine, agreement with the Euler-Lagrange plant, slip
 # ---------------------------------------------------------------------------------------------
