@@ -220,7 +220,7 @@ def test_report_package_has_no_import_circle():
         }
         imports[f.stem] = {m.rsplit(".", 1)[-1] for m in mods if m.startswith("nhmr_exp.report.")}
     assert "tables" not in imports["plots"] and "plots" not in imports["common"]
-    assert not imports["common"] and imports["jobs"] <= {"common"}
+    assert not imports["common"] and not imports["quantities"] and imports["jobs"] <= {"common", "quantities"}
 
 
 def test_crafted_metrics_files_are_skipped_in_one_line_and_huge_values_do_not_crash(cli, tmp_path):

@@ -27,6 +27,7 @@ import pandas as pd
 
 from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
 from nhmr_exp.report.common import short_number as _fmt
+from nhmr_exp.report.quantities import QUANTITIES
 
 #: the sweep keys of the implementation study (any of them varying selects its table)
 IMPLEMENTATION_KEYS = ("sim.control_dt", "measurement.encoder_cpr", "robot.tau_limit", "sim.control_delay")
@@ -39,7 +40,7 @@ CARTESIAN_COLUMNS = {
     "l2.longitudinal": "L² longitudinal [m]",
     "l2.heading": "L² heading [rad]",
     "peak.pos": "peak pos [m]",
-    "energy": "energy [N²·m²·s]",
+    "energy": QUANTITIES["energy"].heading(capital=False),
 }
 
 

@@ -33,6 +33,7 @@ from matplotlib.lines import Line2D
 from nhmr_exp.files import read_json
 from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
 from nhmr_exp.report.plots import controller_colors
+from nhmr_exp.report.quantities import QUANTITIES as _TABLE
 from nhmr_exp.report.robustness import PAPER_RANKING
 from nhmr_exp.report.table1 import CI_LEVEL, t_interval
 
@@ -46,14 +47,15 @@ __all__ = [
     "write_report",
 ]
 
-#: quantities of the held-out table: column -> (label, unit)
+#: quantities of the held-out table: column -> (label, unit); all but the cost J are the report's
+#: quantities (:data:`nhmr_exp.report.quantities.QUANTITIES`)
 QUANTITIES: dict[str, tuple[str, str]] = {
-    "L2_eta1": ("L²[η1]", "m"),
-    "L2_eta2": ("L²[η2]", "rad"),
-    "energy": ("energy ∫‖τ‖² dt", "N² m² s"),
+    **{q: (_TABLE[q].label, _TABLE[q].unit) for q in ("L2_eta1", "L2_eta2", "energy")},
     "J": ("J = L²η1 + L²η2 + w·energy", ""),
 }
 GAIN_SETS = ("tuned", "paper")
+#: the report's quantities of each held-out simulation (:func:`heldout_frame`)
+_HELDOUT_QUANTITIES = ("L2_eta1", "L2_eta2", "energy", "peak_tau")
 
 
 def mean_ci(values: Sequence[float] | np.ndarray, level: float = CI_LEVEL) -> tuple[float, float, float, int]:
@@ -95,16 +97,13 @@ def heldout_frame(out: Path, *, energy_weight: float) -> pd.DataFrame:
                         "seed": run.get("seed"),
                         "scale": float((run.get("params") or {}).get("disturbance.scale", math.nan)),
                         "status": run.get("status"),
-                        "L2_eta1": float(m.get("l2.eta1", math.nan)) if ok else math.inf,
-                        "L2_eta2": float(m.get("l2.eta2", math.nan)) if ok else math.inf,
-                        "energy": float(m.get("energy", math.nan)) if ok else math.inf,
-                        "peak_tau": float(m.get("peak_tau", math.nan)) if ok else math.inf,
+                        **{q: _TABLE[q].of_run(m) if ok else math.inf for q in _HELDOUT_QUANTITIES},
                         "J": objective(run, energy_weight=energy_weight),
                     }
                 )
     return pd.DataFrame(
         rows,
-        columns=["gains", "controller", "seed", "scale", "status", "L2_eta1", "L2_eta2", "energy", "peak_tau", "J"],
+        columns=["gains", "controller", "seed", "scale", "status", *_HELDOUT_QUANTITIES, "J"],
     )
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from nhmr_exp.report.common import NotASweep, as_float, natural_key, one_line, register_display
+from nhmr_exp.report.quantities import QUANTITIES
 
 __all__ = [
     "KNOWN_REDUCTIONS",
@@ -255,21 +256,10 @@ def column(sub: pd.DataFrame, name: str) -> np.ndarray:
 
 
 def per_run(sub: pd.DataFrame) -> dict[str, np.ndarray]:
-    """The Table-1 quantities of each run of ``sub``, shape (len(sub),) each; non-finite values
-    (NaN, ±inf, missing) are kept as they are: the callers count them (the tables' statistics)."""
-    right, left = column(sub, "peak_tau.right"), column(sub, "peak_tau.left")
-    with np.errstate(invalid="ignore"):
-        peak = np.maximum(np.abs(right), np.abs(left))  # NaN if either is NaN
-    if "peak_tau" in sub.columns:  # the combined metric, where the recorder writes one
-        peak = np.where(np.isnan(right) & np.isnan(left), column(sub, "peak_tau"), peak)
-    chat_r, chat_l = column(sub, "chattering.right"), column(sub, "chattering.left")
-    return {
-        "L2_eta1": column(sub, "l2.eta1"),
-        "L2_eta2": column(sub, "l2.eta2"),
-        "peak_tau": peak,
-        "energy": column(sub, "energy"),
-        "chattering": 0.5 * (chat_r + chat_l),
-    }
+    """The quantities of :data:`~nhmr_exp.report.quantities.QUANTITIES` of each run of ``sub``,
+    shape (len(sub),) each; non-finite values (NaN, ±inf, missing) are kept as they are: the
+    callers count them (the tables' statistics)."""
+    return {q.key: q.of(lambda name: column(sub, name)) for q in QUANTITIES.values()}
 
 
 def status_array(sub: pd.DataFrame) -> np.ndarray:

@@ -20,6 +20,7 @@ from nhmr_exp.report.common import natural_key as _natural_key
 from nhmr_exp.report.common import one_line as _one_line
 from nhmr_exp.report.common import write_text as _write_text
 from nhmr_exp.report.jobs import Job
+from nhmr_exp.report.quantities import QUANTITIES
 from nhmr_exp.report.robustness import (
     ROBUST_QUANTITIES,
     SENSITIVITY_PARAMS,
@@ -133,7 +134,7 @@ def _write_definitions(table: pd.DataFrame, out: Path, sentence: str) -> list[Pa
 
 def _quantity_cells(row: Mapping[str, Any]) -> list[str]:
     cells = []
-    for q in ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering"):
+    for q in QUANTITIES:
         x = float(row.get(q, math.nan))
         text = _fmt(x) if math.isfinite(x) else (_NO_RESULT_DIVERGED if int(row.get("n_diverged", 0)) else "—")
         if int(row.get(f"{q}_nonfinite", 0)):
@@ -142,13 +143,16 @@ def _quantity_cells(row: Mapping[str, Any]) -> list[str]:
     return cells
 
 
-_QUANTITY_HEADER = ["L² η1 [m]", "L² η2 [rad]", "Peak \\|τ\\| [N·m]", "Energy [N²·m²·s]", "Chattering [N·m/s]"]
+_QUANTITY_HEADER = [q.heading() for q in QUANTITIES.values()]
 
 
 def definitions_markdown(table: pd.DataFrame) -> str:
     """The start-up treatment table as Markdown (treatment, controller, runs, five quantities)."""
     header = ["Treatment", "Controller", "Runs", *_QUANTITY_HEADER]
-    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * 5) + " |"]
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * len(QUANTITIES)) + " |",
+    ]
     for row in table.to_dict("records"):
         lines.append(
             "| "
@@ -263,7 +267,10 @@ def long_horizon_markdown(table: pd.DataFrame) -> str:
     """The long-horizon table as Markdown: a diverged law is a result, so its status and time lead;
     a completed run whose adaptive states still grow over its last window is marked so."""
     header = ["Controller", "Adaptation", "Status", "Diverged at [s]", *_QUANTITY_HEADER]
-    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join([":--", ":--", ":--"] + ["--:"] * 6) + " |"]
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join([":--", ":--", ":--"] + ["--:"] * (1 + len(QUANTITIES))) + " |",
+    ]
     for row in table.to_dict("records"):
         t_div = float(row["t_diverged"])
         status = str(row["status"])

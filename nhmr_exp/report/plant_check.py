@@ -32,6 +32,7 @@ import pandas as pd
 
 from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
 from nhmr_exp.report.common import short_number as _fmt
+from nhmr_exp.report.quantities import QUANTITIES
 
 __all__ = ["is_plant_check", "plant_check_table", "rankings", "report_section"]
 
@@ -46,8 +47,8 @@ COLUMNS = {
     "l2.pos": "L² pos [m]",
     "slip.lat_rms": "RMS lat. slip [m/s]",
     "slip.wheel_rms": "RMS wheel slip [m/s]",
-    "peak_tau": "peak \\|τ\\| [N·m]",
-    "energy": "energy [N²·m²·s]",
+    "peak_tau": QUANTITIES["peak_tau"].heading(capital=False),
+    "energy": QUANTITIES["energy"].heading(capital=False),
 }
 
 

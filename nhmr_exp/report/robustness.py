@@ -21,6 +21,7 @@ from nhmr_exp.report.common import mkdir as _mkdir
 from nhmr_exp.report.common import write_text as _write_text
 from nhmr_exp.report.jobs import per_run as _per_run
 from nhmr_exp.report.jobs import status_array as _status_array
+from nhmr_exp.report.quantities import QUANTITIES
 from nhmr_exp.report.table1 import (
     _NO_RESULT_DIVERGED,
     _NO_RESULT_OTHER,
@@ -50,7 +51,7 @@ SENSITIVITY_PARAMS: dict[str, tuple[str, str, bool]] = {
 #: The paper's ranking, best first: proposed < proposed without chi < existing controller [32].
 PAPER_RANKING: tuple[str, ...] = ("fosmc_rbf", "fosmc_rbf_nochi", "smc_rbf")
 #: Quantities of the robustness table (a subset of Table 1's).
-ROBUST_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
+ROBUST_QUANTITIES: tuple[str, ...] = tuple(QUANTITIES)
 
 
 def condition_columns(frame: pd.DataFrame) -> list[str]:
@@ -266,13 +267,7 @@ def robustness_markdown(table: pd.DataFrame) -> str:
     """The robustness table as Markdown (condition columns, variant, runs, and per quantity
     mean ± std, 95 % CI, median) plus a footnote."""
     keys = [c for c in table.columns if c.startswith("param.")]
-    names = {
-        "L2_eta1": "L² η1",
-        "L2_eta2": "L² η2",
-        "peak_tau": "Peak \\|τ\\|",
-        "energy": "Energy",
-        "chattering": "Chattering",
-    }
+    names = {q: QUANTITIES[q].heading(unit=False) for q in ROBUST_QUANTITIES}
     full = ("L2_eta1", "L2_eta2", "peak_tau")  # mean ± std, CI and median; the others mean ± std only
     header = [_cond_header(k) for k in keys] + ["Variant", "Runs", "Diverged", "Non-finite"]
     for q in ROBUST_QUANTITIES:

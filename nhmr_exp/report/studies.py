@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from nhmr_exp.report.common import controller_sort_key
+from nhmr_exp.report.quantities import QUANTITIES as _QUANTITY_TABLE
 
 __all__ = [
     "DEFAULT_DEFINITION",
@@ -31,7 +32,7 @@ __all__ = [
 DEFAULT_DEFINITION = "ramped"
 DEFINITION_ORDER = ("ramped", "caputo", "gl")
 ADAPTATION_ORDER = ("paper", "emod", "sigma", "projection", "deadzone")
-QUANTITIES = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
+QUANTITIES = tuple(_QUANTITY_TABLE)
 PAPER_ORDER = ("fosmc_rbf", "fosmc_rbf_nochi", "smc_rbf")  # best first, as in Table 1
 
 

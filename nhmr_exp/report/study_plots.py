@@ -33,6 +33,7 @@ from nhmr_exp.report.plots import (
     controller_colors,
     controller_styles,
 )
+from nhmr_exp.report.quantities import QUANTITIES
 
 if TYPE_CHECKING:
     pass
@@ -64,11 +65,8 @@ STUDY_FIGURES: dict[str, str] = {
 # Robustness and sensitivity figures (one point or box per many runs)
 # --------------------------------------------------------------------------
 
-_QUANTITY_AXES = {
-    "L2_eta1": r"$L^2[\eta_1]$ [m]",
-    "L2_eta2": r"$L^2[\eta_2]$ [rad]",
-    "peak_tau": r"peak $|\tau|$ [N$\cdot$m]",
-}
+#: the quantities of the box and parameter figures (one panel each) and their axis labels
+_QUANTITY_AXES = {q: QUANTITIES[q].axis for q in ("L2_eta1", "L2_eta2", "peak_tau")}
 
 
 def _maybe_log_y(ax, arrays: Sequence[np.ndarray]) -> None:
@@ -300,11 +298,7 @@ def tradeoff_figure(
                         markeredgewidth=1.0,
                         label=_point_label(r) + (" (dominated)" if r.get("dominated") else ""),
                     )
-                ax.set_xlabel(
-                    {"energy": r"energy $\int\|\tau\|^2 dt$ [N$^2$m$^2$s]", "chattering": r"chattering [N$\cdot$m/s]"}[
-                        cost
-                    ]
-                )
+                ax.set_xlabel(QUANTITIES[cost].axis)
                 ax.set_ylabel(_QUANTITY_AXES[f"L2_{comp}"])
                 _maybe_log_y(ax, [np.array([float(r[f"L2_{comp}"]) for r in rows])])
                 xs = np.array([float(r[cost]) for r in rows])

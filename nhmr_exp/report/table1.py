@@ -24,6 +24,7 @@ from nhmr_exp.report.common import natural_key as _natural_key
 from nhmr_exp.report.common import one_line as _one_line
 from nhmr_exp.report.common import write_text as _write_text
 from nhmr_exp.report.jobs import per_run as _per_run
+from nhmr_exp.report.quantities import QUANTITIES
 
 #: The paper's Table 1: L² norm of the position error (eq. 29), η1 and η2,
 #: kept as the published strings so that they print exactly as published.
@@ -32,11 +33,11 @@ PAPER_TABLE1: dict[str, tuple[str, str]] = {
     "fosmc_rbf_nochi": ("0.0997", "0.0696"),  # proposed with Δ = 0
     "fosmc_rbf": ("0.0100", "0.0150"),  # proposed
 }
+#: the quantities of :data:`PAPER_TABLE1`'s two values, in their order
+PAPER_COLUMNS: tuple[str, str] = ("L2_eta1", "L2_eta2")
 
-#: Table-1 quantities (output columns): L² of η1 [m] and η2 [rad] (eq. 29), peak wheel torque
-#: [N m], control energy ∫‖τ‖² dt [N² m² s], chattering (total variation of τ per second,
-#: mean of both wheels) [N m / s].
-_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
+#: Table-1 quantities (output columns), in table order: the keys of the one table of quantities
+_QUANTITIES: tuple[str, ...] = tuple(QUANTITIES)
 
 
 # --------------------------------------------------------------------------
@@ -232,23 +233,25 @@ def table1_markdown(table: pd.DataFrame, *, paper: bool = True, notes: Sequence[
     notes : sequence of str
         Lines printed under the table (how the runs differ from the paper's scenario).
     """
-    header = ["Controller", "Runs", "L² η1 [m] (ours)"]
-    header += ["L² η1 (paper)"] if paper else []
-    header += ["L² η2 [rad] (ours)"]
-    header += ["L² η2 (paper)"] if paper else []
-    header += ["Peak \\|τ\\| [N·m]", "Energy [N²·m²·s]", "Chattering [N·m/s]"]
+    header = ["Controller", "Runs"]
+    for quantity in QUANTITIES.values():
+        if quantity.key in PAPER_COLUMNS:
+            header.append(quantity.heading() + " (ours)")
+            header += [quantity.heading(unit=False) + " (paper)"] if paper else []
+        else:
+            header.append(quantity.heading())
     lines = [
         "| " + " | ".join(header) + " |",
         "| " + " | ".join([":--", ":-:"] + ["--:"] * (len(header) - 2)) + " |",
     ]
     for row in table.to_dict("records"):
         cells = _cells(row, "±")
-        published = _paper(row) or ("—", "—")
-        line = [_md_escape(str(row["label"])), _runs_text(row), cells["L2_eta1"]]
-        line += [published[0]] if paper else []
-        line += [cells["L2_eta2"]]
-        line += [published[1]] if paper else []
-        line += [cells["peak_tau"], cells["energy"], cells["chattering"]]
+        paper_row = _paper(row) or ("—", "—")
+        line = [_md_escape(str(row["label"])), _runs_text(row)]
+        for q in _QUANTITIES:
+            line.append(cells[q])
+            if paper and q in PAPER_COLUMNS:
+                line.append(paper_row[PAPER_COLUMNS.index(q)])
         lines.append("| " + " | ".join(line) + " |")
     text = "\n".join(lines) + "\n\n"
     if notes:
@@ -299,13 +302,7 @@ def _group_columns(row: Mapping[str, Any]) -> list[str]:
 
 
 #: (quantity, header symbol, SI unit in text mode) of the LaTeX table's numeric columns.
-_TEX_COLUMNS: tuple[tuple[str, str, str], ...] = (
-    ("L2_eta1", r"$L^2[\eta_1]$", "m"),
-    ("L2_eta2", r"$L^2[\eta_2]$", "rad"),
-    ("peak_tau", r"$\max|\tau|$", r"N\,m"),
-    ("energy", r"$E$", r"N$^2$m$^2$s"),
-    ("chattering", r"$C$", r"N\,m/s"),
-)
+_TEX_COLUMNS: tuple[tuple[str, str, str], ...] = tuple((q.key, q.tex, q.tex_unit) for q in QUANTITIES.values())
 
 
 def _tex_scale(values: Sequence[float]) -> tuple[int, int, int]:
@@ -364,15 +361,15 @@ def table1_latex(table: pd.DataFrame, *, paper: bool = True, notes: Sequence[str
     ``\usepackage{booktabs}`` only.
     """
     rows = table.to_dict("records")
-    paper_vals: dict[int, list[float]] = {0: [], 1: []}
+    paper_vals: dict[str, list[float]] = {q: [] for q in PAPER_COLUMNS}
     for row in rows:
         pp = _paper(row) if paper else None
         if pp:
-            paper_vals[0].append(float(pp[0]))
-            paper_vals[1].append(float(pp[1]))
+            for q, v in zip(PAPER_COLUMNS, pp):
+                paper_vals[q].append(float(v))
     scales = {}
-    for k, (q, _, _) in enumerate(_TEX_COLUMNS):
-        vals = [float(r.get(q, math.nan)) for r in rows if int(r["n"]) > 0] + paper_vals.get(k, [])
+    for q, _, _ in _TEX_COLUMNS:
+        vals = [float(r.get(q, math.nan)) for r in rows if int(r["n"]) > 0] + paper_vals.get(q, [])
         scales[q] = _tex_scale(vals)
     units = [r"{\footnotesize " + _tex_unit(unit, scales[q][0]) + "}" for q, _, unit in _TEX_COLUMNS]
     lines = [
@@ -410,8 +407,10 @@ def table1_latex(table: pd.DataFrame, *, paper: bool = True, notes: Sequence[str
         if pp:
             lines.append(
                 r"\quad paper & & "
-                + f"{num('L2_eta1', float(pp[0]))} & {num('L2_eta2', float(pp[1]))}"
-                + " & ---" * (len(_TEX_COLUMNS) - 2)
+                + " & ".join(
+                    num(q, float(pp[PAPER_COLUMNS.index(q)])) if q in PAPER_COLUMNS else "---"
+                    for q, _, _ in _TEX_COLUMNS
+                )
                 + r" \\"
             )
     lines += [r"\bottomrule", r"\end{tabular}}"]
