@@ -385,6 +385,7 @@ def _frame(values):
 
 def test_plant_check_says_which_ranking_survives(tmp_path):
     from nhmr_exp.report import plant_check as pc
+    from nhmr_exp.report.section import Section, Sweep
 
     nan = math.nan
     paper = [
@@ -413,10 +414,10 @@ def test_plant_check_says_which_ranking_survives(tmp_path):
         ("figure-eight", "mujoco"): True,
         ("figure-eight", "mujoco_mu01"): False,
     }
-    text = pc.report_section(frame, [], tmp_path)
+    text = pc.report_section(Sweep(frame=frame, out=tmp_path)).markdown
     assert "Plant check" in text and (tmp_path / "plant_check.csv").is_file()
     md = (tmp_path / "plant_check.md").read_text()
     assert "**does not survive** on mujoco, μ = 1." in md  # Table 1's order
     assert "survives on mujoco, μ = 1; **does not survive** on mujoco_mu01, μ = 0.1." in md  # the Cartesian order
     assert (tmp_path / "plant_check_friction.png").is_file()
-    assert pc.report_section(frame.assign(**{"param.plant": "lagrange"}), [], tmp_path / "x") == ""
+    assert pc.report_section(Sweep(frame=frame.assign(**{"param.plant": "lagrange"}), out=tmp_path / "x")) == Section()

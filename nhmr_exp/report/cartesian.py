@@ -12,7 +12,7 @@
   controller breaks (diverged, or ``l2.pos`` above :data:`BREAK_POS`).
 
 :func:`report_section` writes them for a sweep whose metrics frame has planar metrics and
-returns the Markdown to append to ``report.md`` ("" otherwise).
+returns its section of ``report.md`` (an empty one otherwise).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import pandas as pd
 from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
 from nhmr_exp.report.common import short_number as _fmt
 from nhmr_exp.report.quantities import QUANTITIES
+from nhmr_exp.report.section import Section, Sweep
 
 #: the sweep keys of the implementation study (any of them varying selects its table)
 IMPLEMENTATION_KEYS = ("sim.control_dt", "measurement.encoder_cpr", "robot.tau_limit", "sim.control_delay")
@@ -263,12 +264,12 @@ def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Se
     return files
 
 
-def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats: Sequence[str] = ("png",)) -> str:
-    """Write the tables (and the x-y figure) of a planar sweep into ``out``; the Markdown section
-    for report.md, or "" if no run has planar metrics."""
+def report_section(sweep: Sweep) -> Section:
+    """Write the tables (and the x-y figure) of a planar sweep into ``sweep.out`` and return its
+    section of report.md (nothing if no run has planar metrics)."""
+    frame, jobs, out, formats = sweep.frame, sweep.jobs, Path(sweep.out), sweep.formats
     if frame is None or not len(frame) or not is_planar(frame):
-        return ""
-    out = Path(out)
+        return Section()
     text = ["", "## Cartesian tracking (planar references)", ""]
     if is_implementation(frame):
         table = implementation_table(frame)
@@ -281,7 +282,7 @@ def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats:
             "",
             md,
         ]
-        return "\n".join(text) + "\n"
+        return Section(markdown="\n".join(text) + "\n")
     table = cartesian_table(frame)
     md = cartesian_markdown(table)
     write_text(out / "cartesian.csv", table.to_csv(index=False, lineterminator="\n"))
@@ -290,4 +291,4 @@ def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats:
     files = xy_figure(_paths(jobs), out, [f for f in formats if f in ("png", "pdf", "svg")] or ["png"])
     if files:
         text += ["", f"![x-y paths and position error]({files[0].name})", ""]
-    return "\n".join(text) + "\n"
+    return Section(markdown="\n".join(text) + "\n")

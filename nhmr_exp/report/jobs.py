@@ -12,6 +12,7 @@ without :func:`~nhmr_exp.report.common.safe_name`.
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -33,6 +34,8 @@ __all__ = [
     "param_text",
     "column",
     "per_run",
+    "signals_frame",
+    "signals_of",
     "status_array",
 ]
 
@@ -264,3 +267,21 @@ def per_run(sub: pd.DataFrame) -> dict[str, np.ndarray]:
 
 def status_array(sub: pd.DataFrame) -> np.ndarray:
     return sub["status"].astype(str).to_numpy() if "status" in sub else np.array(["unknown"] * len(sub))
+
+
+def signals_frame(signals: Mapping[str, Any], t_end: float) -> pd.DataFrame:
+    """Flat signal arrays → DataFrame (columns of the time's length), cut at ``t_end``."""
+    arrays = {str(k): np.asarray(v).reshape(-1) for k, v in signals.items() if np.ndim(v) <= 1}
+    if "time" not in arrays:
+        raise ValueError("recording has no 'time' signal")
+    n = arrays["time"].size
+    frame = pd.DataFrame({k: v for k, v in arrays.items() if v.size == n})
+    if math.isfinite(t_end):
+        time = pd.to_numeric(frame["time"], errors="coerce")
+        frame = frame[~(time > t_end + 1e-9 * max(1.0, abs(t_end)))].reset_index(drop=True)
+    return frame
+
+
+def signals_of(run: Any) -> Mapping[str, Any]:
+    signals = run.signals
+    return signals() if callable(signals) else signals

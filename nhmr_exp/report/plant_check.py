@@ -16,7 +16,7 @@ the run's ``plant.friction`` metric).  Written here:
   whose constraint never slips, drawn at the right as "exact").
 
 :func:`report_section` writes them for a sweep whose frame varies ``param.plant`` and returns
-the Markdown to append to ``report.md`` ("" otherwise).
+its section of ``report.md`` (an empty one otherwise).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ import pandas as pd
 from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
 from nhmr_exp.report.common import short_number as _fmt
 from nhmr_exp.report.quantities import QUANTITIES
+from nhmr_exp.report.section import Section, Sweep
 
 __all__ = ["is_plant_check", "plant_check_table", "rankings", "report_section"]
 
@@ -338,12 +339,12 @@ def friction_figure(table: pd.DataFrame, out: Path, formats: Sequence[str]) -> l
     return files
 
 
-def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats: Sequence[str] = ("png",)) -> str:
-    """Write the plant check's table and figures into ``out``; the Markdown section for
-    report.md, or "" unless the sweep varies the plant."""
+def report_section(sweep: Sweep) -> Section:
+    """Write the plant check's table and figures into ``sweep.out`` and return its section of
+    report.md (nothing unless the sweep varies the plant)."""
+    frame, jobs, out, formats = sweep.frame, sweep.jobs, Path(sweep.out), sweep.formats
     if not is_plant_check(frame):
-        return ""
-    out = Path(out)
+        return Section()
     table = plant_check_table(frame)
     ranks = rankings(table)
     md = markdown(table, ranks)
@@ -357,4 +358,4 @@ def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats:
     ):
         if files:
             text += ["", f"![{alt}]({files[0].name})", ""]
-    return "\n".join(text) + "\n"
+    return Section(markdown="\n".join(text) + "\n")

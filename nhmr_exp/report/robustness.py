@@ -22,6 +22,7 @@ from nhmr_exp.report.common import write_text as _write_text
 from nhmr_exp.report.jobs import per_run as _per_run
 from nhmr_exp.report.jobs import status_array as _status_array
 from nhmr_exp.report.quantities import QUANTITIES
+from nhmr_exp.report.section import Section, Sweep, block
 from nhmr_exp.report.table1 import (
     _NO_RESULT_DIVERGED,
     _NO_RESULT_OTHER,
@@ -361,3 +362,46 @@ def _robust_runs(frame: pd.DataFrame) -> pd.DataFrame:
     if "param.disturbance.scale" in done.columns:
         out["group"] = done["param.disturbance.scale"].astype(str).to_numpy()
     return out
+
+
+def report_section(sweep: Sweep) -> Section:
+    """The Monte-Carlo family of a robustness sweep (:func:`is_robustness_sweep`): the robustness
+    and ranking tables (:func:`write_robustness`) and the box figure; nothing otherwise."""
+    frame = sweep.runs
+    if not is_robustness_sweep(frame):
+        return Section()
+    from nhmr_exp.report import study_plots  # lazy: matplotlib
+
+    rob, rank, files = write_robustness(frame, sweep.out)
+    fixed = fixed_params_text(frame)
+    box_runs = _robust_runs(frame)
+    figures = (
+        [("robustness_box", study_plots.box_figure(box_runs, sweep.out, formats=sweep.formats))]
+        if len(box_runs)
+        else []
+    )
+    L = ["", "## Robustness (Monte-Carlo over seeds)", ""]
+    if fixed:
+        L += [fixed, ""]
+    L.append(robustness_markdown(rob).rstrip("\n"))
+    if rank is not None:
+        L += ["", "## How often the paper's ranking holds", "", ranking_markdown(rank).rstrip("\n")]
+    return Section(markdown=block(L), files=files, figures=figures)
+
+
+def sensitivity_section(sweep: Sweep) -> Section:
+    """One figure per swept parameter of :data:`SENSITIVITY_PARAMS` with two numeric values or
+    more (the quantities against it); no Markdown of its own."""
+    frame = sweep.runs
+    figures: list[tuple[str, list[Path]]] = []
+    for param, stem in extra_outputs(frame)["figures"].items():
+        summary = param_summary(frame, param)
+        if summary[[f"{q}_mean" for q in ROBUST_QUANTITIES]].notna().any().any():
+            from nhmr_exp.report import study_plots  # lazy: matplotlib
+
+            _, xlabel, logx = SENSITIVITY_PARAMS[param]
+            files = study_plots.param_figure(
+                summary, sweep.out, stem=stem, xlabel=xlabel, logx=logx, formats=sweep.formats
+            )
+            figures.append((stem, files))
+    return Section(figures=figures)

@@ -26,6 +26,7 @@ __all__ = [
     "definitions_table",
     "long_horizon_table",
     "tradeoff_table",
+    "treatments_swept",
 ]
 
 #: The project's default start-up treatment (conf/gains/paper.yaml): Table 1 and the figures use it.
@@ -77,6 +78,12 @@ def _summary(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def treatments_swept(frame: pd.DataFrame) -> bool:
+    """Whether the sweep compares start-up treatments (``gains.definition`` takes two values or more)."""
+    col = "param.gains.definition"
+    return col in frame.columns and frame[col].nunique() >= 2
+
+
 def definitions_table(frame: pd.DataFrame) -> pd.DataFrame | None:
     """One row per start-up treatment and controller (None unless ``gains.definition`` is swept).
 
@@ -85,7 +92,7 @@ def definitions_table(frame: pd.DataFrame) -> pd.DataFrame | None:
     ``energy`` [N² m² s], ``chattering`` [N m/s], each with ``<q>_nonfinite``.
     """
     col = "param.gains.definition"
-    if col not in frame.columns or frame[col].nunique() < 2:
+    if not treatments_swept(frame):
         return None
     table = _summary(frame, [col, "controller"]).rename(columns={col: "definition"})
     table = table.drop(columns="t_diverged")

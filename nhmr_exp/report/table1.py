@@ -23,8 +23,11 @@ from nhmr_exp.report.common import mkdir as _mkdir
 from nhmr_exp.report.common import natural_key as _natural_key
 from nhmr_exp.report.common import one_line as _one_line
 from nhmr_exp.report.common import write_text as _write_text
+from nhmr_exp.report.jobs import Job
 from nhmr_exp.report.jobs import per_run as _per_run
 from nhmr_exp.report.quantities import QUANTITIES
+from nhmr_exp.report.section import Section, Sweep, block, link
+from nhmr_exp.report.studies import DEFAULT_DEFINITION, treatments_swept
 
 #: The paper's Table 1: L² norm of the position error (eq. 29), η1 and η2,
 #: kept as the published strings so that they print exactly as published.
@@ -441,6 +444,126 @@ def write_tables(
         _write_text(out / "table1.md", "# Table 1\n\n" + table1_markdown(table, paper=paper, notes=notes)),
         _write_text(out / "table1.tex", table1_latex(table, paper=paper, notes=notes)),
     ]
+
+
+#: The scenario beside whose numbers Table 1 is printed: the project's reproduction of the paper
+#: (the paper itself states no horizon): key -> (value, what it is).
+PAPER_SCENARIO: dict[str, tuple[str, str]] = {
+    "sim.duration": ("20.0", "the 20 s horizon of the reproduction (the paper gives none)"),
+    "robot": ("paper", "robot=paper"),
+    "trajectory": ("sinusoid", "trajectory=sinusoid"),
+    "disturbance": ("paper", "disturbance=paper"),
+    "guidance": ("none", "guidance=none"),
+    "gains.definition": ("ramped", "the default start-up treatment"),
+    "plant": ("lagrange", "plant=lagrange, the Euler-Lagrange model"),
+}
+#: the horizon of :data:`PAPER_SCENARIO` [s]
+PAPER_HORIZON_S = float(PAPER_SCENARIO["sim.duration"][0])
+#: the config groups of :data:`PAPER_SCENARIO`: a job that chose another option is not the paper's scenario
+_SCENARIO_GROUPS = tuple(k for k in PAPER_SCENARIO if "." not in k)
+#: swept keys that change the scenario (the plant, the reference, the disturbance, the start, the sensors)
+_SCENARIO_PREFIXES = ("robot.", "trajectory.", "disturbance.", "guidance.", "initial.", "measurement.")
+
+
+def scenario_notes(frame: pd.DataFrame) -> list[str]:
+    """One line per swept value of ``frame`` that differs from :data:`PAPER_SCENARIO` ([] if none);
+    the horizon is :func:`paper_comparison`'s note."""
+    notes = []
+    for key, (value, what) in PAPER_SCENARIO.items():
+        if key == "sim.duration":
+            continue
+        col = f"param.{key}"
+        if col in frame.columns:
+            vals = sorted({str(v) for v in frame[col] if str(v) not in ("", value)})
+            if vals:
+                notes.append(f"{key} = {', '.join(vals)} (paper scenario: {what})")
+    for col in frame.columns:
+        if col.startswith("param.") and col.removeprefix("param.") not in PAPER_SCENARIO:
+            key = col.removeprefix("param.")
+            if key.startswith(("disturbance.", "robot.", "trajectory.", "initial.", "sim.")) and key != "sim.engine":
+                vals = sorted({str(v) for v in frame[col] if str(v) != ""})
+                if vals:
+                    notes.append(f"{key} = {', '.join(vals)} (not the paper scenario's value)")
+    return notes
+
+
+def paper_comparison(jobs: Sequence[Job], frame: pd.DataFrame) -> tuple[bool, list[str]]:
+    """Whether Table 1 may print the paper's published values beside ours, and its notes.
+
+    The published columns belong to the paper's scenario: every job chose the options of
+    :data:`PAPER_SCENARIO` for ``robot``, ``trajectory``, ``disturbance`` and ``guidance`` (its
+    ``choices`` in metrics.json, or a swept ``param.<group>``) and no swept key changes the plant,
+    reference, disturbance, start or sensors. Otherwise they are left out and a note says why. A
+    horizon other than the paper scenario's 20 s gets a note either way.
+
+    Returns
+    -------
+    tuple of (bool, list of str)
+        ``(paper, notes)`` for :func:`write_tables`.
+    """
+    differs: dict[str, set[str]] = {}
+    for job in jobs:
+        choices = job.metrics.get("choices")
+        if isinstance(choices, Mapping):
+            for group in _SCENARIO_GROUPS:
+                value = choices.get(group)
+                if value is not None and str(value) != PAPER_SCENARIO[group][0]:
+                    differs.setdefault(group, set()).add(_one_line(str(value))[:40])
+    for col in frame.columns:
+        key = col.removeprefix("param.")
+        if not col.startswith("param.") or not (key in _SCENARIO_GROUPS or key.startswith(_SCENARIO_PREFIXES)):
+            continue
+        values = {str(v) for v in frame[col] if str(v) != ""}
+        if key in _SCENARIO_GROUPS:
+            values.discard(PAPER_SCENARIO[key][0])
+        if values:
+            differs.setdefault(key, set()).update(_one_line(v)[:40] for v in values)
+    notes = []
+    paper = not differs
+    if differs:
+        what = "; ".join(f"{k} = {', '.join(sorted(v, key=_natural_key))}" for k, v in sorted(differs.items()))
+        notes.append(
+            f"not the paper's scenario ({what}): the paper's published values are left out, they belong to "
+            "its own scenario (robot=paper, trajectory=sinusoid, disturbance=paper, guidance=none)"
+        )
+    horizons = pd.to_numeric(frame.get("duration", pd.Series(dtype=float)), errors="coerce").dropna().unique()
+    other = sorted({float(d) for d in horizons if abs(float(d) - PAPER_HORIZON_S) > 1e-9})
+    if other:
+        notes.append(
+            "horizon t_f = "
+            + ", ".join(f"{d:g} s" for d in other)
+            + f", not the paper scenario's {PAPER_HORIZON_S:g} s: L² (eq. 29) averages over the horizon, so "
+            + ("the published values beside ours are not like for like" if paper else "compare with 20-s runs only")
+        )
+    return paper, notes
+
+
+def report_section(sweep: Sweep) -> Section:
+    """Table 1 of the sweep's selected runs (``table1.csv|.md|.tex``) and its part of report.md:
+    the published values beside ours only on the paper's scenario (:func:`paper_comparison`)."""
+    frame = sweep.runs
+    group_by = default_group_by(frame) if sweep.group_by is None else sweep.group_by
+    table = table1(frame, group_by=group_by)
+    paper, notes = paper_comparison(sweep.jobs, frame)
+    files = write_tables(table, sweep.out, paper=paper, notes=notes)
+    scenario = scenario_notes(frame) if paper else []
+    L = ["", "## Table 1", ""]
+    if treatments_swept(sweep.frame):
+        L += [
+            f"Rows use the default start-up treatment `{DEFAULT_DEFINITION}` only; every treatment is "
+            "compared under *Start-up treatment* below.",
+            "",
+        ]
+    if scenario:
+        L += [
+            "**These runs differ from the scenario beside whose numbers they are printed:** "
+            + "; ".join(_md_escape(n) for n in scenario)
+            + ".",
+            "",
+        ]
+    L += [table1_markdown(table, paper=paper, notes=notes).rstrip("\n"), ""]
+    L.append("Files: " + ", ".join(f"[{p.name}]({link(p, sweep.out)})" for p in files) + ".")
+    return Section(markdown=block(L))
 
 
 CI_LEVEL = 0.95

@@ -22,23 +22,17 @@ sweeps over ``gains.alpha`` / ``gains.rbf.n_nodes`` get ``sensitivity_alpha`` /
 ``sensitivity_nodes`` (see :func:`extra_outputs`).  Other sweeps (Table 1)
 are reported as before.
 
-The code lives in :mod:`~nhmr_exp.report.table1` (Table 1 and its Markdown/LaTeX),
+The code lives in :mod:`~nhmr_exp.report.table1` (Table 1, its Markdown/LaTeX and its section),
 :mod:`~nhmr_exp.report.robustness` (the Monte-Carlo family), :mod:`~nhmr_exp.report.outputs`
-(the study sections) and :mod:`~nhmr_exp.report.builder` (:func:`build_report`); this module
-gathers their public names in one import. The CLI calls :func:`build_report`.
+(the other study sections), :mod:`~nhmr_exp.report.paper_figures` and
+:mod:`~nhmr_exp.report.builder` (:func:`build_report`, the list of sections of
+:mod:`~nhmr_exp.report.section`'s protocol); this module gathers their public names in one import. The CLI calls :func:`build_report`.
 """
 
 from nhmr_exp.report.builder import build_report
 from nhmr_exp.report.common import CONTROLLER_LABELS, NotASweep, ReportIOError, controller_label, controller_sort_key
 from nhmr_exp.report.jobs import Job, find_jobs, metrics_frame
-from nhmr_exp.report.outputs import (
-    PAPER_HORIZON_S,
-    PAPER_SCENARIO,
-    definitions_markdown,
-    long_horizon_markdown,
-    paper_comparison,
-    scenario_notes,
-)
+from nhmr_exp.report.outputs import definitions_markdown, long_horizon_markdown
 from nhmr_exp.report.robustness import (
     PAPER_RANKING,
     ROBUST_QUANTITIES,
@@ -54,8 +48,12 @@ from nhmr_exp.report.robustness import (
 )
 from nhmr_exp.report.table1 import (
     CI_LEVEL,
+    PAPER_HORIZON_S,
+    PAPER_SCENARIO,
     PAPER_TABLE1,
     _fmt_std,
+    paper_comparison,
+    scenario_notes,
     t_interval,
     table1,
     table1_latex,
