@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import QUIET
+from conftest import QUIET, assert_paper_style
 
 from nhmr_exp.model.metrics import planar_metrics
 from nhmr_exp.model.signals import SIGNALS, SimulationResult
@@ -154,6 +154,23 @@ def test_cartesian_table_groups_by_trajectory_and_controller():
     table = rc.cartesian_table(frame)
     assert list(table["controller"]) == ["fosmc_rbf", "smc"]
     assert table.loc[0, "l2.pos"] == pytest.approx(0.005)
+
+
+def test_the_xy_figure_has_the_paper_figures_style(tmp_path, drawn):
+    t = np.linspace(0.0, 4.0, 200)
+    paths = {}
+    for traj, radius in (("eight_xy", 1.0), ("circle_xy", 2.0)):
+        ref = {"t": t.tolist(), "x_ref": (radius * np.sin(t)).tolist(), "y_ref": (radius * np.cos(t)).tolist()}
+        paths[traj] = {
+            c: {**ref, "x": (radius * np.sin(t) + k * 0.01).tolist(), "y": (radius * np.cos(t)).tolist()}
+            for k, c in enumerate(("fosmc_rbf", "smc_rbf"))
+        }
+    files = rc.xy_figure(paths, tmp_path, ["png", "pdf"])
+    assert [p.name for p in files] == ["cartesian_xy.png", "cartesian_xy.pdf"]
+    (figure,) = drawn
+    assert_paper_style(figure, files, ["fosmc_rbf", "smc_rbf"])
+    assert {"circle", "figure-eight"} <= set(figure["titles"])  # the references in words, in rows
+    assert figure["size"][1] > figure["size"][0]
 
 
 def _app(args, tmp_path):

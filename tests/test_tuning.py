@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import assert_paper_style
 from processes import alive, children
 
 from nhmr_exp import tuning
@@ -116,6 +117,23 @@ def test_heldout_table_means_only_completed_runs():
     assert row["L2_eta1_mean"] == 2.0
     half = 12.706204736174698 * math.sqrt(2.0) / math.sqrt(2.0)  # t_{0.975, 1}
     assert row["L2_eta1_hi"] == pytest.approx(2.0 + half, rel=1e-9)
+
+
+def test_the_heldout_figure_has_the_paper_figures_style(tmp_path, drawn):
+    from nhmr_exp.report.fair import heldout_figure
+
+    frame = _frame(
+        {
+            (g, seed, 1.0): {"smc_rbf": 1.0 + seed, "fosmc_rbf": 0.5 + seed}
+            for g in ("tuned", "paper")
+            for seed in (0, 1, 2)
+        }
+    )
+    files = heldout_figure(heldout_table(frame), tmp_path, formats=("png", "pdf"))
+    assert [p.name for p in files] == ["fair_heldout.png", "fair_heldout.pdf"]
+    (figure,) = drawn
+    assert_paper_style(figure, files, ["smc_rbf", "fosmc_rbf"])
+    assert "L² η1 [m]" in figure["titles"]
 
 
 # --------------------------------------------------------------------------

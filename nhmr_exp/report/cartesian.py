@@ -4,9 +4,9 @@
 * ``cartesian.md|.csv``: per planar reference and controller, the planar metrics of
   :func:`nhmr_exp.model.metrics.planar_metrics` (``l2.pos``, lateral, longitudinal, heading,
   ``peak.pos``) and the control energy (mean over seeds);
-* ``cartesian_xy.<fmt>``: one column per reference, the x-y paths (reference dashed, start
-  marked) over the position error |p_d - p|(t) on a log scale (from the decimated ``path`` in
-  ``metrics.json``, so no recording is needed);
+* ``cartesian_xy.<fmt>``: one row per reference, the x-y paths (reference dashed, start
+  marked) beside the position error |p_d - p|(t) on a log scale (from the decimated ``path`` in
+  ``metrics.json``, so no recording is needed), in the paper figures' style;
 * ``implementation.md|.csv``: per controller, control period, encoder resolution and torque
   limit: status, ``l2.pos``, ``peak.pos``, ``sat_frac``, RMS of ||D^{alpha+2} eta||, and where each
   controller breaks (diverged, or ``l2.pos`` above :data:`BREAK_POS`).
@@ -17,7 +17,6 @@ returns its section of ``report.md`` (an empty one otherwise).
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -25,7 +24,7 @@ from typing import Any
 
 import pandas as pd
 
-from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
+from nhmr_exp.report.common import controller_label, controller_sort_key, write_text
 from nhmr_exp.report.common import short_number as _fmt
 from nhmr_exp.report.quantities import QUANTITIES
 from nhmr_exp.report.section import Section, Sweep
@@ -216,52 +215,69 @@ def _paths(jobs: Iterable[Any]) -> dict[str, dict[str, Mapping]]:
     return out
 
 
-def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Sequence[str]) -> list[Path]:
-    """``cartesian_xy.<fmt>``: per trajectory, the x-y paths over the position error."""
-    import matplotlib
+#: How the figures name the planar references (trajectory option -> words); any other option is
+#: shown with its underscores as blanks
+TRAJECTORY_LABELS = {
+    "circle_xy": "circle",
+    "eight_xy": "figure-eight",
+    "lane_change": "lane change",
+    "line_step": "straight line with a lateral step",
+}
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def trajectory_label(name: str) -> str:
+    """The words a figure names planar reference ``name`` by."""
+    return TRAJECTORY_LABELS.get(name, name.removesuffix("_xy").replace("_", " ") or "reference")
+
+
+def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Sequence[str]) -> list[Path]:
+    """``cartesian_xy.<fmt>``: one row per planar reference, the x-y paths (reference dashed, o =
+    start) beside the position error |p_d - p|(t) on a log scale; one column wide, each
+    controller in its colour, line style and marker (:func:`nhmr_exp.report.plots.controller_styles`)."""
+    import matplotlib
     import numpy as np
+
+    from nhmr_exp.report import plots
 
     trajs = sorted(paths)
     if not trajs:
         return []
-    fig, axes = plt.subplots(
-        2, len(trajs), figsize=(4.2 * len(trajs), 7.0), squeeze=False, gridspec_kw={"height_ratios": [2.2, 1.0]}
-    )
-    for col, traj in enumerate(trajs):
-        ax, ax_e = axes[0, col], axes[1, col]
-        ref = None
-        for ctrl in sorted(paths[traj], key=controller_sort_key):
-            p = paths[traj][ctrl]
-            x, y = np.asarray(p["x"]), np.asarray(p["y"])
-            xr, yr, t = np.asarray(p["x_ref"]), np.asarray(p["y_ref"]), np.asarray(p["t"])
-            ref = ref or (xr, yr)
-            ax.plot(x, y, lw=1.0, label=controller_label(ctrl))
-            ax_e.semilogy(t, np.maximum(np.hypot(xr - x, yr - y), 1e-6), lw=0.9, label=controller_label(ctrl))
-        if ref is not None:
-            ax.plot(ref[0], ref[1], "k--", lw=0.9, label="reference")
-            ax.plot(ref[0][0], ref[1][0], "ko", ms=6, mfc="none", label="start")
-        ax.set_title(f"trajectory={traj}")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        if ref is not None:
-            span_x, span_y = np.ptp(ref[0]), np.ptp(ref[1])
-            if span_y > 0.2 * span_x and span_x > 0.2 * span_y:  # true shape where it fits the panel
-                ax.set_aspect("equal", adjustable="datalim")
-        ax_e.set_xlabel("t [s]")
-        ax_e.set_ylabel("|p_d - p| [m]")
-        ax_e.grid(True, which="both", lw=0.3)
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    files = []
-    for fmt in formats:
-        path = out / f"cartesian_xy.{fmt}"
-        atomic_write(path, functools.partial(fig.savefig, format=fmt, dpi=130), binary=True)
-        files.append(path)
-    plt.close(fig)
-    return files
+    ctrls = sorted({c for traj in trajs for c in paths[traj]}, key=controller_sort_key)
+    styles = plots.controller_styles(ctrls)
+    with matplotlib.rc_context(plots._RC):
+        fig = plots._new_figure(len(trajs), len(ctrls) + 2)
+        w, h = plots.PANEL_SIZE
+        fig.set_size_inches(w, 0.75 * h * len(trajs) + plots._LEGEND_ROW * (len(ctrls) + 2) + 0.1)
+        axes = fig.subplots(len(trajs), 2, squeeze=False)
+        for row, traj in enumerate(trajs):
+            ax, ax_e = axes[row]
+            ref = None
+            for ctrl in sorted(paths[traj], key=controller_sort_key):
+                p = paths[traj][ctrl]
+                x, y = np.asarray(p["x"], dtype=float), np.asarray(p["y"], dtype=float)
+                xr, yr = np.asarray(p["x_ref"], dtype=float), np.asarray(p["y_ref"], dtype=float)
+                t = np.asarray(p["t"], dtype=float)
+                ref = ref or (xr, yr)
+                plots._plot(ax, x, y, t=t, label=controller_label(ctrl), **styles[ctrl])
+                error = np.maximum(np.hypot(xr - x, yr - y), 1e-6)
+                plots._plot(ax_e, t, error, label="_", **styles[ctrl])
+            if ref is not None:
+                ax.plot(ref[0], ref[1], label="reference path", zorder=3, **plots._REF_STYLE)
+                ax.plot(ref[0][0], ref[1][0], "ko", ms=4, mfc="none", label="start", linestyle="none")
+                span_x, span_y = np.ptp(ref[0]), np.ptp(ref[1])
+                if span_y > 0.2 * span_x and span_x > 0.2 * span_y:  # true shape where it fits the panel
+                    ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title(trajectory_label(traj), loc="left", fontsize=plots.FONT_SIZE)
+            ax.set_xlabel("$x$ [m]")
+            ax.set_ylabel("$y$ [m]")
+            ax_e.set_yscale("log")
+            ax_e.set_xlabel("time $t$ [s]")
+            ax_e.set_ylabel(r"$\|p_d - p\|$ [m]")
+        plots._legend(fig)
+        try:
+            return plots._save(fig, out, "cartesian_xy", plots.check_formats(formats))
+        finally:
+            fig.clear()
 
 
 def report_section(sweep: Sweep) -> Section:

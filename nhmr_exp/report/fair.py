@@ -15,7 +15,6 @@ The cost of a simulation is ``J = L2[eta1] + L2[eta2] + w * energy``
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import re
@@ -26,13 +25,11 @@ from typing import cast
 import matplotlib
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from nhmr_exp.files import read_json
-from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
-from nhmr_exp.report.plots import controller_colors
+from nhmr_exp.report import plots
+from nhmr_exp.report.common import controller_label, controller_sort_key, write_text
 from nhmr_exp.report.quantities import QUANTITIES as _TABLE
 from nhmr_exp.report.robustness import PAPER_RANKING
 from nhmr_exp.report.table1 import CI_LEVEL, t_interval
@@ -311,18 +308,21 @@ def _show(v) -> str:
 
 
 def heldout_figure(table: pd.DataFrame, out_dir: Path, *, formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
-    """``fair_heldout``: per quantity a panel of the held-out means (bars: the 95 % t interval),
-    one position per controller, tuned gains (filled) beside the paper's gains (hollow)."""
+    """``fair_heldout``: one panel per quantity of :data:`QUANTITIES` (stacked, one column wide),
+    the held-out mean of each controller (bars: the 95 % t interval) in its colour and marker
+    (:func:`nhmr_exp.report.plots.controller_styles`), tuned gains (filled) beside the paper's
+    gains (hollow); the legend names the controllers by their labels."""
     controllers = sorted(table["controller"].unique(), key=controller_sort_key)
-    colors = controller_colors(controllers)
+    styles = plots.controller_styles(controllers)
     qs = list(QUANTITIES)
-    paths = []
-    with matplotlib.rc_context({"font.size": 8, "axes.grid": True, "grid.alpha": 0.4}):
-        fig = Figure(figsize=(3.2 * len(qs), 2.8), layout="constrained")
-        FigureCanvasAgg(fig)
-        axes = fig.subplots(1, len(qs))
-        for ax, q in zip(np.atleast_1d(axes), qs):
+    with matplotlib.rc_context(plots._RC):
+        fig = plots._new_figure(len(qs), len(controllers) + len(GAIN_SETS))
+        w, h = plots.PANEL_SIZE
+        fig.set_size_inches(w, 0.6 * h * len(qs) + plots._LEGEND_ROW * (len(controllers) + len(GAIN_SETS)) + 0.1)
+        axes = fig.subplots(len(qs), 1, sharex=True, squeeze=False)[:, 0]
+        for ax, q in zip(axes, qs):
             for i, c in enumerate(controllers):
+                st = styles[c]
                 for j, g in enumerate(GAIN_SETS):
                     r = table[(table["controller"] == c) & (table["gains"] == g)]
                     if r.empty:
@@ -334,24 +334,30 @@ def heldout_figure(table: pd.DataFrame, out_dir: Path, *, formats: Sequence[str]
                         [i + (j - 0.5) * 0.3],
                         [m],
                         yerr=err,
-                        fmt="o",
-                        color=colors[c],
+                        linestyle="none",
+                        marker=st["marker"],
+                        markersize=4,
+                        color=st["color"],
                         capsize=2,
-                        markerfacecolor=colors[c] if g == "tuned" else "white",
+                        elinewidth=0.7,
+                        markerfacecolor=st["color"] if g == "tuned" else "white",
+                        label=controller_label(c) if g == GAIN_SETS[0] else "_",
                     )
             label, unit = QUANTITIES[q]
-            ax.set_title(label + (f" [{unit}]" if unit else ""))
-            ax.set_xticks(range(len(controllers)), controllers, rotation=30, ha="right")
-        handles = [
-            Line2D([], [], marker="o", linestyle="none", color="0.3", markerfacecolor=face, label=g)
-            for g, face in (("tuned gains", "0.3"), ("paper's gains", "white"))
-        ]
-        np.atleast_1d(axes)[0].legend(handles=handles, loc="best")
-        for fmt in formats:
-            path = Path(out_dir) / f"fair_heldout.{fmt}"
-            atomic_write(path, functools.partial(fig.savefig, format=fmt, dpi=200), binary=True)
-            paths.append(path)
-    return paths
+            ax.set_title(label + (f" [{unit}]" if unit else ""), loc="left", fontsize=plots.FONT_SIZE)
+        # the controllers are named by the legend (their labels are too long for ticks)
+        axes[-1].set_xticks(range(len(controllers)), [""] * len(controllers))
+        axes[-1].tick_params(axis="x", length=0)
+        axes[-1].set_xlim(-0.5, len(controllers) - 0.5)
+        for text, face in (("tuned gains (filled)", "0.3"), ("paper's gains (hollow)", "white")):
+            axes[-1].add_line(
+                Line2D([], [], marker="o", linestyle="none", color="0.3", markerfacecolor=face, label=text)
+            )
+        plots._legend(fig)
+        try:
+            return plots._save(fig, Path(out_dir), "fair_heldout", plots.check_formats(formats))
+        finally:
+            fig.clear()
 
 
 def write_report(out: Path, budgets: Mapping[str, dict], *, formats: Sequence[str] = ("png", "pdf")) -> Path:
