@@ -78,7 +78,7 @@ def test_without_an_integer_order_baseline_there_is_no_verdict():
 
 def test_section_writes_its_table_and_figure(tmp_path):
     table = rc.implementation_table(_frame())
-    md = ri.report_section(table, tmp_path, ["png"])
+    md = ri.verdict_section(table, tmp_path, ["png"])
     assert "No worse than the best baseline" in (tmp_path / "implementation_vs_baselines.md").read_text()
     assert "![L² pos per setting and controller](implementation_l2.png)" in md
     assert (tmp_path / "implementation_l2.png").stat().st_size > 5_000

@@ -4,9 +4,9 @@
 * ``cartesian.md|.csv``: per planar reference and controller, the planar metrics of
   :func:`nhmr_exp.model.metrics.planar_metrics` (``l2.pos``, lateral, longitudinal, heading,
   ``peak.pos``) and the control energy (mean over seeds);
-* ``cartesian_xy.<fmt>``: one column per reference, the x-y paths (reference dashed, start
-  marked) over the position error |p_d - p|(t) on a log scale (from the decimated ``path`` in
-  ``metrics.json``, so no recording is needed);
+* ``cartesian_xy.<fmt>``: one row per reference, the x-y paths (reference dashed, start
+  marked) beside the position error |p_d - p|(t) on a log scale (from the decimated ``path`` in
+  ``metrics.json``, so no recording is needed), in the paper figures' style;
 * ``implementation.md|.csv``: per controller, control period, encoder resolution, torque
   limit and delay: status (and the time of a divergence), ``l2.pos``, ``peak.pos``, ``sat_frac``,
   RMS of each fractional signal the network reads (``rms.frac1``, ``rms.frac2``: D^{alpha+1} eta,
@@ -15,12 +15,11 @@
   the verdict of :mod:`nhmr_exp.report.implementation` (against the integer-order baselines).
 
 :func:`report_section` writes them for a sweep whose metrics frame has planar metrics and
-returns the Markdown to append to ``report.md`` ("" otherwise).
+returns its section of ``report.md`` (an empty one otherwise).
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -28,13 +27,18 @@ from typing import Any
 
 import pandas as pd
 
-from nhmr_exp.report.common import atomic_write, controller_label, controller_sort_key, write_text
+from nhmr_exp.report.common import controller_label, controller_sort_key, write_text
 from nhmr_exp.report.common import short_number as _fmt
+from nhmr_exp.report.implementation import (  # the implementation study (its own module; named here for callers)
+    implementation_markdown,
+    implementation_table,
+    is_implementation,
+    verdict_section,
+)
+from nhmr_exp.report.jobs import param_column
+from nhmr_exp.report.quantities import QUANTITIES
+from nhmr_exp.report.section import Section, Sweep
 
-#: the sweep keys of the implementation study (any of them varying selects its table)
-IMPLEMENTATION_KEYS = ("sim.control_dt", "measurement.encoder_cpr", "robot.tau_limit", "sim.control_delay")
-#: a run whose l2.pos exceeds this [m] counts as broken (ours: ten times the ~5 mm of the ideal loop)
-BREAK_POS = 0.05
 #: columns of the Cartesian table: metric key -> header
 CARTESIAN_COLUMNS = {
     "l2.pos": "L² pos [m]",
@@ -42,23 +46,15 @@ CARTESIAN_COLUMNS = {
     "l2.longitudinal": "L² longitudinal [m]",
     "l2.heading": "L² heading [rad]",
     "peak.pos": "peak pos [m]",
-    "energy": "energy [N²·m²·s]",
+    "energy": QUANTITIES["energy"].heading(capital=False),
 }
 
 
-def _param(frame: pd.DataFrame, key: str) -> pd.Series:
-    col = f"param.{key}"
-    return frame[col].astype(str) if col in frame.columns else pd.Series([""] * len(frame), index=frame.index)
+_param = param_column
 
 
 def is_planar(frame: pd.DataFrame) -> bool:
     return "l2.pos" in frame.columns and bool(pd.to_numeric(frame["l2.pos"], errors="coerce").notna().any())
-
-
-def is_implementation(frame: pd.DataFrame) -> bool:
-    return any(
-        f"param.{k}" in frame.columns and frame[f"param.{k}"].astype(str).nunique() > 1 for k in IMPLEMENTATION_KEYS
-    )
 
 
 def cartesian_table(frame: pd.DataFrame) -> pd.DataFrame:
@@ -100,118 +96,6 @@ def cartesian_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _rate(dt_text: str) -> str:
-    try:
-        return f"{1.0 / float(dt_text):.0f} Hz"
-    except (TypeError, ValueError, ZeroDivisionError):
-        return "sim.dt"
-
-
-def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
-    """One row per (controller, control period, encoder, torque limit, delay): status counts and
-    the means of l2.pos, peak.pos, sat_frac, rms.frac1, rms.frac2, peak_tau over the completed
-    runs; ``t_end`` the earliest end of a run that did not complete (NaN if all did); ``broken``
-    when a run diverged or l2.pos > :data:`BREAK_POS`."""
-    f = frame.assign(**{k: _param(frame, k) for k in IMPLEMENTATION_KEYS})
-    rows = []
-    for keys, g in f.groupby(["controller", *IMPLEMENTATION_KEYS], sort=False):
-        ctrl, dt, cpr, lim, delay = keys
-        ok = g[g["status"] == "completed"]
-        row = {
-            "controller": ctrl,
-            "control_dt": dt,
-            "encoder_cpr": cpr,
-            "tau_limit": lim,
-            "delay": delay,
-            "n": len(ok),
-            "n_runs": len(g),
-            "status": "completed" if len(ok) == len(g) else ", ".join(sorted(set(g["status"]) - {"completed"})),
-        }
-        for key in ("l2.pos", "peak.pos", "sat_frac", "rms.frac1", "rms.frac2", "peak_tau"):
-            vals = pd.to_numeric(ok.get(key, pd.Series(dtype=float)), errors="coerce")
-            row[key] = float(vals.mean()) if vals.notna().any() else math.nan
-        ends = pd.to_numeric(g.loc[g["status"] != "completed"].get("t_end", pd.Series(dtype=float)), errors="coerce")
-        row["t_end"] = float(ends.min()) if ends.notna().any() else math.nan
-        row["broken"] = len(ok) < len(g) or not (row["l2.pos"] <= BREAK_POS)
-        rows.append(row)
-    out = pd.DataFrame(rows)
-    if len(out):
-
-        def num(c):
-            return pd.to_numeric(c.replace({"": "0", "None": "0", "null": "0"}), errors="coerce").fillna(0)
-
-        out = out.assign(
-            _c=out["controller"].map(controller_sort_key),
-            _dt=num(out["control_dt"]),
-            _cpr=num(out["encoder_cpr"]).map(lambda v: math.inf if v == 0 else -v),
-            _lim=num(out["tau_limit"]).map(lambda v: math.inf if v == 0 else -v),
-        )
-        out = out.sort_values(["_c", "_dt", "_cpr", "_lim", "delay"]).drop(columns=["_c", "_dt", "_cpr", "_lim"])
-        out = out.reset_index(drop=True)
-    return out
-
-
-def _config_text(r: Mapping) -> str:
-    cpr = r["encoder_cpr"]
-    enc = "ideal sensors" if cpr in ("", "0", "None", "null") else f"{cpr} cpr"
-    lim = "no limit" if r["tau_limit"] in ("", "None", "null") else f"\\|τ\\| ≤ {r['tau_limit']} N·m"
-    d = {"True": "1", "true": "1"}.get(str(r["delay"]), str(r["delay"]))  # sim.control_delay: periods, true = 1
-    delay = "" if d in ("", "0", "False", "false", "None", "null") else f", delay {d} T_c"
-    return f"{_rate(r['control_dt']) if r['control_dt'] else '1 kHz'}, {enc}, {lim}{delay}"
-
-
-def implementation_markdown(table: pd.DataFrame) -> str:
-    head = [
-        "Controller",
-        "Configuration",
-        "Runs",
-        "Status",
-        "L² pos [m]",
-        "peak pos [m]",
-        "sat. frac",
-        "RMS ‖frac1‖",
-        "RMS ‖frac2‖",
-        "peak \\|τ\\| [N·m]",
-    ]
-    lines = [
-        "frac1, frac2: the fractional signals the network reads, D^{α+1}η and D^{α+2}η on the paper's "
-        "surface (7), D^{α−1}η and D^{α}η on the fractional-integral surface (0 for integer-order controllers).",
-        "",
-        "| " + " | ".join(head) + " |",
-        "| " + " | ".join([":--", ":--", "--:", ":--"] + ["--:"] * 6) + " |",
-    ]
-    for r in table.to_dict("records"):
-        status = r["status"] + (" (broken)" if r["broken"] and r["status"] == "completed" else "")
-        if r["status"] != "completed" and math.isfinite(r.get("t_end", math.nan)):
-            status += f" at {r['t_end']:.3g} s"
-        lines.append(
-            "| "
-            + " | ".join(
-                [
-                    controller_label(r["controller"]),
-                    _config_text(r),
-                    f"{r['n']}/{r['n_runs']}",
-                    status,
-                    _fmt(r["l2.pos"]),
-                    _fmt(r["peak.pos"]),
-                    _fmt(r["sat_frac"]),
-                    _fmt(r["rms.frac1"]),
-                    _fmt(r["rms.frac2"]),
-                    _fmt(r["peak_tau"]),
-                ]
-            )
-            + " |"
-        )
-    lines += ["", f"Where each controller breaks (diverged, or L² pos > {BREAK_POS:g} m):", ""]
-    for ctrl, g in table.groupby("controller", sort=False):
-        bad = [_config_text(r) for r in g.to_dict("records") if r["broken"]]
-        lines.append(
-            f"- {controller_label(ctrl)}: holds in {len(g) - len(bad)} of {len(g)} configurations"
-            + (f"; breaks at: {'; '.join(bad)}" if bad else "")
-        )
-    return "\n".join(lines) + "\n"
-
-
 def _paths(jobs: Iterable[Any]) -> dict[str, dict[str, Mapping]]:
     """trajectory -> controller -> the first completed run's ``path`` (from metrics.json)."""
     out: dict[str, dict[str, Mapping]] = {}
@@ -230,60 +114,77 @@ def _paths(jobs: Iterable[Any]) -> dict[str, dict[str, Mapping]]:
     return out
 
 
-def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Sequence[str]) -> list[Path]:
-    """``cartesian_xy.<fmt>``: per trajectory, the x-y paths over the position error."""
-    import matplotlib
+#: How the figures name the planar references (trajectory option -> words); any other option is
+#: shown with its underscores as blanks
+TRAJECTORY_LABELS = {
+    "circle_xy": "circle",
+    "eight_xy": "figure-eight",
+    "lane_change": "lane change",
+    "line_step": "straight line with a lateral step",
+}
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def trajectory_label(name: str) -> str:
+    """The words a figure names planar reference ``name`` by."""
+    return TRAJECTORY_LABELS.get(name, name.removesuffix("_xy").replace("_", " ") or "reference")
+
+
+def xy_figure(paths: Mapping[str, Mapping[str, Mapping]], out: Path, formats: Sequence[str]) -> list[Path]:
+    """``cartesian_xy.<fmt>``: one row per planar reference, the x-y paths (reference dashed, o =
+    start) beside the position error |p_d - p|(t) on a log scale; one column wide, each
+    controller in its colour, line style and marker (:func:`nhmr_exp.report.plots.controller_styles`)."""
+    import matplotlib
     import numpy as np
+
+    from nhmr_exp.report import plots
 
     trajs = sorted(paths)
     if not trajs:
         return []
-    fig, axes = plt.subplots(
-        2, len(trajs), figsize=(4.2 * len(trajs), 7.0), squeeze=False, gridspec_kw={"height_ratios": [2.2, 1.0]}
-    )
-    for col, traj in enumerate(trajs):
-        ax, ax_e = axes[0, col], axes[1, col]
-        ref = None
-        for ctrl in sorted(paths[traj], key=controller_sort_key):
-            p = paths[traj][ctrl]
-            x, y = np.asarray(p["x"]), np.asarray(p["y"])
-            xr, yr, t = np.asarray(p["x_ref"]), np.asarray(p["y_ref"]), np.asarray(p["t"])
-            ref = ref or (xr, yr)
-            ax.plot(x, y, lw=1.0, label=controller_label(ctrl))
-            ax_e.semilogy(t, np.maximum(np.hypot(xr - x, yr - y), 1e-6), lw=0.9, label=controller_label(ctrl))
-        if ref is not None:
-            ax.plot(ref[0], ref[1], "k--", lw=0.9, label="reference")
-            ax.plot(ref[0][0], ref[1][0], "ko", ms=6, mfc="none", label="start")
-        ax.set_title(f"trajectory={traj}")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        if ref is not None:
-            span_x, span_y = np.ptp(ref[0]), np.ptp(ref[1])
-            if span_y > 0.2 * span_x and span_x > 0.2 * span_y:  # true shape where it fits the panel
-                ax.set_aspect("equal", adjustable="datalim")
-        ax_e.set_xlabel("t [s]")
-        ax_e.set_ylabel("|p_d - p| [m]")
-        ax_e.grid(True, which="both", lw=0.3)
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    files = []
-    for fmt in formats:
-        path = out / f"cartesian_xy.{fmt}"
-        atomic_write(path, functools.partial(fig.savefig, format=fmt, dpi=130), binary=True)
-        files.append(path)
-    plt.close(fig)
-    return files
+    ctrls = sorted({c for traj in trajs for c in paths[traj]}, key=controller_sort_key)
+    styles = plots.controller_styles(ctrls)
+    with matplotlib.rc_context(plots._RC):
+        fig = plots._new_figure(len(trajs), len(ctrls) + 2)
+        w, h = plots.PANEL_SIZE
+        fig.set_size_inches(w, 0.75 * h * len(trajs) + plots._LEGEND_ROW * (len(ctrls) + 2) + 0.1)
+        axes = fig.subplots(len(trajs), 2, squeeze=False)
+        for row, traj in enumerate(trajs):
+            ax, ax_e = axes[row]
+            ref = None
+            for ctrl in sorted(paths[traj], key=controller_sort_key):
+                p = paths[traj][ctrl]
+                x, y = np.asarray(p["x"], dtype=float), np.asarray(p["y"], dtype=float)
+                xr, yr = np.asarray(p["x_ref"], dtype=float), np.asarray(p["y_ref"], dtype=float)
+                t = np.asarray(p["t"], dtype=float)
+                ref = ref or (xr, yr)
+                plots._plot(ax, x, y, t=t, label=controller_label(ctrl), **styles[ctrl])
+                error = np.maximum(np.hypot(xr - x, yr - y), 1e-6)
+                plots._plot(ax_e, t, error, label="_", **styles[ctrl])
+            if ref is not None:
+                ax.plot(ref[0], ref[1], label="reference path", zorder=3, **plots._REF_STYLE)
+                ax.plot(ref[0][0], ref[1][0], "ko", ms=4, mfc="none", label="start", linestyle="none")
+                span_x, span_y = np.ptp(ref[0]), np.ptp(ref[1])
+                if span_y > 0.2 * span_x and span_x > 0.2 * span_y:  # true shape where it fits the panel
+                    ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title(trajectory_label(traj), loc="left", fontsize=plots.FONT_SIZE)
+            ax.set_xlabel("$x$ [m]")
+            ax.set_ylabel("$y$ [m]")
+            ax_e.set_yscale("log")
+            ax_e.set_xlabel("time $t$ [s]")
+            ax_e.set_ylabel(r"$\|p_d - p\|$ [m]")
+        plots._legend(fig)
+        try:
+            return plots._save(fig, out, "cartesian_xy", plots.check_formats(formats))
+        finally:
+            fig.clear()
 
 
-def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats: Sequence[str] = ("png",)) -> str:
-    """Write the tables (and the x-y figure) of a planar sweep into ``out``; the Markdown section
-    for report.md, or "" if no run has planar metrics."""
+def report_section(sweep: Sweep) -> Section:
+    """Write the tables (and the x-y figure) of a planar sweep into ``sweep.out`` and return its
+    section of report.md (nothing if no run has planar metrics)."""
+    frame, jobs, out, formats = sweep.frame, sweep.jobs, Path(sweep.out), sweep.formats
     if frame is None or not len(frame) or not is_planar(frame):
-        return ""
-    out = Path(out)
+        return Section()
     text = ["", "## Cartesian tracking (planar references)", ""]
     if is_implementation(frame):
         table = implementation_table(frame)
@@ -296,12 +197,8 @@ def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats:
             "",
             md,
         ]
-        from nhmr_exp.report import implementation
-
-        text.append(
-            implementation.report_section(table, out, [f for f in formats if f in ("png", "pdf", "svg")] or ["png"])
-        )
-        return "\n".join(text) + "\n"
+        text.append(verdict_section(table, out, formats))
+        return Section(markdown="\n".join(text) + "\n")
     table = cartesian_table(frame)
     md = cartesian_markdown(table)
     write_text(out / "cartesian.csv", table.to_csv(index=False, lineterminator="\n"))
@@ -310,4 +207,4 @@ def report_section(frame: pd.DataFrame, jobs: Sequence[Any], out: Path, formats:
     files = xy_figure(_paths(jobs), out, [f for f in formats if f in ("png", "pdf", "svg")] or ["png"])
     if files:
         text += ["", f"![x-y paths and position error]({files[0].name})", ""]
-    return "\n".join(text) + "\n"
+    return Section(markdown="\n".join(text) + "\n")

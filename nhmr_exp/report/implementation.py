@@ -19,7 +19,7 @@ A controller is *integer-order* here when it logs no fractional signal (``rms.fr
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,13 +27,147 @@ import pandas as pd
 
 from nhmr_exp.report.common import controller_label, controller_sort_key, write_text
 from nhmr_exp.report.common import short_number as _fmt
+from nhmr_exp.report.jobs import param_column
 
+#: the sweep keys of the implementation study (any of them varying selects its table)
+IMPLEMENTATION_KEYS = ("sim.control_dt", "measurement.encoder_cpr", "robot.tau_limit", "sim.control_delay")
+#: a run whose l2.pos exceeds this [m] counts as broken (ours: ten times the ~5 mm of the ideal loop)
+BREAK_POS = 0.05
 #: the largest computation delay [control periods] of the settings the verdict counts
 MAX_DELAY = 1
 #: the setting columns of the per-setting table
 SETTING = ("control_dt", "encoder_cpr", "tau_limit", "delay")
 
-__all__ = ["comparison_markdown", "comparison_table", "fractional_controllers", "l2_figure", "report_section"]
+__all__ = [
+    "BREAK_POS",
+    "IMPLEMENTATION_KEYS",
+    "implementation_markdown",
+    "implementation_table",
+    "is_implementation",
+    "comparison_markdown",
+    "comparison_table",
+    "fractional_controllers",
+    "l2_figure",
+    "verdict_section",
+]
+
+
+def is_implementation(frame: pd.DataFrame) -> bool:
+    return any(
+        f"param.{k}" in frame.columns and frame[f"param.{k}"].astype(str).nunique() > 1 for k in IMPLEMENTATION_KEYS
+    )
+
+
+def _rate(dt_text: str) -> str:
+    try:
+        return f"{1.0 / float(dt_text):.0f} Hz"
+    except (TypeError, ValueError, ZeroDivisionError):
+        return "sim.dt"
+
+
+def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """One row per (controller, control period, encoder, torque limit, delay): status counts and
+    the means of l2.pos, peak.pos, sat_frac, rms.frac1, rms.frac2, peak_tau over the completed
+    runs; ``t_end`` the earliest end of a run that did not complete (NaN if all did); ``broken``
+    when a run diverged or l2.pos > :data:`BREAK_POS`."""
+    f = frame.assign(**{k: param_column(frame, k) for k in IMPLEMENTATION_KEYS})
+    rows = []
+    for keys, g in f.groupby(["controller", *IMPLEMENTATION_KEYS], sort=False):
+        ctrl, dt, cpr, lim, delay = keys
+        ok = g[g["status"] == "completed"]
+        row = {
+            "controller": ctrl,
+            "control_dt": dt,
+            "encoder_cpr": cpr,
+            "tau_limit": lim,
+            "delay": delay,
+            "n": len(ok),
+            "n_runs": len(g),
+            "status": "completed" if len(ok) == len(g) else ", ".join(sorted(set(g["status"]) - {"completed"})),
+        }
+        for key in ("l2.pos", "peak.pos", "sat_frac", "rms.frac1", "rms.frac2", "peak_tau"):
+            vals = pd.to_numeric(ok.get(key, pd.Series(dtype=float)), errors="coerce")
+            row[key] = float(vals.mean()) if vals.notna().any() else math.nan
+        ends = pd.to_numeric(g.loc[g["status"] != "completed"].get("t_end", pd.Series(dtype=float)), errors="coerce")
+        row["t_end"] = float(ends.min()) if ends.notna().any() else math.nan
+        row["broken"] = len(ok) < len(g) or not (row["l2.pos"] <= BREAK_POS)
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    if len(out):
+
+        def num(c):
+            return pd.to_numeric(c.replace({"": "0", "None": "0", "null": "0"}), errors="coerce").fillna(0)
+
+        out = out.assign(
+            _c=out["controller"].map(controller_sort_key),
+            _dt=num(out["control_dt"]),
+            _cpr=num(out["encoder_cpr"]).map(lambda v: math.inf if v == 0 else -v),
+            _lim=num(out["tau_limit"]).map(lambda v: math.inf if v == 0 else -v),
+        )
+        out = out.sort_values(["_c", "_dt", "_cpr", "_lim", "delay"]).drop(columns=["_c", "_dt", "_cpr", "_lim"])
+        out = out.reset_index(drop=True)
+    return out
+
+
+def _config_text(r: Mapping) -> str:
+    cpr = r["encoder_cpr"]
+    enc = "ideal sensors" if cpr in ("", "0", "None", "null") else f"{cpr} cpr"
+    lim = "no limit" if r["tau_limit"] in ("", "None", "null") else f"\\|τ\\| ≤ {r['tau_limit']} N·m"
+    d = {"True": "1", "true": "1"}.get(str(r["delay"]), str(r["delay"]))  # sim.control_delay: periods, true = 1
+    delay = "" if d in ("", "0", "False", "false", "None", "null") else f", delay {d} T_c"
+    return f"{_rate(r['control_dt']) if r['control_dt'] else '1 kHz'}, {enc}, {lim}{delay}"
+
+
+def implementation_markdown(table: pd.DataFrame) -> str:
+    head = [
+        "Controller",
+        "Configuration",
+        "Runs",
+        "Status",
+        "L² pos [m]",
+        "peak pos [m]",
+        "sat. frac",
+        "RMS ‖frac1‖",
+        "RMS ‖frac2‖",
+        "peak \\|τ\\| [N·m]",
+    ]
+    lines = [
+        "frac1, frac2: the fractional signals the network reads, D^{α+1}η and D^{α+2}η on the paper's "
+        "surface (7), D^{α−1}η and D^{α}η on the fractional-integral surface (0 for integer-order controllers).",
+        "",
+        "| " + " | ".join(head) + " |",
+        "| " + " | ".join([":--", ":--", "--:", ":--"] + ["--:"] * 6) + " |",
+    ]
+    for r in table.to_dict("records"):
+        status = r["status"] + (" (broken)" if r["broken"] and r["status"] == "completed" else "")
+        if r["status"] != "completed" and math.isfinite(r.get("t_end", math.nan)):
+            status += f" at {r['t_end']:.3g} s"
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    controller_label(r["controller"]),
+                    _config_text(r),
+                    f"{r['n']}/{r['n_runs']}",
+                    status,
+                    _fmt(r["l2.pos"]),
+                    _fmt(r["peak.pos"]),
+                    _fmt(r["sat_frac"]),
+                    _fmt(r["rms.frac1"]),
+                    _fmt(r["rms.frac2"]),
+                    _fmt(r["peak_tau"]),
+                ]
+            )
+            + " |"
+        )
+    lines += ["", f"Where each controller breaks (diverged, or L² pos > {BREAK_POS:g} m):", ""]
+    for ctrl, g in table.groupby("controller", sort=False):
+        bad = [_config_text(r) for r in g.to_dict("records") if r["broken"]]
+        lines.append(
+            f"- {controller_label(ctrl)}: holds in {len(g) - len(bad)} of {len(g)} configurations"
+            + (f"; breaks at: {'; '.join(bad)}" if bad else "")
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _delay(value) -> int:
@@ -99,8 +233,6 @@ def comparison_table(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def _setting_text(r) -> str:
-    from nhmr_exp.report.cartesian import _config_text
-
     return _config_text(r)
 
 
@@ -226,8 +358,9 @@ def l2_figure(table: pd.DataFrame, out: Path, formats: Sequence[str]) -> list[Pa
         return _save(fig, Path(out), "implementation_l2", formats)
 
 
-def report_section(table: pd.DataFrame, out: Path, formats: Sequence[str] = ("png",)) -> str:
-    """Write the comparison table and the figure into ``out``; the Markdown for report.md."""
+def verdict_section(table: pd.DataFrame, out: Path, formats: Sequence[str] = ("png",)) -> str:
+    """Write the comparison table and the figure into ``out``; the Markdown for the implementation
+    study's section of report.md (:func:`nhmr_exp.report.cartesian.report_section` appends it)."""
     out = Path(out)
     cmp = comparison_table(table)
     md = comparison_markdown(cmp)
@@ -236,7 +369,7 @@ def report_section(table: pd.DataFrame, out: Path, formats: Sequence[str] = ("pn
         out / "implementation_vs_baselines.md", "# Fractional controllers against the integer-order baselines\n\n" + md
     )
     text = ["", "### Fractional controllers against the integer-order baselines", "", md]
-    files = l2_figure(table, out, formats)
+    files = l2_figure(table, out, [f for f in formats if f in ("png", "pdf", "svg")] or ["png"])
     if files:
         text += ["", f"![L² pos per setting and controller]({files[0].name})", ""]
     return "\n".join(text) + "\n"

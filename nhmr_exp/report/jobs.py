@@ -12,6 +12,7 @@ without :func:`~nhmr_exp.report.common.safe_name`.
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from nhmr_exp.report.common import NotASweep, as_float, natural_key, one_line, register_display
+from nhmr_exp.report.quantities import QUANTITIES
 
 __all__ = [
     "KNOWN_REDUCTIONS",
@@ -32,6 +34,8 @@ __all__ = [
     "param_text",
     "column",
     "per_run",
+    "signals_frame",
+    "signals_of",
     "status_array",
 ]
 
@@ -255,22 +259,35 @@ def column(sub: pd.DataFrame, name: str) -> np.ndarray:
 
 
 def per_run(sub: pd.DataFrame) -> dict[str, np.ndarray]:
-    """The Table-1 quantities of each run of ``sub``, shape (len(sub),) each; non-finite values
-    (NaN, ±inf, missing) are kept as they are: the callers count them (the tables' statistics)."""
-    right, left = column(sub, "peak_tau.right"), column(sub, "peak_tau.left")
-    with np.errstate(invalid="ignore"):
-        peak = np.maximum(np.abs(right), np.abs(left))  # NaN if either is NaN
-    if "peak_tau" in sub.columns:  # the combined metric, where the recorder writes one
-        peak = np.where(np.isnan(right) & np.isnan(left), column(sub, "peak_tau"), peak)
-    chat_r, chat_l = column(sub, "chattering.right"), column(sub, "chattering.left")
-    return {
-        "L2_eta1": column(sub, "l2.eta1"),
-        "L2_eta2": column(sub, "l2.eta2"),
-        "peak_tau": peak,
-        "energy": column(sub, "energy"),
-        "chattering": 0.5 * (chat_r + chat_l),
-    }
+    """The quantities of :data:`~nhmr_exp.report.quantities.QUANTITIES` of each run of ``sub``,
+    shape (len(sub),) each; non-finite values (NaN, ±inf, missing) are kept as they are: the
+    callers count them (the tables' statistics)."""
+    return {q.key: q.of(lambda name: column(sub, name)) for q in QUANTITIES.values()}
 
 
 def status_array(sub: pd.DataFrame) -> np.ndarray:
     return sub["status"].astype(str).to_numpy() if "status" in sub else np.array(["unknown"] * len(sub))
+
+
+def signals_frame(signals: Mapping[str, Any], t_end: float) -> pd.DataFrame:
+    """Flat signal arrays → DataFrame (columns of the time's length), cut at ``t_end``."""
+    arrays = {str(k): np.asarray(v).reshape(-1) for k, v in signals.items() if np.ndim(v) <= 1}
+    if "time" not in arrays:
+        raise ValueError("recording has no 'time' signal")
+    n = arrays["time"].size
+    frame = pd.DataFrame({k: v for k, v in arrays.items() if v.size == n})
+    if math.isfinite(t_end):
+        time = pd.to_numeric(frame["time"], errors="coerce")
+        frame = frame[~(time > t_end + 1e-9 * max(1.0, abs(t_end)))].reset_index(drop=True)
+    return frame
+
+
+def signals_of(run: Any) -> Mapping[str, Any]:
+    signals = run.signals
+    return signals() if callable(signals) else signals
+
+
+def param_column(frame: pd.DataFrame, key: str) -> pd.Series:
+    """The sweep parameter ``key`` of every row as text (``param.<key>``; "" where not swept)."""
+    col = f"param.{key}"
+    return frame[col].astype(str) if col in frame.columns else pd.Series([""] * len(frame), index=frame.index)

@@ -124,8 +124,7 @@ def controller_styles(names: Sequence[str]) -> dict[str, dict]:
     so that markers of different curves do not coincide), distinguishable in grayscale."""
     colors = controller_colors(names)
     styles: dict[str, dict] = {}
-    # the markers a display node claims are not handed out again
-    claimed = {DISPLAYS[n]["marker"] for n in names if "marker" in DISPLAYS.get(n, {})}
+    claimed = {DISPLAYS[n]["marker"] for n in names if "marker" in DISPLAYS.get(n, {})}  # not handed out again
     free = [st for st in _OTHER_STYLES if st[1] not in claimed] or list(_OTHER_STYLES)
     k = 0
     for i, name in enumerate(sorted(names, key=controller_sort_key)):
@@ -148,8 +147,7 @@ def controller_styles(names: Sequence[str]) -> dict[str, dict]:
 def controller_colors(names: Sequence[str]) -> dict[str, str]:
     """A fixed colour per controller: the paper's variants always get the same one."""
     colors: dict[str, str] = {}
-    # the colours a display node claims are not handed out again
-    claimed = {str(DISPLAYS[n]["color"]).lower() for n in names if "color" in DISPLAYS.get(n, {})}
+    claimed = {str(DISPLAYS[n]["color"]).lower() for n in names if "color" in DISPLAYS.get(n, {})}  # not again
     free = [c for c in _OTHER_COLORS if c.lower() not in claimed] or list(_OTHER_COLORS)
     k = 0
     for name in sorted(names, key=controller_sort_key):

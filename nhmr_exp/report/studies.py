@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from nhmr_exp.report.common import controller_sort_key
+from nhmr_exp.report.quantities import QUANTITIES as _QUANTITY_TABLE
 
 __all__ = [
     "DEFAULT_DEFINITION",
@@ -25,13 +26,14 @@ __all__ = [
     "definitions_table",
     "long_horizon_table",
     "tradeoff_table",
+    "treatments_swept",
 ]
 
 #: The project's default start-up treatment (conf/gains/paper.yaml): Table 1 and the figures use it.
 DEFAULT_DEFINITION = "ramped"
 DEFINITION_ORDER = ("ramped", "caputo", "gl")
 ADAPTATION_ORDER = ("paper", "emod", "sigma", "projection", "deadzone")
-QUANTITIES = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
+QUANTITIES = tuple(_QUANTITY_TABLE)
 PAPER_ORDER = ("fosmc_rbf", "fosmc_rbf_nochi", "smc_rbf")  # best first, as in Table 1
 
 
@@ -76,6 +78,12 @@ def _summary(frame: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def treatments_swept(frame: pd.DataFrame) -> bool:
+    """Whether the sweep compares start-up treatments (``gains.definition`` takes two values or more)."""
+    col = "param.gains.definition"
+    return col in frame.columns and frame[col].nunique() >= 2
+
+
 def definitions_table(frame: pd.DataFrame) -> pd.DataFrame | None:
     """One row per start-up treatment and controller (None unless ``gains.definition`` is swept).
 
@@ -84,7 +92,7 @@ def definitions_table(frame: pd.DataFrame) -> pd.DataFrame | None:
     ``energy`` [N² m² s], ``chattering`` [N m/s], each with ``<q>_nonfinite``.
     """
     col = "param.gains.definition"
-    if col not in frame.columns or frame[col].nunique() < 2:
+    if not treatments_swept(frame):
         return None
     table = _summary(frame, [col, "controller"]).rename(columns={col: "definition"})
     table = table.drop(columns="t_diverged")

@@ -23,7 +23,11 @@ from nhmr_exp.report.common import mkdir as _mkdir
 from nhmr_exp.report.common import natural_key as _natural_key
 from nhmr_exp.report.common import one_line as _one_line
 from nhmr_exp.report.common import write_text as _write_text
+from nhmr_exp.report.jobs import Job
 from nhmr_exp.report.jobs import per_run as _per_run
+from nhmr_exp.report.quantities import QUANTITIES
+from nhmr_exp.report.section import Section, Sweep, block, link
+from nhmr_exp.report.studies import DEFAULT_DEFINITION, treatments_swept
 
 #: The paper's Table 1: L² norm of the position error (eq. 29), η1 and η2,
 #: kept as the published strings so that they print exactly as published.
@@ -32,11 +36,11 @@ PAPER_TABLE1: dict[str, tuple[str, str]] = {
     "fosmc_rbf_nochi": ("0.0997", "0.0696"),  # proposed with Δ = 0
     "fosmc_rbf": ("0.0100", "0.0150"),  # proposed
 }
+#: the quantities of :data:`PAPER_TABLE1`'s two values, in their order
+PAPER_COLUMNS: tuple[str, str] = ("L2_eta1", "L2_eta2")
 
-#: Table-1 quantities (output columns): L² of η1 [m] and η2 [rad] (eq. 29), peak wheel torque
-#: [N m], control energy ∫‖τ‖² dt [N² m² s], chattering (total variation of τ per second,
-#: mean of both wheels) [N m / s].
-_QUANTITIES: tuple[str, ...] = ("L2_eta1", "L2_eta2", "peak_tau", "energy", "chattering")
+#: Table-1 quantities (output columns), in table order: the keys of the one table of quantities
+_QUANTITIES: tuple[str, ...] = tuple(QUANTITIES)
 
 
 # --------------------------------------------------------------------------
@@ -232,23 +236,25 @@ def table1_markdown(table: pd.DataFrame, *, paper: bool = True, notes: Sequence[
     notes : sequence of str
         Lines printed under the table (how the runs differ from the paper's scenario).
     """
-    header = ["Controller", "Runs", "L² η1 [m] (ours)"]
-    header += ["L² η1 (paper)"] if paper else []
-    header += ["L² η2 [rad] (ours)"]
-    header += ["L² η2 (paper)"] if paper else []
-    header += ["Peak \\|τ\\| [N·m]", "Energy [N²·m²·s]", "Chattering [N·m/s]"]
+    header = ["Controller", "Runs"]
+    for quantity in QUANTITIES.values():
+        if quantity.key in PAPER_COLUMNS:
+            header.append(quantity.heading() + " (ours)")
+            header += [quantity.heading(unit=False) + " (paper)"] if paper else []
+        else:
+            header.append(quantity.heading())
     lines = [
         "| " + " | ".join(header) + " |",
         "| " + " | ".join([":--", ":-:"] + ["--:"] * (len(header) - 2)) + " |",
     ]
     for row in table.to_dict("records"):
         cells = _cells(row, "±")
-        published = _paper(row) or ("—", "—")
-        line = [_md_escape(str(row["label"])), _runs_text(row), cells["L2_eta1"]]
-        line += [published[0]] if paper else []
-        line += [cells["L2_eta2"]]
-        line += [published[1]] if paper else []
-        line += [cells["peak_tau"], cells["energy"], cells["chattering"]]
+        paper_row = _paper(row) or ("—", "—")
+        line = [_md_escape(str(row["label"])), _runs_text(row)]
+        for q in _QUANTITIES:
+            line.append(cells[q])
+            if paper and q in PAPER_COLUMNS:
+                line.append(paper_row[PAPER_COLUMNS.index(q)])
         lines.append("| " + " | ".join(line) + " |")
     text = "\n".join(lines) + "\n\n"
     if notes:
@@ -299,13 +305,7 @@ def _group_columns(row: Mapping[str, Any]) -> list[str]:
 
 
 #: (quantity, header symbol, SI unit in text mode) of the LaTeX table's numeric columns.
-_TEX_COLUMNS: tuple[tuple[str, str, str], ...] = (
-    ("L2_eta1", r"$L^2[\eta_1]$", "m"),
-    ("L2_eta2", r"$L^2[\eta_2]$", "rad"),
-    ("peak_tau", r"$\max|\tau|$", r"N\,m"),
-    ("energy", r"$E$", r"N$^2$m$^2$s"),
-    ("chattering", r"$C$", r"N\,m/s"),
-)
+_TEX_COLUMNS: tuple[tuple[str, str, str], ...] = tuple((q.key, q.tex, q.tex_unit) for q in QUANTITIES.values())
 
 
 def _tex_scale(values: Sequence[float]) -> tuple[int, int, int]:
@@ -364,15 +364,15 @@ def table1_latex(table: pd.DataFrame, *, paper: bool = True, notes: Sequence[str
     ``\usepackage{booktabs}`` only.
     """
     rows = table.to_dict("records")
-    paper_vals: dict[int, list[float]] = {0: [], 1: []}
+    paper_vals: dict[str, list[float]] = {q: [] for q in PAPER_COLUMNS}
     for row in rows:
         pp = _paper(row) if paper else None
         if pp:
-            paper_vals[0].append(float(pp[0]))
-            paper_vals[1].append(float(pp[1]))
+            for q, v in zip(PAPER_COLUMNS, pp):
+                paper_vals[q].append(float(v))
     scales = {}
-    for k, (q, _, _) in enumerate(_TEX_COLUMNS):
-        vals = [float(r.get(q, math.nan)) for r in rows if int(r["n"]) > 0] + paper_vals.get(k, [])
+    for q, _, _ in _TEX_COLUMNS:
+        vals = [float(r.get(q, math.nan)) for r in rows if int(r["n"]) > 0] + paper_vals.get(q, [])
         scales[q] = _tex_scale(vals)
     units = [r"{\footnotesize " + _tex_unit(unit, scales[q][0]) + "}" for q, _, unit in _TEX_COLUMNS]
     lines = [
@@ -410,8 +410,10 @@ def table1_latex(table: pd.DataFrame, *, paper: bool = True, notes: Sequence[str
         if pp:
             lines.append(
                 r"\quad paper & & "
-                + f"{num('L2_eta1', float(pp[0]))} & {num('L2_eta2', float(pp[1]))}"
-                + " & ---" * (len(_TEX_COLUMNS) - 2)
+                + " & ".join(
+                    num(q, float(pp[PAPER_COLUMNS.index(q)])) if q in PAPER_COLUMNS else "---"
+                    for q, _, _ in _TEX_COLUMNS
+                )
                 + r" \\"
             )
     lines += [r"\bottomrule", r"\end{tabular}}"]
@@ -442,6 +444,126 @@ def write_tables(
         _write_text(out / "table1.md", "# Table 1\n\n" + table1_markdown(table, paper=paper, notes=notes)),
         _write_text(out / "table1.tex", table1_latex(table, paper=paper, notes=notes)),
     ]
+
+
+#: The scenario beside whose numbers Table 1 is printed: the project's reproduction of the paper
+#: (the paper itself states no horizon): key -> (value, what it is).
+PAPER_SCENARIO: dict[str, tuple[str, str]] = {
+    "sim.duration": ("20.0", "the 20 s horizon of the reproduction (the paper gives none)"),
+    "robot": ("paper", "robot=paper"),
+    "trajectory": ("sinusoid", "trajectory=sinusoid"),
+    "disturbance": ("paper", "disturbance=paper"),
+    "guidance": ("none", "guidance=none"),
+    "gains.definition": ("ramped", "the default start-up treatment"),
+    "plant": ("lagrange", "plant=lagrange, the Euler-Lagrange model"),
+}
+#: the horizon of :data:`PAPER_SCENARIO` [s]
+PAPER_HORIZON_S = float(PAPER_SCENARIO["sim.duration"][0])
+#: the config groups of :data:`PAPER_SCENARIO`: a job that chose another option is not the paper's scenario
+_SCENARIO_GROUPS = tuple(k for k in PAPER_SCENARIO if "." not in k)
+#: swept keys that change the scenario (the plant, the reference, the disturbance, the start, the sensors)
+_SCENARIO_PREFIXES = ("robot.", "trajectory.", "disturbance.", "guidance.", "initial.", "measurement.")
+
+
+def scenario_notes(frame: pd.DataFrame) -> list[str]:
+    """One line per swept value of ``frame`` that differs from :data:`PAPER_SCENARIO` ([] if none);
+    the horizon is :func:`paper_comparison`'s note."""
+    notes = []
+    for key, (value, what) in PAPER_SCENARIO.items():
+        if key == "sim.duration":
+            continue
+        col = f"param.{key}"
+        if col in frame.columns:
+            vals = sorted({str(v) for v in frame[col] if str(v) not in ("", value)})
+            if vals:
+                notes.append(f"{key} = {', '.join(vals)} (paper scenario: {what})")
+    for col in frame.columns:
+        if col.startswith("param.") and col.removeprefix("param.") not in PAPER_SCENARIO:
+            key = col.removeprefix("param.")
+            if key.startswith(("disturbance.", "robot.", "trajectory.", "initial.", "sim.")) and key != "sim.engine":
+                vals = sorted({str(v) for v in frame[col] if str(v) != ""})
+                if vals:
+                    notes.append(f"{key} = {', '.join(vals)} (not the paper scenario's value)")
+    return notes
+
+
+def paper_comparison(jobs: Sequence[Job], frame: pd.DataFrame) -> tuple[bool, list[str]]:
+    """Whether Table 1 may print the paper's published values beside ours, and its notes.
+
+    The published columns belong to the paper's scenario: every job chose the options of
+    :data:`PAPER_SCENARIO` for ``robot``, ``trajectory``, ``disturbance`` and ``guidance`` (its
+    ``choices`` in metrics.json, or a swept ``param.<group>``) and no swept key changes the plant,
+    reference, disturbance, start or sensors. Otherwise they are left out and a note says why. A
+    horizon other than the paper scenario's 20 s gets a note either way.
+
+    Returns
+    -------
+    tuple of (bool, list of str)
+        ``(paper, notes)`` for :func:`write_tables`.
+    """
+    differs: dict[str, set[str]] = {}
+    for job in jobs:
+        choices = job.metrics.get("choices")
+        if isinstance(choices, Mapping):
+            for group in _SCENARIO_GROUPS:
+                value = choices.get(group)
+                if value is not None and str(value) != PAPER_SCENARIO[group][0]:
+                    differs.setdefault(group, set()).add(_one_line(str(value))[:40])
+    for col in frame.columns:
+        key = col.removeprefix("param.")
+        if not col.startswith("param.") or not (key in _SCENARIO_GROUPS or key.startswith(_SCENARIO_PREFIXES)):
+            continue
+        values = {str(v) for v in frame[col] if str(v) != ""}
+        if key in _SCENARIO_GROUPS:
+            values.discard(PAPER_SCENARIO[key][0])
+        if values:
+            differs.setdefault(key, set()).update(_one_line(v)[:40] for v in values)
+    notes = []
+    paper = not differs
+    if differs:
+        what = "; ".join(f"{k} = {', '.join(sorted(v, key=_natural_key))}" for k, v in sorted(differs.items()))
+        notes.append(
+            f"not the paper's scenario ({what}): the paper's published values are left out, they belong to "
+            "its own scenario (robot=paper, trajectory=sinusoid, disturbance=paper, guidance=none)"
+        )
+    horizons = pd.to_numeric(frame.get("duration", pd.Series(dtype=float)), errors="coerce").dropna().unique()
+    other = sorted({float(d) for d in horizons if abs(float(d) - PAPER_HORIZON_S) > 1e-9})
+    if other:
+        notes.append(
+            "horizon t_f = "
+            + ", ".join(f"{d:g} s" for d in other)
+            + f", not the paper scenario's {PAPER_HORIZON_S:g} s: L² (eq. 29) averages over the horizon, so "
+            + ("the published values beside ours are not like for like" if paper else "compare with 20-s runs only")
+        )
+    return paper, notes
+
+
+def report_section(sweep: Sweep) -> Section:
+    """Table 1 of the sweep's selected runs (``table1.csv|.md|.tex``) and its part of report.md:
+    the published values beside ours only on the paper's scenario (:func:`paper_comparison`)."""
+    frame = sweep.runs
+    group_by = default_group_by(frame) if sweep.group_by is None else sweep.group_by
+    table = table1(frame, group_by=group_by)
+    paper, notes = paper_comparison(sweep.jobs, frame)
+    files = write_tables(table, sweep.out, paper=paper, notes=notes)
+    scenario = scenario_notes(frame) if paper else []
+    L = ["", "## Table 1", ""]
+    if treatments_swept(sweep.frame):
+        L += [
+            f"Rows use the default start-up treatment `{DEFAULT_DEFINITION}` only; every treatment is "
+            "compared under *Start-up treatment* below.",
+            "",
+        ]
+    if scenario:
+        L += [
+            "**These runs differ from the scenario beside whose numbers they are printed:** "
+            + "; ".join(_md_escape(n) for n in scenario)
+            + ".",
+            "",
+        ]
+    L += [table1_markdown(table, paper=paper, notes=notes).rstrip("\n"), ""]
+    L.append("Files: " + ", ".join(f"[{p.name}]({link(p, sweep.out)})" for p in files) + ".")
+    return Section(markdown=block(L))
 
 
 CI_LEVEL = 0.95
