@@ -35,8 +35,8 @@ OUT = ROOT / "runs" / "docs-numbers"
 SOURCES: dict[str, tuple[list[str], str]] = {
     "paper": (["paper", "--out", "{dir}", "--formats", "png"], "9 runs of 20 s, ~20 s"),
     "cartesian": (
-        ["sweep", "-j", "2", "experiment=cartesian", "hydra.sweep.dir={dir}", "--formats", "png"],
-        "the Cartesian study, minutes",
+        ["sweep", "-j", "2", "experiment=cartesian", "sim.duration=120", "hydra.sweep.dir={dir}", "--formats", "png"],
+        "the Cartesian study at 120 s (past the adaptation's transient), ~3 min",
     ),
     "implementation": (
         ["sweep", "-j", "2", "experiment=implementation", "hydra.sweep.dir={dir}", "--formats", "png"],

@@ -169,6 +169,27 @@ LOG_SIGNALS = {
 }
 
 
+#: controller log key -> the field of the compiled law's record (controllers/law.py ``Law``) that writes it
+LAW_LOG_FIELDS = {
+    "s": "S",
+    "frac1": "F1",
+    "frac2": "F2",
+    "chi": "CHI",
+    "w_hat_norm": "WN",
+    "mu_hat": "MU",
+    "delta": "DEL",
+}
+
+
+def allocate_log(n: int) -> dict[str, np.ndarray]:
+    """A controller's per-step logs for ``n`` control instants, one array per log key of
+    :data:`LOG_SIGNALS`: (n, 2) for a key with columns, (n,) otherwise (the law writes row k)."""
+    widths: dict[str, int] = {}
+    for key, col in LOG_SIGNALS.values():
+        widths[key] = max(widths.get(key, 0), 0 if col is None else col + 1)
+    return {key: np.zeros((n, w)) if w else np.zeros(n) for key, w in widths.items()}
+
+
 def allocate_signals(controller, t, vd, vdd, vddd, td, *, ratio: int = 1, pr=None) -> dict[str, np.ndarray]:
     """The result arrays of :data:`SIGNALS` for a run on grid ``t``: open-loop signals filled
     in, the controller's own logs (allocated by its ``reset``) shared as views when the

@@ -46,6 +46,7 @@ CARTESIAN_COLUMNS = {
     "l2.longitudinal": "L² longitudinal [m]",
     "l2.heading": "L² heading [rad]",
     "peak.pos": "peak pos [m]",
+    "peak_tau": QUANTITIES["peak_tau"].heading(capital=True),
     "energy": QUANTITIES["energy"].heading(capital=False),
 }
 
@@ -79,7 +80,10 @@ def cartesian_table(frame: pd.DataFrame) -> pd.DataFrame:
 
 def cartesian_markdown(table: pd.DataFrame) -> str:
     head = ["Trajectory", "Controller", "Runs", *CARTESIAN_COLUMNS.values()]
-    lines = ["| " + " | ".join(head) + " |", "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * 6) + " |"]
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "| " + " | ".join([":--", ":--", "--:"] + ["--:"] * len(CARTESIAN_COLUMNS)) + " |",
+    ]
     for r in table.to_dict("records"):
         lines.append(
             "| "

@@ -52,6 +52,7 @@ from nhmr_exp.model.controllers.law import (
     law_step,
 )
 from nhmr_exp.model.neural import RBFNetwork, make_centres
+from nhmr_exp.model.signals import LAW_LOG_FIELDS, allocate_log
 
 if TYPE_CHECKING:
     from nhmr_exp.model.fractional import FarField
@@ -101,19 +102,6 @@ def _positive(name: str, value) -> float:
     if not (math.isfinite(v) and v > 0):
         raise ValueError(f"{name}={value!r}: must be > 0")
     return v
-
-
-def allocate_log(n: int) -> dict[str, np.ndarray]:
-    """The controller's per-step logs for ``n`` control instants (the law writes row k)."""
-    return {
-        "s": np.zeros((n, 2)),
-        "frac1": np.zeros((n, 2)),
-        "frac2": np.zeros((n, 2)),
-        "chi": np.zeros((n, 2)),
-        "w_hat_norm": np.zeros(n),
-        "mu_hat": np.zeros(n),
-        "delta": np.zeros(n),
-    }
 
 
 def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
@@ -167,13 +155,7 @@ def make_law(log: Mapping[str, np.ndarray], *, dt: float, **fields) -> Law:
         scale1=0.0,
         scale2=0.0,
         model=np.zeros(9),
-        S=log["s"],
-        F1=log["frac1"],
-        F2=log["frac2"],
-        CHI=log["chi"],
-        WN=log["w_hat_norm"],
-        MU=log["mu_hat"],
-        DEL=log["delta"],
+        **{name: log[key] for key, name in LAW_LOG_FIELDS.items()},
     )
     base.update(fields)
     for key in ("kind", "fractional", "definition", "compensator", "switching", "adaptation"):
