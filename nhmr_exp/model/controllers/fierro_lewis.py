@@ -49,8 +49,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from nhmr_exp.model.controllers.base import _vec2
-from nhmr_exp.model.signals import allocate_log
 from nhmr_exp.model.controllers.law import njit
+from nhmr_exp.model.signals import allocate_log
 
 __all__ = ["FierroLewis", "fl_step", "INPUT_FAMILIES"]
 
