@@ -42,6 +42,22 @@ SOURCES: dict[str, tuple[list[str], str]] = {
         ["sweep", "-j", "2", "experiment=implementation", "hydra.sweep.dir={dir}", "--formats", "png"],
         "7 controllers x 54 settings of 30 s, ~6 min",
     ),
+    "robustness_reduced": (
+        [
+            "sweep",
+            "-j",
+            "2",
+            "experiment=robustness",
+            "batch.axes.seed=[0,1,2,3,4,5]",
+            "batch.axes.robot.inertia_scale=[0.8,1.2]",
+            "batch.axes.robot.h_scale=[1.0]",
+            "robot.mass_scale=0.8,1.2",
+            "hydra.sweep.dir={dir}",
+            "--formats",
+            "png",
+        ],
+        "the reduced robustness grid, 216 runs, ~1 min",
+    ),
     "long_horizon": (
         ["sweep", "-j", "2", "experiment=long_horizon", "hydra.sweep.dir={dir}", "--formats", "png"],
         "an hour of simulated time per controller and law, ~15 min",

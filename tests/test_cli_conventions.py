@@ -34,7 +34,7 @@ def test_run_help_lists_the_config_groups_and_their_options(cli):
 def test_completion_of_overrides():
     from nhmr_exp.cli import complete_override
 
-    assert complete_override(None, "controller=fo") == ["controller=fosmc_rbf", "controller=fosmc_rbf_nochi"]
+    assert complete_override(None, "controller=fo") == ["controller=fosmc_rbf", "controller=fosmc_rbf_hw", "controller=fosmc_rbf_nochi"]
     assert "trajectory=" in complete_override(None, "traj")
     keys = complete_override(None, "sim.d")
     assert "sim.dt=" in keys and "sim.duration=" in keys
@@ -68,7 +68,7 @@ def test_shell_completion_of_commands_and_overrides(tmp_path):
     assert "controller=smc_rbf" in got, got
     # bash splits a word at "=" (COMP_WORDBREAKS): the words are `controller`, `=`, `fo`; the
     # option names alone are offered (bash puts them after the "=")
-    assert _complete("nhmr-exp run controller = fo", tmp_path) == ["fosmc_rbf", "fosmc_rbf_nochi"]
+    assert _complete("nhmr-exp run controller = fo", tmp_path) == ["fosmc_rbf", "fosmc_rbf_hw", "fosmc_rbf_nochi"]
     assert "ctc_pd" in _complete("nhmr-exp sweep sim=short controller = ", tmp_path)
     assert "joblib" in _complete("nhmr-exp sweep hydra/launcher = ", tmp_path)
 

@@ -8,7 +8,7 @@ import pytest
 
 BAD = [
     # (override, text the message must contain)
-    ("controller=foo", "available: ctc_pd, fierro_lewis, fosmc_rbf, fosmc_rbf_nochi, smc, smc_rbf"),
+    ("controller=foo", "available: ctc_pd, fierro_lewis, fosmc_rbf, fosmc_rbf_hw, fosmc_rbf_nochi, smc, smc_rbf"),
     ("sim.dtt=0.001", "sim.dtt: unknown key under sim; allowed: dt, duration"),
     ("robot.mass=3", "robot.mass: unknown key under robot; allowed: reduction, m, inertia"),
     ("+controller.bogus=1", "controller.bogus: unknown key"),
@@ -30,7 +30,7 @@ BAD = [
     ("log.layout=flat", "log.layout='flat': must be one of families, step"),
     ("log.compression=lz4", "log.compression='lz4': must be one of zstd, none"),
     ("seed=-1", "seed=-1: must be an integer >= 0"),
-    ("gains.definition=riemann", "controller.definition='riemann': must be one of caputo, gl, ramped"),
+    ("gains.definition=riemann", "controller.definition='riemann': must be one of gl, caputo, ramped, oustaloup"),
     ("gains.switching=sgn", "controller.switching='sgn': must be one of sign, sat, tanh"),
     ("robot.m=0", "robot.m=0.0: must be a finite number > 0"),
     ("trajectory=circle", "use robot=vomega"),

@@ -75,7 +75,7 @@ def test_bad_delay_is_a_one_line_error(value):
 
 
 def test_the_implementation_report_names_the_delay_in_periods():
-    from nhmr_exp.report import cartesian as rc
+    from nhmr_exp.report import implementation as rc
 
     row = {"control_dt": "0.001", "encoder_cpr": "1024", "tau_limit": "None"}
     assert rc._config_text({**row, "delay": "2"}).endswith("no limit, delay 2 T_c")
