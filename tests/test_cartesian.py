@@ -10,9 +10,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 from conftest import QUIET, assert_paper_style
+from fake_runs import frame_of, job_record
 
 from nhmr_exp.model.metrics import planar_metrics
 from nhmr_exp.model.signals import SIGNALS, SimulationResult
@@ -109,31 +109,32 @@ def test_planar_metrics_closed_form():
 
 
 def _frame_rows():
-    rows = []
+    records = []
     for ctrl, pos in (("fosmc_rbf", 0.005), ("smc", 0.03)):
         for dt in ("0.001", "0.02"):
             for cpr in ("0", "1024"):
                 broken = ctrl == "fosmc_rbf" and dt == "0.02" and cpr == "1024"
-                rows.append(
-                    {
-                        "controller": ctrl,
-                        "status": "diverged" if broken else "completed",
-                        "param.sim.control_dt": dt,
-                        "param.measurement.encoder_cpr": cpr,
-                        "param.robot.tau_limit": "None",
-                        "param.trajectory": "eight_xy",
-                        "l2.pos": pos,
-                        "peak.pos": 2 * pos,
-                        "sat_frac": 0.0,
-                        "rms.frac2": 1.0,
-                        "peak_tau": 2.0,
-                        "energy": 1.0,
-                        "l2.lateral": pos,
-                        "l2.longitudinal": 0.0,
-                        "l2.heading": 0.01,
-                    }
+                params = {
+                    "sim.control_dt": dt,
+                    "measurement.encoder_cpr": cpr,
+                    "robot.tau_limit": "None",
+                    "trajectory": "eight_xy",
+                }
+                metrics = {
+                    "l2.pos": pos,
+                    "peak.pos": 2 * pos,
+                    "sat_frac": 0.0,
+                    "rms.frac2": 1.0,
+                    "peak_tau": 2.0,
+                    "energy": 1.0,
+                    "l2.lateral": pos,
+                    "l2.longitudinal": 0.0,
+                    "l2.heading": 0.01,
+                }
+                records.append(
+                    job_record(ctrl, metrics, status="diverged" if broken else "completed", sweep_params=params)
                 )
-    return pd.DataFrame(rows)
+    return frame_of(records)
 
 
 def test_implementation_table_says_where_each_controller_breaks():

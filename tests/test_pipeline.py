@@ -10,6 +10,7 @@ import pytest
 from mcap.reader import make_reader
 
 from nhmr_exp.recording import CHANNELS, VIZ_TOPICS
+from nhmr_exp.report.plots import FIGURES
 
 SHORT = ["sim=short", "sim.duration=0.5", "sim.steady_state_from=0.25"]
 
@@ -82,21 +83,12 @@ def test_multirun_joblib_and_report(cli, tmp_path):
 
     table = pd.read_csv(report / "table1.csv")
     assert list(table["controller"]) == ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf"]
-    for stem in (
-        "fig1_position_errors",
-        "fig2_velocity_errors",
-        "fig3_v1_tracking",
-        "fig4_v2_tracking",
-        "fig5_nu1_tracking",
-        "fig6_nu2_tracking",
-        "fig7_xy_path",
-        "fig8_wheel_torques",
-    ):
+    for stem in FIGURES:
         for ext in ("png", "pdf"):
             f = report / f"{stem}.{ext}"
             assert f.is_file() and f.stat().st_size > 1000, f
     md = (report / "report.md").read_text()
-    assert "fig1_position_errors.png" in md and "0.1548" in md
+    assert f"{next(iter(FIGURES))}.png" in md and "0.1548" in md
     # the report can be rebuilt from the job folders alone
     (report / "table1.csv").unlink()
     res = cli("report", str(sweep))
@@ -154,7 +146,7 @@ def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
         assert res.exit_code == 0, res.output
         report = tmp_path / f"paper{jobs}" / "report"
         tables[jobs] = pd.read_csv(report / "table1.csv")
-        for stem in ("fig1_position_errors", "fig2_velocity_errors"):
+        for stem in list(FIGURES)[:2]:
             assert (report / f"{stem}.png").stat().st_size > 1000
         assert "smc_rbf" in res.output and "fosmc_rbf" in res.output
     assert list(tables["1"]["controller"]) == ["smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf"]

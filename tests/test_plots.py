@@ -9,62 +9,24 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from fake_runs import signals
 
 from nhmr_exp.report import plots
 from nhmr_exp.report.plots import FIGURES, controller_colors, make_figures
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-STEMS = [
-    "fig1_position_errors",
-    "fig2_velocity_errors",
-    "fig3_v1_tracking",
-    "fig4_v2_tracking",
-    "fig5_nu1_tracking",
-    "fig6_nu2_tracking",
-    "fig7_xy_path",
-    "fig8_wheel_torques",
-]
-
-
-def synthetic_run(scale: float, *, t_end: float = 20.0, n: int = 801, diverge: bool = False) -> pd.DataFrame:
-    t = np.linspace(0.0, t_end, n)
-    yd, thd = 0.5 * np.sin(0.5 * t), 0.3 * np.cos(0.5 * t)
-    e1, e2 = scale * np.exp(-t) * np.cos(3 * t), 0.8 * scale * np.exp(-0.7 * t) * np.sin(2 * t)
-    if diverge:
-        e1 = e1 + 1e-3 * np.exp(2.0 * t)
-    cols = {
-        "time": t,
-        "x": 0.5 * t,
-        "y": yd - e1,
-        "theta": thd - e2,
-        "v1": yd - e1,
-        "v2": thd - e2,
-        "nu1": 0.25 * np.cos(0.5 * t) - np.gradient(e1, t),
-        "nu2": -0.15 * np.sin(0.5 * t) - np.gradient(e2, t),
-        "vd1": yd,
-        "vd2": thd,
-        "vd_dot1": 0.25 * np.cos(0.5 * t),
-        "vd_dot2": -0.15 * np.sin(0.5 * t),
-        "eta1": e1,
-        "eta2": e2,
-        "eta_dot1": np.gradient(e1, t),
-        "eta_dot2": np.gradient(e2, t),
-        "tau_right": 2 * np.exp(-t) + 0.1 * np.sin(5 * t),
-        "tau_left": -2 * np.exp(-t) + 0.1,
-    }
-    frame = pd.DataFrame(cols)
-    if diverge:
-        frame.loc[frame.index[-1], "eta1"] = np.inf  # non-finite tail must not break the plot
-    return frame
+STEMS = list(FIGURES)
+#: the stems by their number in report.md
+STEM = dict(enumerate(FIGURES, start=1))
 
 
 @pytest.fixture(scope="module")
 def runs():
     return {
-        "fosmc_rbf": synthetic_run(0.1),
-        "smc_rbf": synthetic_run(1.0),
-        "fosmc_rbf_nochi": synthetic_run(0.5),
-        "my_variant": synthetic_run(0.3),
+        "fosmc_rbf": signals(0.1),
+        "smc_rbf": signals(1.0),
+        "fosmc_rbf_nochi": signals(0.5),
+        "my_variant": signals(0.3),
     }
 
 
@@ -89,7 +51,7 @@ def drawn(runs, tmp_path_factory):
 def test_make_figures_writes_8_figures_in_every_format(drawn):
     out, paths, open_before, open_after = drawn
     assert [p.name for p in paths] == [f"{s}.{ext}" for s in STEMS for ext in ("png", "pdf")]
-    assert list(FIGURES) == STEMS
+    assert [s.split("_")[0] for s in STEMS] == [f"fig{k}" for k in range(1, 9)]  # numbered as in report.md
     for p in paths:
         assert p.is_file() and p.stat().st_size > 1000
         head = p.read_bytes()[:8]
@@ -100,10 +62,10 @@ def test_make_figures_writes_8_figures_in_every_format(drawn):
 
 def test_png_is_paper_sized_at_200_dpi(drawn):
     out = drawn[0]
-    w, h = _png_size(out / "fig1_position_errors.png")
+    w, h = _png_size(out / f"{STEM[1]}.png")
     assert w == round(3.5 * 200)  # one column wide
     assert h >= 2 * 2.6 * 200  # two stacked panels
-    w3, h3 = _png_size(out / "fig3_v1_tracking.png")
+    w3, h3 = _png_size(out / f"{STEM[3]}.png")
     assert w3 == 700 and 2 * 2.6 * 200 <= h3  # tracking panel + error panel
 
 
@@ -123,9 +85,9 @@ def test_formats_are_validated_and_runs_required(runs, tmp_path):
 
 def test_diverged_and_incomplete_runs_do_not_break_figures(tmp_path):
     runs = {
-        "fosmc_rbf": synthetic_run(0.1),
-        "fosmc_rbf_nochi": synthetic_run(0.5, t_end=6.0, n=241, diverge=True),
-        "smc_rbf": synthetic_run(1.0).drop(columns=["tau_left", "x"]),  # signals not recorded
+        "fosmc_rbf": signals(0.1),
+        "fosmc_rbf_nochi": signals(0.5, t_end=6.0, n=241, diverge=True),
+        "smc_rbf": signals(1.0).drop(columns=["tau_left", "x"]),  # signals not recorded
     }
     paths = make_figures(runs, tmp_path, formats=("png",), diverged=["fosmc_rbf_nochi"])
     assert len(paths) == 8 and all(p.stat().st_size > 1000 for p in paths)
@@ -154,11 +116,11 @@ def test_colors_are_fixed_per_controller_and_distinct():
 )
 def test_axis_labels_follow_the_reduction(reduction, v1, nu2):
     specs = plots._specs(reduction)
-    assert specs["fig3_v1_tracking"][0].ylabel == v1
-    assert specs["fig6_nu2_tracking"][0].ylabel == nu2
-    assert specs["fig1_position_errors"][0].ylabel.endswith("[m]")
-    assert specs["fig1_position_errors"][1].ylabel.endswith("[rad]")
-    assert specs["fig3_v1_tracking"][0].reference == "vd1"
+    assert specs[STEM[3]][0].ylabel == v1
+    assert specs[STEM[6]][0].ylabel == nu2
+    assert specs[STEM[1]][0].ylabel.endswith("[m]")
+    assert specs[STEM[1]][1].ylabel.endswith("[rad]")
+    assert specs[STEM[3]][0].reference == "vd1"
 
 
 # --------------------------------------------------------------------------
@@ -201,9 +163,9 @@ def test_torque_figure_has_one_panel_per_controller(runs):
 
 def test_tracking_and_eta_figures_show_the_differences(runs):
     specs = plots._specs("y_theta")
-    assert [p.minus for p in specs["fig3_v1_tracking"]] == [None, "vd1"]  # an error panel under v1
-    assert [p.minus for p in specs["fig4_v2_tracking"]] == [None, "vd2"]
-    assert all(p.inset for p in specs["fig1_position_errors"])
+    assert [p.minus for p in specs[STEM[3]]] == [None, "vd1"]  # an error panel under v1
+    assert [p.minus for p in specs[STEM[4]]] == [None, "vd2"]
+    assert all(p.inset for p in specs[STEM[1]])
 
 
 def test_reference_path_follows_the_constraint_closed_form():
@@ -295,7 +257,7 @@ def test_envelope_keeps_gaps_and_parametric_extremes_and_small_series():
 def test_drawn_curves_are_decimated_to_the_envelope(runs):
     from matplotlib.figure import Figure
 
-    long = {name: synthetic_run(s, n=40_001) for name, s in (("fosmc_rbf", 0.1), ("smc_rbf", 1.0))}
+    long = {name: signals(s, n=40_001) for name, s in (("fosmc_rbf", 0.1), ("smc_rbf", 1.0))}
     long["smc_rbf"]["tau_right"] += 3.0 * (-1.0) ** np.arange(40_001)  # chattering torque
     ctx = plots._Ctx(long, ())
     fig = Figure()

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from fake_runs import job_record, run_metrics, write_sweep
 
 import nhmr_exp
 from nhmr_exp.experiment import build
@@ -128,37 +127,16 @@ def test_t_interval_matches_the_textbook_value():
 
 
 def _record(ctrl, seed, l2, status="completed", params=None, peak=1.0):
-    params = {"seed": str(seed), **(params or {})}
-    metrics = (
-        {}
-        if status != "completed" and l2 is None
-        else {
-            "l2.eta1": l2[0],
-            "l2.eta2": l2[1],
-            "peak_tau.right": peak,
-            "peak_tau.left": -0.5 * peak,
-            "peak_tau": peak,
-            "energy": 1.0,
-        }
+    """A job of seed ``seed`` (swept) with L² = ``l2`` (no metrics when it is None)."""
+    metrics = {} if l2 is None else run_metrics(l2, peak=peak, peak_left=-0.5 * peak, energy=1.0)
+    return job_record(
+        ctrl,
+        metrics,
+        status=status,
+        reason="" if status == "completed" else status,
+        seed=seed,
+        sweep_params={"seed": str(seed), **(params or {})},
     )
-    return {
-        "status": status,
-        "reason": "" if status == "completed" else status,
-        "controller": ctrl,
-        "reduction": "y_theta",
-        "seed": seed,
-        "t_end": 20.0,
-        "duration": 20.0,
-        "sweep_params": params,
-        "metrics": metrics,
-    }
-
-
-def _write_sweep(root: Path, records: list[dict]) -> Path:
-    for i, rec in enumerate(records):
-        (root / str(i)).mkdir(parents=True)
-        (root / str(i) / "metrics.json").write_text(json.dumps(rec))
-    return root
 
 
 # L2 per (scale, seed, controller): at scale 1 the paper's order holds on seeds 0 and 1 (both
@@ -189,7 +167,7 @@ def _robustness_records():
 
 @pytest.fixture
 def robust_frame(tmp_path):
-    return metrics_frame(find_jobs(_write_sweep(tmp_path / "sw", _robustness_records())))
+    return metrics_frame(find_jobs(write_sweep(tmp_path / "sw", _robustness_records())))
 
 
 def test_robustness_table_statistics_per_variant_and_condition(robust_frame):
@@ -240,7 +218,7 @@ def test_param_summary_pools_seeds_and_other_conditions(robust_frame):
 
 
 def test_report_of_a_robustness_sweep_has_the_tables_and_figures(tmp_path):
-    root = _write_sweep(tmp_path / "sw", _robustness_records())
+    root = write_sweep(tmp_path / "sw", _robustness_records())
     md = build_report(root, formats=("png",))
     out = root / "report"
     for name in (
@@ -270,7 +248,7 @@ def test_report_of_a_robustness_sweep_has_the_tables_and_figures(tmp_path):
 
 def test_a_table1_sweep_with_seeds_gets_no_extra_outputs(tmp_path):
     records = [_record(c, s, (1.0 + s, 2.0)) for c in VARIANTS for s in (0, 1, 2)]
-    root = _write_sweep(tmp_path / "sw", records)
+    root = write_sweep(tmp_path / "sw", records)
     frame = metrics_frame(find_jobs(root))
     assert extra_outputs(frame) == {"robustness": False, "figures": {}}
     md = build_report(root, formats=("png",))
@@ -288,7 +266,7 @@ def test_a_table1_sweep_with_seeds_gets_no_extra_outputs(tmp_path):
 )
 def test_a_sensitivity_sweep_gets_its_figure_only(tmp_path, param, values, stem):
     records = [_record(c, 0, (1.0 + i, 2.0), params={param: v}) for c in VARIANTS for i, v in enumerate(values)]
-    root = _write_sweep(tmp_path / "sw", records)
+    root = write_sweep(tmp_path / "sw", records)
     assert extra_outputs(metrics_frame(find_jobs(root))) == {"robustness": False, "figures": {param: stem}}
     md = build_report(root, formats=("png", "pdf"))
     out = root / "report"

@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
+from nhmr_exp.report.plots import FIGURES
+
 SHORT = ["sim.duration=0.5", "sim.steady_state_from=0.25", "log=off"]
 BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 
@@ -260,9 +262,10 @@ def test_formats_option_picks_the_report_figure_formats(cli, tmp_path):
     res = cli("sweep", "--formats", ".SVG", *logged, "controller=smc_rbf,fosmc_rbf", "hydra.sweep.dir=sw")
     assert res.exit_code == 0, res.output
     report = tmp_path / "sw" / "report"
-    assert (report / "fig1_position_errors.svg").is_file() and (report / "tradeoff.svg").is_file()
+    first = next(iter(FIGURES))  # the paper's first figure
+    assert (report / f"{first}.svg").is_file() and (report / "tradeoff.svg").is_file()
     assert not list(report.glob("*.png")) and not list(report.glob("*.pdf"))
-    assert "fig1_position_errors.svg" in (report / "report.md").read_text(encoding="utf-8")
+    assert f"{first}.svg" in (report / "report.md").read_text(encoding="utf-8")
     res = cli("report", "sw", "--out", "again", "--formats", "png")
     assert res.exit_code == 0, res.output
     figs = sorted(p.suffix for p in (tmp_path / "again").glob("fig*"))

@@ -1,4 +1,4 @@
-"""Table 1's formats: spreads kept in the .tex, digits consistent in the .md, the paper's published
+"""nhmr_exp.report.table1, Table 1's formats: spreads kept in the .tex, digits consistent in the .md, the paper's published
 columns only for the paper's scenario, a note on another horizon, and table1.tex compiled by
 pdflatex into one column of a two-column page without an overfull box."""
 
@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from fake_runs import frame_of, job_record, run_metrics
 
 from nhmr_exp.report.jobs import Job
 from nhmr_exp.report.tables import (
@@ -28,28 +29,19 @@ CONTROLLERS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf", "smc", "ctc_pd")
 def _frame(n_seeds: int = 2, duration: float = 20.0, **params: str) -> pd.DataFrame:
     """Completed runs of every controller, ``n_seeds`` each, with values of today's magnitudes
     (Table 1 of the README and the plain-GL start-up's 5928 N m peak and 1.0e4 N m/s chattering)."""
-    rows = []
+    records = []
     for k, ctrl in enumerate(CONTROLLERS):
         for seed in range(n_seeds):
             eps = 1.0 + 0.005 * seed
-            rows.append(
-                {
-                    "job": f"{k}-{seed}",
-                    "controller": ctrl,
-                    "status": "completed",
-                    "duration": duration,
-                    "seed": seed,
-                    **{f"param.{key}": value for key, value in params.items()},
-                    "l2.eta1": 0.01621 * eps * (k + 1),
-                    "l2.eta2": 0.006191 * eps,
-                    "peak_tau.right": 5928.0 * eps if ctrl == "fosmc_rbf" else 0.862 * eps,
-                    "peak_tau.left": 1.5,
-                    "energy": 2.49 * eps,
-                    "chattering.right": 1.0e4 * eps if ctrl == "fosmc_rbf" else 1.3,
-                    "chattering.left": 1.3,
-                }
+            metrics = run_metrics(
+                (0.01621 * eps * (k + 1), 0.006191 * eps),
+                peak=5928.0 * eps if ctrl == "fosmc_rbf" else 0.862 * eps,
+                peak_left=1.5,
+                energy=2.49 * eps,
+                chattering=(1.0e4 * eps if ctrl == "fosmc_rbf" else 1.3, 1.3),
             )
-    return pd.DataFrame(rows)
+            records.append(job_record(ctrl, metrics, seed=seed, duration=duration, sweep_params=params))
+    return frame_of(records)
 
 
 def _job(tmp_path: Path, **choices: str) -> Job:

@@ -1,12 +1,13 @@
-"""Start-up treatments, the trade-off and the long horizon, on synthetic sweep folders."""
+"""nhmr_exp.report.studies (and the sections of nhmr_exp.report.outputs that write them): start-up
+treatments, the trade-off and the long horizon, on synthetic sweep folders."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from fake_runs import batch_record, job_record, run_metrics, write_job
 
 from nhmr_exp.report import studies, study_plots
 from nhmr_exp.report.jobs import find_jobs, metrics_frame
@@ -26,39 +27,22 @@ DEFS = {
 }
 
 
-def _write(root: Path, rel: str, rec: dict) -> None:
-    (root / rel).mkdir(parents=True, exist_ok=True)
-    (root / rel / "metrics.json").write_text(json.dumps(rec), encoding="utf-8")
-
-
 def _rec(ctrl, params, l1, l2, peak, energy, status="completed", t_end=20.0, duration=20.0):
-    return {
-        "status": status,
-        "reason": "",
-        "controller": ctrl,
-        "reduction": "y_theta",
-        "seed": 0,
-        "duration": duration,
-        "t_end": t_end,
-        "sweep_params": params,
-        "metrics": {}
-        if status != "completed"
-        else {
-            "l2.eta1": l1,
-            "l2.eta2": l2,
-            "peak_tau.right": peak,
-            "peak_tau.left": peak,
-            "peak_tau": peak,
-            "energy": energy,
-            "chattering.right": energy / 2,
-            "chattering.left": energy / 2,
-        },
-    }
+    """A job of the studies' sweeps: no metrics unless it completed, chattering energy / 2 per wheel."""
+    values = run_metrics((l1, l2), peak=peak, energy=energy, chattering=(energy / 2, energy / 2))
+    return job_record(
+        ctrl,
+        values if status == "completed" else {},
+        status=status,
+        sweep_params=params,
+        t_end=t_end,
+        duration=duration,
+    )
 
 
 def _definitions_sweep(root: Path) -> Path:
     for k, ((d, c), v) in enumerate(DEFS.items()):
-        _write(root, str(k), _rec(c, {"gains.definition": d}, *v))
+        write_job(root, str(k), _rec(c, {"gains.definition": d}, *v))
     return root
 
 
@@ -117,7 +101,7 @@ def test_long_horizon_table_and_figures(tmp_path):
     for c in ("fosmc_rbf_nochi", "fosmc_rbf"):
         for a in studies.ADAPTATION_ORDER:
             div = c == "fosmc_rbf" and a == "paper"
-            _write(
+            write_job(
                 root,
                 str(k),
                 _rec(
@@ -224,9 +208,7 @@ def test_long_horizon_report_reads_batched_runs(tmp_path):
                 "metrics": _rec("fosmc_rbf", {}, 0.01, 0.01, 1.5, 10.0)["metrics"] if not div else {},
             }
         )
-    rec = _rec("fosmc_rbf", {}, 0.01, 0.01, 1.5, 10.0, duration=3600.0, t_end=3600.0)
-    rec.update(runs=runs, batch={"axes": {"gains.adaptation": laws}, "n": len(laws)})
-    _write(root, "0", rec)
+    write_job(root, "0", batch_record("fosmc_rbf", runs, duration=3600.0))
     for i in range(len(laws)):
         (root / "0" / f"run-{i}.mcap").write_bytes(b"x")
 

@@ -1,4 +1,5 @@
-"""Tests of nhmr_exp.report.tables on synthetic sweep folders (no simulation, no MCAP)."""
+"""nhmr_exp.report.builder (build_report: the jobs list, Table 1, the figures, report.md) and the
+reading of a sweep folder under it, on synthetic sweep folders (no simulation, no MCAP)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,14 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
+from fake_runs import job_record, signals, write_job
 
+from nhmr_exp.report.plots import FIGURES
 from nhmr_exp.report.tables import NotASweep, build_report, find_jobs, metrics_frame, table1, write_tables
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: the paper figures' file stems by their number in report.md
+STEM = dict(enumerate(FIGURES, start=1))
 
 # (folder, controller, seed, status, reason, t_end, metrics, has_recording)
 FOSMC = [  # three seeds, completed
@@ -41,47 +46,38 @@ FOSMC = [  # three seeds, completed
 ]
 
 
+#: metrics every synthetic run has besides those of FOSMC and make_sweep
+COMMON_METRICS = {
+    "l2.eta_dot1": 0.05,
+    "l2.eta_dot2": 0.04,
+    "rms_ss.eta1": 0.001,
+    "rms_ss.eta2": 0.001,
+    "peak.eta1": 0.1,
+    "peak.eta2": 0.1,
+    "chattering.right": 5.0,
+    "chattering.left": 5.1,
+}
+
+
 def _metrics(ctrl, seed, values, status="completed", reason="", t_end=20.0):
-    full = {
-        "l2.eta_dot1": 0.05,
-        "l2.eta_dot2": 0.04,
-        "rms_ss.eta1": 0.001,
-        "rms_ss.eta2": 0.001,
-        "peak.eta1": 0.1,
-        "peak.eta2": 0.1,
-        "chattering.right": 5.0,
-        "chattering.left": 5.1,
-    }
-    full.update(values)
-    return {
-        "status": status,
-        "reason": reason,
-        "t_end": t_end,
-        "duration": 20.0,
-        "controller": ctrl,
-        "reduction": "y_theta",
-        "seed": seed,
-        "overrides": [f"controller={ctrl}", f"seed={seed}"],
-        "sweep_params": {"seed": str(seed)},
-        "metrics": full,
-    }
-
-
-def _write_job(root: Path, rel: str, metrics: dict, *, recording: bool = True) -> Path:
-    d = root / rel
-    d.mkdir(parents=True, exist_ok=True)
-    (d / "metrics.json").write_text(json.dumps(metrics), encoding="utf-8")
-    if recording:
-        (d / "run.mcap").write_bytes(b"fake mcap")  # content is read by the fake loader only
-    return d
+    return job_record(
+        ctrl,
+        {**COMMON_METRICS, **values},
+        status=status,
+        reason=reason,
+        seed=seed,
+        sweep_params={"seed": str(seed)},
+        t_end=t_end,
+        overrides=[f"controller={ctrl}", f"seed={seed}"],
+    )
 
 
 def make_sweep(root: Path) -> Path:
     """smc_rbf (1 run), fosmc_rbf_nochi (1 completed + 1 diverged), fosmc_rbf (3 seeds, nested),
     a_ctrl (completed, logging off), b_ctrl (only diverged runs), c_ctrl (failed + interrupted)."""
     for rel, ctrl, seed, values in FOSMC:
-        _write_job(root, rel, _metrics(ctrl, seed, values))
-    _write_job(
+        write_job(root, rel, _metrics(ctrl, seed, values), recording=True)
+    write_job(
         root,
         "2",
         _metrics(
@@ -89,8 +85,9 @@ def make_sweep(root: Path) -> Path:
             0,
             {"l2.eta1": 0.1512, "l2.eta2": 0.2231, "peak_tau.right": 3.0, "peak_tau.left": 3.5, "energy": 20.0},
         ),
+        recording=True,
     )
-    _write_job(
+    write_job(
         root,
         "3",
         _metrics(
@@ -98,9 +95,10 @@ def make_sweep(root: Path) -> Path:
             0,
             {"l2.eta1": 0.0981, "l2.eta2": 0.0702, "peak_tau.right": 2.5, "peak_tau.left": 2.6, "energy": 14.0},
         ),
+        recording=True,
     )
     # Diverged: huge values (would shift the mean if included) and nulls.
-    _write_job(
+    write_job(
         root,
         "grp/deep/4",
         _metrics(
@@ -111,16 +109,16 @@ def make_sweep(root: Path) -> Path:
             reason="state not finite at t=7.5 s",
             t_end=7.5,
         ),
+        recording=True,
     )
-    _write_job(
+    write_job(
         root,
         "5",
         _metrics(
             "a_ctrl", 0, {"l2.eta1": 0.5, "l2.eta2": 0.6, "peak_tau.right": 1.0, "peak_tau.left": 1.0, "energy": 1.0}
         ),
-        recording=False,
     )
-    _write_job(
+    write_job(
         root,
         "6",
         _metrics(
@@ -131,44 +129,25 @@ def make_sweep(root: Path) -> Path:
             reason="torque limit exceeded",
             t_end=3.0,
         ),
+        recording=True,
     )
-    _write_job(root, "7", _metrics("b_ctrl", 1, {}, status="diverged", reason="state not finite", t_end=4.0))
-    _write_job(root, "8", _metrics("c_ctrl", 0, {}, status="failed", reason="ValueError: bad gain"), recording=False)
-    _write_job(root, "9", _metrics("c_ctrl", 1, {}, status="interrupted", reason="SIGTERM"), recording=False)
+    write_job(
+        root, "7", _metrics("b_ctrl", 1, {}, status="diverged", reason="state not finite", t_end=4.0), recording=True
+    )
+    write_job(root, "8", _metrics("c_ctrl", 0, {}, status="failed", reason="ValueError: bad gain"))
+    write_job(root, "9", _metrics("c_ctrl", 1, {}, status="interrupted", reason="SIGTERM"))
     # A stale report folder holding a metrics.json must be ignored.
-    _write_job(root, "report/old", _metrics("smc_rbf", 9, {"l2.eta1": 1.0}))
+    write_job(root, "report/old", _metrics("smc_rbf", 9, {"l2.eta1": 1.0}), recording=True)
     return root
 
 
 N_JOBS = 11
 
 
-def fake_run(path, *, t_end, scale, n=801):
-    """Signals of a run: damped sines around a sinusoidal reference, recorded to 20 s."""
-    t = np.linspace(0.0, 20.0, n)
-    yd, thd = 0.5 * np.sin(0.5 * t), 0.3 * np.cos(0.5 * t)
-    e1, e2 = scale * np.exp(-t) * np.cos(3 * t), 0.8 * scale * np.exp(-0.7 * t) * np.sin(2 * t)
-    sig = {
-        "time": t,
-        "x": 0.5 * t,
-        "y": yd - e1,
-        "theta": thd - e2,
-        "v1": yd - e1,
-        "v2": thd - e2,
-        "vd1": yd,
-        "vd2": thd,
-        "vd_dot1": 0.25 * np.cos(0.5 * t),
-        "vd_dot2": -0.15 * np.sin(0.5 * t),
-        "nu1": 0.25 * np.cos(0.5 * t) - np.gradient(e1, t),
-        "nu2": -0.15 * np.sin(0.5 * t) - np.gradient(e2, t),
-        "eta1": e1,
-        "eta2": e2,
-        "eta_dot1": np.gradient(e1, t),
-        "eta_dot2": np.gradient(e2, t),
-        "tau_right": 2 * np.exp(-t) + 0.1 * np.sin(5 * t),
-        "tau_left": -2 * np.exp(-t) + 0.1,
-    }
-    return SimpleNamespace(signals=lambda: sig, complete=True, note="", path=path)
+def fake_run(path, *, scale):
+    """A loaded recording of 20 s (:func:`fake_runs.signals`): ``.signals()``, complete."""
+    frame = signals(scale)
+    return SimpleNamespace(signals=lambda: {c: frame[c].to_numpy() for c in frame}, complete=True, note="", path=path)
 
 
 class FakeLoader:
@@ -184,7 +163,7 @@ class FakeLoader:
             raise FileNotFoundError(2, "No such file or directory", str(path))
         m = json.loads((path.parent / "metrics.json").read_text())
         scale = {"smc_rbf": 1.0, "fosmc_rbf_nochi": 0.5, "fosmc_rbf": 0.1}.get(m["controller"], 0.3)
-        return fake_run(path, t_end=m["t_end"], scale=scale)
+        return fake_run(path, scale=scale)
 
 
 @pytest.fixture
@@ -239,7 +218,7 @@ def test_find_jobs_rejects_non_sweeps(tmp_path, kind):
 
 
 def test_find_jobs_only_report_folder_is_not_a_sweep(tmp_path):
-    _write_job(tmp_path / "s", "report/x", _metrics("smc_rbf", 0, {}))
+    write_job(tmp_path / "s", "report/x", _metrics("smc_rbf", 0, {}), recording=True)
     with pytest.raises(NotASweep):
         find_jobs(tmp_path / "s")
 
@@ -432,8 +411,8 @@ def test_build_report_writes_report_md_linking_every_figure(built):
             assert target.read_bytes()[:8] == PNG_SIGNATURE
         if link.endswith(".pdf"):
             assert target.read_bytes()[:5] == b"%PDF-"
-    assert "![fig1](fig1_position_errors.png)" in built.text
-    assert "![fig8](fig8_wheel_torques.png)" in built.text
+    assert f"![fig1]({STEM[1]}.png)" in built.text
+    assert f"![fig8]({STEM[8]}.png)" in built.text
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]  # atomic writes left no temp files
 
 
@@ -490,7 +469,7 @@ def test_build_report_splits_figures_by_reduction(sweep, tmp_path, monkeypatch):
 
     def fake_make_figures(runs, out_dir, *, reduction, formats, diverged):
         calls.append((reduction, Path(out_dir), sorted(runs)))
-        path = Path(out_dir) / "fig1_position_errors.png"
+        path = Path(out_dir) / f"{STEM[1]}.png"
         path.write_bytes(PNG_SIGNATURE)
         return [path]
 
@@ -501,8 +480,8 @@ def test_build_report_splits_figures_by_reduction(sweep, tmp_path, monkeypatch):
     assert set(by_red) == {"y_theta", "v_omega"}
     assert by_red["v_omega"] == (out / "figures_v_omega", ["smc_rbf"])
     assert "smc_rbf" not in by_red["y_theta"][1]
-    assert "](figures_v_omega/fig1_position_errors.png)" in text
-    assert "](figures_y_theta/fig1_position_errors.png)" in text
+    assert f"](figures_v_omega/{STEM[1]}.png)" in text
+    assert f"](figures_y_theta/{STEM[1]}.png)" in text
 
 
 def test_build_report_survives_missing_recordings(sweep, tmp_path):
@@ -525,7 +504,7 @@ def drawn_runs(monkeypatch):
 
     def record(runs, out_dir, *, reduction, formats, diverged):
         calls.append(dict(runs))
-        path = Path(out_dir) / "fig1_position_errors.png"
+        path = Path(out_dir) / f"{STEM[1]}.png"
         path.write_bytes(PNG_SIGNATURE)
         return [path]
 
@@ -546,7 +525,7 @@ def test_build_report_reports_unreadable_recording_and_falls_back(sweep, tmp_pat
     assert "`1` (completed)" in text  # the next completed fosmc_rbf run is plotted instead
     (runs,) = drawn_runs
     assert "fosmc_rbf" in runs and len(runs["fosmc_rbf"]) > 0
-    assert "![fig1](fig1_position_errors.png)" in text
+    assert f"![fig1]({STEM[1]}.png)" in text
 
 
 def test_build_report_default_loader_is_recording_read_run(sweep, tmp_path, monkeypatch, drawn_runs):

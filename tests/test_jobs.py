@@ -1,8 +1,8 @@
-"""The report on batched jobs, hostile job folders, non-finite metrics, failed jobs and the umask."""
+"""nhmr_exp.report.jobs (a sweep folder to the report's frame) and what the report makes of it:
+batched jobs, hostile job folders, non-finite metrics, failed jobs, the umask, the package's imports."""
 
 from __future__ import annotations
 
-import json
 import os
 import stat
 from pathlib import Path
@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from fake_runs import batch_record, job_record, run_metrics, write_job
 
 from nhmr_exp.report import common
 from nhmr_exp.report.jobs import find_jobs, metrics_frame
@@ -20,16 +21,9 @@ VARIANTS = ("smc_rbf", "fosmc_rbf_nochi", "fosmc_rbf")
 
 def _values(ctrl: str, seed: int, scale: str) -> dict:
     base = {"smc_rbf": 0.15, "fosmc_rbf_nochi": 0.10, "fosmc_rbf": 0.01}[ctrl] * float(scale)
-    return {
-        "l2.eta1": base * (1 + 0.1 * seed),
-        "l2.eta2": 1.5 * base,
-        "peak_tau.right": 2.0 + seed,
-        "peak_tau.left": 1.0,
-        "peak_tau": 2.0 + seed,
-        "energy": 10.0 + seed,
-        "chattering.right": 3.0,
-        "chattering.left": 5.0,
-    }
+    return run_metrics(
+        (base * (1 + 0.1 * seed), 1.5 * base), peak=2.0 + seed, peak_left=1.0, energy=10.0 + seed, chattering=(3.0, 5.0)
+    )
 
 
 def _status(ctrl: str, seed: int, scale: str) -> str:
@@ -37,22 +31,15 @@ def _status(ctrl: str, seed: int, scale: str) -> str:
 
 
 def _job(ctrl, sweep_params, seed, metrics, status="completed", reason=""):
-    return {
-        "status": status,
-        "reason": reason,
-        "controller": ctrl,
-        "reduction": "y_theta",
-        "seed": seed,
-        "duration": 20.0,
-        "t_end": 20.0 if status == "completed" else 7.0,
-        "sweep_params": sweep_params,
-        "metrics": metrics,
-    }
-
-
-def _write(root: Path, rel: str, record: dict) -> None:
-    (root / rel).mkdir(parents=True, exist_ok=True)
-    (root / rel / "metrics.json").write_text(json.dumps(record), encoding="utf-8")
+    return job_record(
+        ctrl,
+        metrics,
+        status=status,
+        reason=reason,
+        seed=seed,
+        sweep_params=sweep_params,
+        t_end=20.0 if status == "completed" else 7.0,
+    )
 
 
 def _single_sweep(root: Path) -> Path:
@@ -61,7 +48,7 @@ def _single_sweep(root: Path) -> Path:
         for scale in ("0.5", "2.0"):
             for seed in range(4):
                 st = _status(ctrl, seed, scale)
-                _write(
+                write_job(
                     root,
                     str(k),
                     _job(
@@ -95,9 +82,7 @@ def _batched_sweep(root: Path) -> Path:
                         "metrics": _values(ctrl, seed, scale) if st == "completed" else {},
                     }
                 )
-            rec = _job(ctrl, {"disturbance.scale": scale}, 0, {})
-            rec.update(batch={"axes": {"seed": [0, 1, 2, 3]}, "n": 4}, runs=runs, mcap=None)
-            _write(root, str(k), rec)
+            write_job(root, str(k), batch_record(ctrl, runs, sweep_params={"disturbance.scale": scale}))
             k += 1
     return root
 
@@ -119,7 +104,7 @@ def test_batched_report_writes_the_same_robustness_csv(tmp_path):
 
 
 def test_single_simulation_job_reads_as_one_row(tmp_path):
-    _write(tmp_path, "0", _job("fosmc_rbf", {"seed": "0"}, 0, _values("fosmc_rbf", 0, "1.0")))
+    write_job(tmp_path, "0", _job("fosmc_rbf", {"seed": "0"}, 0, _values("fosmc_rbf", 0, "1.0")))
     frame = metrics_frame(find_jobs(tmp_path))
     assert len(frame) == 1 and frame.loc[0, "run"] == -1 and frame.loc[0, "param.seed"] == "0"
     assert frame.loc[0, "l2.eta1"] == pytest.approx(0.01)
@@ -131,8 +116,8 @@ def test_unexpected_reduction_is_a_report_line_and_never_a_path(tmp_path, reduct
     root = tmp_path / "sweep"
     rec = _job("fosmc_rbf", {}, 0, _values("fosmc_rbf", 0, "1.0"))
     rec["reduction"] = reduction
-    _write(root, "0", rec)
-    _write(root, "1", _job("smc_rbf", {}, 0, _values("smc_rbf", 0, "1.0")))
+    write_job(root, "0", rec)
+    write_job(root, "1", _job("smc_rbf", {}, 0, _values("smc_rbf", 0, "1.0")))
     for j in ("0", "1"):
         (root / j / "run.mcap").write_bytes(b"x")
 
@@ -155,11 +140,11 @@ def test_non_finite_metrics_of_completed_runs_are_counted_not_hidden(tmp_path):
     for i, v in enumerate([0.01, float("nan"), 0.03]):
         vals = _values("fosmc_rbf", 0, "1.0")
         vals["l2.eta1"] = v
-        _write(tmp_path, str(i), _job("fosmc_rbf", {"seed": str(i)}, i, vals))
+        write_job(tmp_path, str(i), _job("fosmc_rbf", {"seed": str(i)}, i, vals))
     # JSON has no NaN literal in strict mode: write "Infinity" the way json.dumps does
     vals = _values("fosmc_rbf", 0, "1.0")
     vals["l2.eta1"] = float("inf")
-    _write(tmp_path, "3", _job("fosmc_rbf", {"seed": "3"}, 3, vals))
+    write_job(tmp_path, "3", _job("fosmc_rbf", {"seed": "3"}, 3, vals))
     t = table1(metrics_frame(find_jobs(tmp_path)))
     row = t.iloc[0]
     assert row["n"] == 4 and row["L2_eta1_n"] == 2 and row["n_nonfinite"] == 2
@@ -169,7 +154,7 @@ def test_non_finite_metrics_of_completed_runs_are_counted_not_hidden(tmp_path):
 
 
 def test_failed_job_line_gives_its_real_reason(tmp_path):
-    _write(
+    write_job(
         tmp_path,
         "0",
         _job(
@@ -181,14 +166,14 @@ def test_failed_job_line_gives_its_real_reason(tmp_path):
             reason="sim.steady_state_from=10.0: must lie in [0, sim.duration=5.0)",
         ),
     )
-    _write(tmp_path, "1", _job("smc_rbf", {}, 0, _values("smc_rbf", 0, "1.0")))
+    write_job(tmp_path, "1", _job("smc_rbf", {}, 0, _values("smc_rbf", 0, "1.0")))
     text = build_report(tmp_path, formats=("png",)).read_text()
     line = next(ln for ln in text.splitlines() if ln.startswith("- `0`"))
     assert "must lie in [0, sim.duration=5.0)" in line and "logging off" not in line
 
 
 def test_report_files_follow_the_umask(tmp_path):
-    _write(tmp_path, "0", _job("smc_rbf", {}, 0, _values("smc_rbf", 0, "1.0")))
+    write_job(tmp_path, "0", _job("smc_rbf", {}, 0, _values("smc_rbf", 0, "1.0")))
     old = os.umask(0o022)
     try:
         md = build_report(tmp_path, formats=("png",))
@@ -228,10 +213,8 @@ def test_crafted_metrics_files_are_skipped_in_one_line_and_huge_values_do_not_cr
     values near the float range (their mean overflows) give inf in the tables, not an OverflowError."""
     sweep = tmp_path / "sw"
     for i, (ctrl, eta1) in enumerate([("fosmc_rbf", 1e308), ("fosmc_rbf", 1e308), ("smc_rbf", 0.1)]):
-        d = sweep / str(i)
-        d.mkdir(parents=True)
         m = {"l2.eta1": eta1, "l2.eta2": 0.1, "peak_tau": 1e308, "energy": 1.0, "chattering": 1.0}
-        (d / "metrics.json").write_text(json.dumps(_job(ctrl, {"seed": str(i)}, i, m)))
+        write_job(sweep, str(i), _job(ctrl, {"seed": str(i)}, i, m))
     (sweep / "3").mkdir()
     (sweep / "3" / "metrics.json").write_text("[" * 200_000 + "]" * 200_000)
     jobs = find_jobs(sweep)
