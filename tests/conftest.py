@@ -65,7 +65,8 @@ def compose():
 
 @pytest.fixture
 def drawn(monkeypatch):
-    """What every figure saved through :mod:`nhmr_exp.report.plots` looked like when it was saved:
+    """What every figure saved by ``plots._save`` (the paper figures, ``cartesian_xy``,
+    ``fair_heldout``) looked like when it was saved:
     a list of dicts with ``stem``, ``size`` (inches), ``titles`` (of every axes, left and centre)
     and ``colors`` (legend label -> the colour of its line or marker)."""
     from matplotlib.colors import to_hex
