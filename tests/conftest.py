@@ -64,7 +64,7 @@ def compose():
 
 
 @pytest.fixture
-def drawn(monkeypatch):
+def saved_figures(monkeypatch):
     """What every figure saved by ``plots._save`` (the paper figures, ``cartesian_xy``,
     ``fair_heldout``) looked like when it was saved:
     a list of dicts with ``stem``, ``size`` (inches), ``titles`` (of every axes, left and centre)
@@ -91,7 +91,7 @@ def drawn(monkeypatch):
 
 
 def assert_paper_style(figure: dict, files, controllers) -> None:
-    """``figure`` (from :func:`drawn`) has the paper figures' style: one column wide (PDF fonts
+    """``figure`` (from :func:`saved_figures`) has the paper figures' style: one column wide (PDF fonts
     Type 42, PNG at its dpi), every controller in its colour of ``controller_styles`` under its
     label, and titles in words (no option names such as ``trajectory=eight_xy``)."""
     from matplotlib.colors import to_hex

@@ -157,7 +157,7 @@ def test_cartesian_table_groups_by_trajectory_and_controller():
     assert table.loc[0, "l2.pos"] == pytest.approx(0.005)
 
 
-def test_the_xy_figure_has_the_paper_figures_style(tmp_path, drawn):
+def test_the_xy_figure_has_the_paper_figures_style(tmp_path, saved_figures):
     t = np.linspace(0.0, 4.0, 200)
     paths = {}
     for traj, radius in (("eight_xy", 1.0), ("circle_xy", 2.0)):
@@ -168,7 +168,7 @@ def test_the_xy_figure_has_the_paper_figures_style(tmp_path, drawn):
         }
     files = rc.xy_figure(paths, tmp_path, ["png", "pdf"])
     assert [p.name for p in files] == ["cartesian_xy.png", "cartesian_xy.pdf"]
-    (figure,) = drawn
+    (figure,) = saved_figures
     assert_paper_style(figure, files, ["fosmc_rbf", "smc_rbf"])
     assert {"circle", "figure-eight"} <= set(figure["titles"])  # the references in words, in rows
     assert figure["size"][1] > figure["size"][0]

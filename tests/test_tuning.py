@@ -119,7 +119,7 @@ def test_heldout_table_means_only_completed_runs():
     assert row["L2_eta1_hi"] == pytest.approx(2.0 + half, rel=1e-9)
 
 
-def test_the_heldout_figure_has_the_paper_figures_style(tmp_path, drawn):
+def test_the_heldout_figure_has_the_paper_figures_style(tmp_path, saved_figures):
     from nhmr_exp.report.fair import heldout_figure
 
     frame = _frame(
@@ -131,7 +131,7 @@ def test_the_heldout_figure_has_the_paper_figures_style(tmp_path, drawn):
     )
     files = heldout_figure(heldout_table(frame), tmp_path, formats=("png", "pdf"))
     assert [p.name for p in files] == ["fair_heldout.png", "fair_heldout.pdf"]
-    (figure,) = drawn
+    (figure,) = saved_figures
     assert_paper_style(figure, files, ["smc_rbf", "fosmc_rbf"])
     assert "L² η1 [m]" in figure["titles"]
 
