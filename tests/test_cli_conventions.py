@@ -34,7 +34,11 @@ def test_run_help_lists_the_config_groups_and_their_options(cli):
 def test_completion_of_overrides():
     from nhmr_exp.cli import complete_override
 
-    assert complete_override(None, "controller=fo") == ["controller=fosmc_rbf", "controller=fosmc_rbf_hw", "controller=fosmc_rbf_nochi"]
+    assert complete_override(None, "controller=fo") == [
+        "controller=fosmc_rbf",
+        "controller=fosmc_rbf_hw",
+        "controller=fosmc_rbf_nochi",
+    ]
     assert "trajectory=" in complete_override(None, "traj")
     keys = complete_override(None, "sim.d")
     assert "sim.dt=" in keys and "sim.duration=" in keys

@@ -7,6 +7,7 @@ import math
 
 import pandas as pd
 import pytest
+from fake_runs import batch_record, frame_of, run_metrics
 
 from nhmr_exp.report import cartesian as rc
 from nhmr_exp.report import implementation as ri
@@ -15,31 +16,30 @@ from nhmr_exp.report import implementation as ri
 def _frame():
     """Two settings x three delays; fosmc_rbf (fractional) beats the baselines at 1 kHz only and
     diverges at 50 Hz with delay 1; ctc_pd is the best baseline, smc the other."""
-    rows = []
+    records = []
     pos = {("fosmc_rbf", "0.001"): 0.010, ("fosmc_rbf", "0.02"): 0.040, ("smc", "0.001"): 0.025,
            ("smc", "0.02"): 0.030, ("ctc_pd", "0.001"): 0.013, ("ctc_pd", "0.02"): 0.015}  # fmt: skip
     for (ctrl, dt), p in pos.items():
-        for delay in ("0", "1", "2"):
-            broken = ctrl == "fosmc_rbf" and dt == "0.02" and delay == "1"
-            rows.append(
+        runs = []
+        for delay in (0, 1, 2):
+            broken = ctrl == "fosmc_rbf" and dt == "0.02" and delay == 1
+            frac = ctrl == "fosmc_rbf"
+            metrics = run_metrics(
+                energy=None,
+                **{"l2.pos": p, "peak.pos": 2 * p, "sat_frac": 0.1, "rms.frac1": 0.5 * frac, "rms.frac2": 2.0 * frac},
+            )
+            runs.append(
                 {
-                    "controller": ctrl,
+                    "index": delay,
+                    "params": {"measurement.encoder_cpr": 1024, "robot.tau_limit": 1.0, "sim.control_delay": delay},
+                    "seed": 0,
                     "status": "diverged" if broken else "completed",
                     "t_end": 8.9 if broken else 30.0,
-                    "param.sim.control_dt": dt,
-                    "param.measurement.encoder_cpr": "1024",
-                    "param.robot.tau_limit": "1.0",
-                    "param.sim.control_delay": delay,
-                    "param.trajectory": "eight_xy",
-                    "l2.pos": p,
-                    "peak.pos": 2 * p,
-                    "sat_frac": 0.1,
-                    "rms.frac1": 0.5 if ctrl == "fosmc_rbf" else 0.0,
-                    "rms.frac2": 2.0 if ctrl == "fosmc_rbf" else 0.0,
-                    "peak_tau": 1.0,
+                    "metrics": {} if broken else metrics,
                 }
             )
-    return pd.DataFrame(rows)
+        records.append(batch_record(ctrl, runs, duration=30.0, sweep_params={"controller": ctrl, "sim.control_dt": dt}))
+    return frame_of(records)
 
 
 def test_fractional_controllers_are_found_from_their_signals():
