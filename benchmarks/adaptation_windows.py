@@ -25,7 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from nhmr_exp.recording import read_run
-from nhmr_exp.report.studies import still_adapting, window_max, window_stats
+from nhmr_exp.report.studies import settling_ratios, still_adapting, window_max, window_stats
 
 
 def _frame(path: Path) -> pd.DataFrame:
@@ -62,12 +62,8 @@ def ratios(frame: pd.DataFrame, short: bool = False) -> dict[str, float]:
             "mu_hat 100-120/40-100": r("mu_hat", (100, 120.001), (40, 100)),
             "w_hat 100-120/40-100": r("w_hat_norm", (100, 120.001), (40, 100)),
         }
-    return {
-        "rms eta1 3300-3600/100-400": r("eta1", (3300, 3600.001), (100, 400), "rms"),
-        "w_hat 2700-3600/900-2700": r("w_hat_norm", (2700, 3600.001), (900, 2700)),
-        "mu_hat 2700-3600/900-2700": r("mu_hat", (2700, 3600.001), (900, 2700)),
-        "peak tau 3300-3600/100-400": r("tau", (3300, 3600.001), (100, 400)),
-    }
+    # the report's own ratios (long_horizon_settling.md): one definition of the windows
+    return settling_ratios(frame, float(frame["time"].iloc[-1]))
 
 
 def main(argv: list[str] | None = None) -> int:

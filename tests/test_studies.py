@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from fake_runs import batch_record, job_record, run_metrics, write_job
 
 from nhmr_exp.report import studies, study_plots
@@ -141,6 +142,13 @@ def test_long_horizon_table_and_figures(tmp_path):
     assert list(table["adaptation"][: len(studies.ADAPTATION_ORDER)]) == list(studies.ADAPTATION_ORDER)
     assert "**diverged**" in text
     assert (root / "report" / "long_mu_hat.png").is_file() and (root / "report" / "long_peak_tau.png").is_file()
+    settling = pd.read_csv(root / "report" / "long_horizon_settling.csv", keep_default_na=False)
+    assert len(settling) == 2 * len(studies.ADAPTATION_ORDER) - 1  # the diverged run has none
+    grows = settling[
+        (settling["controller"] == "fosmc_rbf_nochi") & (settling["adaptation"] == studies.ADAPTATION_ORDER[4])
+    ]
+    assert float(grows["max_mu_hat"].iloc[0]) > 1.1  # exp(0.05 t): far past its target
+    assert "(≤ 1.25)" in (root / "report" / "long_horizon_settling.md").read_text()
 
 
 def test_window_peaks_closed_form():
@@ -239,3 +247,27 @@ def test_long_horizon_report_reads_batched_runs(tmp_path):
     assert len(win[win["adaptation"] == "sigma"]) == 12
     for stem in ("long_w_hat", "long_mu_hat", "long_rms_eta1", "long_peak_tau"):
         assert (root / "report" / f"{stem}.png").is_file()
+
+
+def test_settling_ratios_closed_form():
+    # an hour at 1 Hz: eta1 = 1 until 3300 s then 2 (RMS ratio 2); W_hat = t (max ratio 3600/2700);
+    # mu_hat constant (1); tau peaks 4 in 100-400 s and 2 at the end (0.5)
+    t = np.arange(0.0, 3600.0 + 0.5, 1.0)
+    frame = pd.DataFrame(
+        {
+            "time": t,
+            "eta1": np.where(t >= 3300, 2.0, 1.0),
+            "w_hat_norm": t,
+            "mu_hat": np.ones_like(t),
+            "tau_right": np.where((t >= 200) & (t < 201), 4.0, np.where(t >= 3500, 2.0, 1.0)),
+            "tau_left": np.zeros_like(t),
+        }
+    )
+    r = studies.settling_ratios(frame, 3600.0)
+    assert r["rms_eta1"] == pytest.approx(2.0)
+    assert r["max_w_hat"] == pytest.approx(3600.0 / 2699.0)
+    assert r["max_mu_hat"] == pytest.approx(1.0)
+    assert r["peak_tau"] == pytest.approx(0.5)
+    # a shorter run: the windows follow its horizon (quarters of 1000 s here)
+    r = studies.settling_ratios(frame[frame["time"] <= 1000.0], 1000.0)
+    assert r["max_w_hat"] == pytest.approx(1000.0 / 749.0)

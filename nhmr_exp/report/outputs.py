@@ -13,7 +13,7 @@ import pandas as pd
 
 from nhmr_exp.report import studies as study_tables
 from nhmr_exp.report.common import as_float as _as_float
-from nhmr_exp.report.common import controller_label
+from nhmr_exp.report.common import controller_label, controller_sort_key
 from nhmr_exp.report.common import write_text as _write_text
 from nhmr_exp.report.jobs import signals_frame, signals_of
 from nhmr_exp.report.quantities import QUANTITIES
@@ -138,6 +138,7 @@ def long_horizon_section(sweep: Sweep, *, max_runs: int = 24) -> Section:
     runs: dict[str, pd.DataFrame] = {}
     windows: dict[str, pd.DataFrame] = {}
     diverged: dict[str, float] = {}
+    settling: dict[str, dict] = {}
     keep = ["time", "eta1", "eta2", "tau_right", "tau_left", "w_hat_norm", "mu_hat"]
     for job in jobs:
         if loader is None:
@@ -165,6 +166,12 @@ def long_horizon_section(sweep: Sweep, *, max_runs: int = 24) -> Section:
             except Exception:  # noqa: BLE001 - a bad recording is listed on the job's line; skip it here
                 continue
             windows[label] = study_tables.window_stats(sig).assign(controller=job.controller, adaptation=ad)
+            if status == "completed":
+                settling[label] = {
+                    "controller": job.controller,
+                    "adaptation": ad,
+                    **study_tables.settling_ratios(sig, _as_float(t_end)),
+                }
             # the figures need no more than ~10 samples per second of an hour
             step = max(1, len(sig) // 40000)
             runs[label] = sig[[c for c in keep if c in sig.columns]].iloc[::step].reset_index(drop=True)
@@ -184,6 +191,11 @@ def long_horizon_section(sweep: Sweep, *, max_runs: int = 24) -> Section:
         win = pd.concat(list(windows.values()), ignore_index=True)
         cols = ["controller", "adaptation", "t_start", "t_end", *study_tables.WINDOW_COLUMNS]
         files.append(_write_text(out / "long_horizon_windows.csv", win[cols].to_csv(index=False, lineterminator="\n")))
+    if settling:
+        st = pd.DataFrame(list(settling.values()))
+        st = st.iloc[sorted(range(len(st)), key=lambda i: controller_sort_key(st["controller"].iloc[i]))]
+        files.append(_write_text(out / "long_horizon_settling.csv", st.to_csv(index=False, lineterminator="\n")))
+        files.append(_write_text(out / "long_horizon_settling.md", "# Settling\n\n" + settling_markdown(st)))
     by_stem: dict[str, list[Path]] = {}
     if runs:
         figs = study_plots.long_horizon_figures(runs, out, diverged=diverged, windows=windows, formats=formats)
@@ -191,6 +203,31 @@ def long_horizon_section(sweep: Sweep, *, max_runs: int = 24) -> Section:
             by_stem.setdefault(p.stem, []).append(p)
     L = ["", "## Long horizon", "", long_horizon_markdown(table).rstrip("\n")]
     return Section(markdown=block(L), files=files, figures=list(by_stem.items()))
+
+
+def settling_markdown(table: pd.DataFrame) -> str:
+    """Per completed recorded run: each ratio of :data:`~nhmr_exp.report.studies.SETTLING` and its target."""
+    heads = {
+        "rms_eta1": "RMS η1, last 300 s / 100–400 s",
+        "max_w_hat": "max ‖Ŵ‖, last quarter / 2nd–3rd quarters",
+        "max_mu_hat": "max μ̂, the same",
+        "peak_tau": "peak \\|τ\\|, last 300 s / 100–400 s",
+    }
+    targets = {k: v[-1] for k, v in study_tables.SETTLING.items()}
+    lines = [
+        "| Controller | Adaptation | " + " | ".join(f"{h} (≤ {targets[k]:g})" for k, h in heads.items()) + " |",
+        "| :-- | :-- | " + " | ".join("--:" for _ in heads) + " |",
+    ]
+    for row in table.to_dict("records"):
+        cells = [f"{row[k]:.3f}" if math.isfinite(row[k]) else "—" for k in heads]
+        ad = f"`{_md_escape(row['adaptation'])}`" if row["adaptation"] else "—"
+        lines.append(f"| {_md_escape(controller_label(row['controller']))} | {ad} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + (
+        "\n\nFrom each completed run's recording: the quantity over the late window divided by the same "
+        "over the reference window (an hour: RMS η1 and peak |τ| over 3300–3600 s against 100–400 s, max "
+        "‖Ŵ‖ and max μ̂ over 2700–3600 s against 900–2700 s); a bounded law that has settled is below "
+        "every target.\n"
+    )
 
 
 def long_horizon_markdown(table: pd.DataFrame) -> str:

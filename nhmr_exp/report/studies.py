@@ -347,3 +347,31 @@ def window_max(frame: pd.DataFrame, column: str, t_start: float, t_end: float, h
     if not np.isfinite(x).any():
         return math.nan
     return float(np.sqrt(np.nanmean(x**2))) if how == "rms" else float(np.nanmax(np.abs(x)))
+
+
+#: the settling ratios of a long run: name -> (column, late window, reference window, how, target);
+#: windows as fractions of the horizon T, or seconds from the start when above 1 (an hour:
+#: 3300-3600 s against 100-400 s; 2700-3600 s against 900-2700 s)
+SETTLING = {
+    "rms_eta1": ("eta1", (-300.0, 1.0), (100.0, 400.0), "rms", 1.25),
+    "max_w_hat": ("w_hat_norm", (0.75, 1.0), (0.25, 0.75), "max", 1.10),
+    "max_mu_hat": ("mu_hat", (0.75, 1.0), (0.25, 0.75), "max", 1.10),
+    "peak_tau": ("tau", (-300.0, 1.0), (100.0, 400.0), "max", 1.5),
+}
+
+
+def _edge(x: float, horizon: float) -> float:
+    if x < 0:
+        return horizon + x  # seconds before the end
+    return x * horizon if x <= 1.0 else x
+
+
+def settling_ratios(frame: pd.DataFrame, horizon: float) -> dict[str, float]:
+    """Per :data:`SETTLING` key: the quantity over the late window divided by the same over the
+    reference window of a run of ``horizon`` [s] (NaN where a window is not covered or is 0)."""
+    out = {}
+    for key, (col, late, ref, how, _target) in SETTLING.items():
+        a = window_max(frame, col, _edge(late[0], horizon), _edge(late[1], horizon) + 1e-6, how)
+        b = window_max(frame, col, _edge(ref[0], horizon), _edge(ref[1], horizon), how)
+        out[key] = a / b if math.isfinite(a) and math.isfinite(b) and b > 0 else math.nan
+    return out
