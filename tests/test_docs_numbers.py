@@ -89,3 +89,21 @@ def test_the_paper_tables_of_the_readme_and_docs_are_those_of_a_fresh_run():
     tool = _tool()
     assert any(b.source == "paper" for b in tool.blocks(tool.markdown_files())), "no paper block in README/docs"
     assert tool.main(["--check", "--only", "paper"]) == 0
+
+
+#: the studies the docs quote besides Table 1, and what a check of each costs on 2 cores
+STUDY_SOURCES = {
+    "robustness_reduced": "216 runs, ~1 min",
+    "cartesian": "24 jobs of 120 s, ~3 min",
+    "implementation": "378 runs of 30 s, ~6 min",
+    "long_horizon": "15 runs of an hour, ~8 min",
+}
+
+
+@pytest.mark.slow  # reruns a study (see STUDY_SOURCES): CI runs it in make test-slow
+@pytest.mark.parametrize("source", sorted(STUDY_SOURCES))
+def test_the_study_tables_of_the_docs_are_those_of_a_fresh_run(source):
+    tool = _tool()
+    assert set(STUDY_SOURCES) | {"paper"} == set(tool.SOURCES), "a source without a check, or a check of none"
+    assert any(b.source == source for b in tool.blocks(tool.markdown_files())), f"no {source} block in the docs"
+    assert tool.main(["--check", "--only", source]) == 0
