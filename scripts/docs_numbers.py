@@ -58,6 +58,19 @@ SOURCES: dict[str, tuple[list[str], str]] = {
         ],
         "the reduced robustness grid, 216 runs, ~1 min",
     ),
+    "fair": (
+        [
+            "fair",
+            "{dir}/report",
+            "-j",
+            "2",
+            "--controllers",
+            "smc_rbf,fosmc_rbf_nochi,fosmc_rbf,smc,ctc_pd",
+            "--formats",
+            "png",
+        ],
+        "the fair comparison, 5 controllers x 150 trials, ~13 min",
+    ),
     "long_horizon": (
         ["sweep", "-j", "2", "experiment=long_horizon", "hydra.sweep.dir={dir}", "--formats", "png"],
         "an hour of simulated time per controller and law, ~15 min",

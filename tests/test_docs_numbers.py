@@ -100,10 +100,14 @@ STUDY_SOURCES = {
 }
 
 
+#: sources too costly for CI, checked with `make docs-numbers ARGS="--check --only <source>"`
+ON_REQUEST = {"fair": "5 controllers x 150 Optuna trials, ~13 min"}
+
+
 @pytest.mark.slow  # reruns a study (see STUDY_SOURCES): CI runs it in make test-slow
 @pytest.mark.parametrize("source", sorted(STUDY_SOURCES))
 def test_the_study_tables_of_the_docs_are_those_of_a_fresh_run(source):
     tool = _tool()
-    assert set(STUDY_SOURCES) | {"paper"} == set(tool.SOURCES), "a source without a check, or a check of none"
+    assert set(STUDY_SOURCES) | set(ON_REQUEST) | {"paper"} == set(tool.SOURCES), "a source no test names"
     assert any(b.source == source for b in tool.blocks(tool.markdown_files())), f"no {source} block in the docs"
     assert tool.main(["--check", "--only", source]) == 0
