@@ -51,9 +51,6 @@ CARTESIAN_COLUMNS = {
 }
 
 
-_param = param_column
-
-
 def is_planar(frame: pd.DataFrame) -> bool:
     return "l2.pos" in frame.columns and bool(pd.to_numeric(frame["l2.pos"], errors="coerce").notna().any())
 
@@ -61,7 +58,7 @@ def is_planar(frame: pd.DataFrame) -> bool:
 def cartesian_table(frame: pd.DataFrame) -> pd.DataFrame:
     """One row per (trajectory, controller): runs completed / all and the means of
     :data:`CARTESIAN_COLUMNS` over the completed runs."""
-    f = frame.assign(trajectory=_param(frame, "trajectory"))
+    f = frame.assign(trajectory=param_column(frame, "trajectory"))
     rows = []
     for (traj, ctrl), g in f.groupby(["trajectory", "controller"], sort=False):
         ok = g[g["status"] == "completed"]

@@ -109,13 +109,26 @@ def implementation_table(frame: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def _rate_of(dt_text: str) -> str:
+    """The control rate of a setting ("" when the sweep does not vary it: the 1-kHz default)."""
+    return _rate(dt_text) if dt_text else "1 kHz"
+
+
+def _no_value(text) -> bool:
+    return str(text) in ("", "0", "None", "null")
+
+
 def _config_text(r: Mapping) -> str:
-    cpr = r["encoder_cpr"]
-    enc = "ideal sensors" if cpr in ("", "0", "None", "null") else f"{cpr} cpr"
-    lim = "no limit" if r["tau_limit"] in ("", "None", "null") else f"\\|τ\\| ≤ {r['tau_limit']} N·m"
-    d = {"True": "1", "true": "1"}.get(str(r["delay"]), str(r["delay"]))  # sim.control_delay: periods, true = 1
-    delay = "" if d in ("", "0", "False", "false", "None", "null") else f", delay {d} T_c"
-    return f"{_rate(r['control_dt']) if r['control_dt'] else '1 kHz'}, {enc}, {lim}{delay}"
+    enc = "ideal sensors" if _no_value(r["encoder_cpr"]) else f"{r['encoder_cpr']} cpr"
+    lim = "no limit" if _no_value(r["tau_limit"]) else f"\\|τ\\| ≤ {r['tau_limit']} N·m"
+    d = _delay(r["delay"])
+    return f"{_rate_of(r['control_dt'])}, {enc}, {lim}" + (f", delay {d} T_c" if d else "")
+
+
+def _status_text(status: str, t_end) -> str:
+    """``status``, and for a run that did not complete the time it ended (``diverged at 8.9 s``)."""
+    t = float(t_end) if t_end is not None else math.nan
+    return status + (f" at {t:.3g} s" if status != "completed" and math.isfinite(t) else "")
 
 
 def implementation_markdown(table: pd.DataFrame) -> str:
@@ -139,9 +152,9 @@ def implementation_markdown(table: pd.DataFrame) -> str:
         "| " + " | ".join([":--", ":--", "--:", ":--"] + ["--:"] * 6) + " |",
     ]
     for r in table.to_dict("records"):
-        status = r["status"] + (" (broken)" if r["broken"] and r["status"] == "completed" else "")
-        if r["status"] != "completed" and math.isfinite(r.get("t_end", math.nan)):
-            status += f" at {r['t_end']:.3g} s"
+        status = _status_text(r["status"], r.get("t_end")) + (
+            " (broken)" if r["broken"] and r["status"] == "completed" else ""
+        )
         lines.append(
             "| "
             + " | ".join(
@@ -171,6 +184,7 @@ def implementation_markdown(table: pd.DataFrame) -> str:
 
 
 def _delay(value) -> int:
+    """``sim.control_delay`` as text -> control periods (``true`` = 1, ``false`` or unset = 0)."""
     text = str(value)
     if text in ("True", "true"):
         return 1
@@ -232,10 +246,6 @@ def comparison_table(table: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def _setting_text(r) -> str:
-    return _config_text(r)
-
-
 def comparison_markdown(cmp: pd.DataFrame) -> str:
     """The count per fractional controller, then the per-setting table."""
     if not len(cmp):
@@ -271,16 +281,13 @@ def comparison_markdown(cmp: pd.DataFrame) -> str:
         "| " + " | ".join([":--", ":--", ":--", "--:", ":--", "--:", "--:"]) + " |",
     ]
     for r in cmp.to_dict("records"):
-        status = r["status"]
-        if status != "completed" and math.isfinite(float(r["t_end"] or math.nan)):
-            status += f" at {float(r['t_end']):.3g} s"
         lines.append(
             "| "
             + " | ".join(
                 [
                     controller_label(r["controller"]),
-                    _setting_text(r),
-                    status,
+                    _config_text(r),
+                    _status_text(r["status"], r["t_end"]),
                     _fmt(r["l2.pos"]),
                     controller_label(r["baseline"]) if r["baseline"] else "—",
                     _fmt(r["baseline_l2.pos"]),
@@ -315,18 +322,19 @@ def l2_figure(table: pd.DataFrame, out: Path, formats: Sequence[str]) -> list[Pa
     ctrls = sorted(table["controller"].astype(str).unique(), key=controller_sort_key)
     styles = controller_styles(ctrls)
     settings = _order(table)
-    labels = []
-    for dt, cpr, lim in settings:
-        rate = f"{1 / float(dt):.0f} Hz" if dt not in ("", "None", "null") else "1 kHz"
-        enc = "ideal" if cpr in ("", "0", "None", "null") else f"{cpr}"
-        sat = "" if lim in ("", "None", "null") else f", {lim} N·m"
-        labels.append(f"{rate}, {enc}{sat}")
+    labels = [
+        f"{_rate_of(dt)}, {'ideal' if _no_value(cpr) else cpr}" + ("" if _no_value(lim) else f", {lim} N·m")
+        for dt, cpr, lim in settings
+    ]
     with matplotlib.rc_context(_RC):
         fig = _new_figure(len(delays), len(ctrls))
         fig.set_size_inches(max(PANEL_SIZE[0], 0.32 * len(settings) + 1.0), fig.get_size_inches()[1] + 0.9)
         axes = fig.subplots(len(delays), 1, sharex=True, squeeze=False)[:, 0]
         for ax, d in zip(axes, delays):
             t = table[table["delay"].map(_delay) == d]
+            rows = {
+                (r["controller"], r["control_dt"], r["encoder_cpr"], r["tau_limit"]): r for r in t.to_dict("records")
+            }
             finite = pd.to_numeric(t["l2.pos"], errors="coerce")
             top = float(np.nanmax(finite)) * 2.0 if finite.notna().any() else 1.0
             for i, ctrl in enumerate(ctrls):
@@ -334,13 +342,9 @@ def l2_figure(table: pd.DataFrame, out: Path, formats: Sequence[str]) -> list[Pa
                 st.pop("markevery", None)
                 x, y, xd = [], [], []
                 for j, key in enumerate(settings):
-                    r = t[
-                        (t["controller"] == ctrl)
-                        & (t[["control_dt", "encoder_cpr", "tau_limit"]].apply(tuple, axis=1) == key)
-                    ]
-                    if not len(r):
+                    r = rows.get((ctrl, *key))
+                    if r is None:
                         continue
-                    r = r.iloc[0]
                     if r["n"] == r["n_runs"] and math.isfinite(float(r["l2.pos"])):
                         x.append(j + 0.08 * (i - len(ctrls) / 2))
                         y.append(float(r["l2.pos"]))

@@ -207,19 +207,13 @@ def long_horizon_section(sweep: Sweep, *, max_runs: int = 24) -> Section:
 
 def settling_markdown(table: pd.DataFrame) -> str:
     """Per completed recorded run: each ratio of :data:`~nhmr_exp.report.studies.SETTLING` and its target."""
-    heads = {
-        "rms_eta1": "RMS η1, last 300 s / 100–400 s",
-        "max_w_hat": "max ‖Ŵ‖, last quarter / 2nd–3rd quarters",
-        "max_mu_hat": "max μ̂, the same",
-        "peak_tau": "peak \\|τ\\|, last 300 s / 100–400 s",
-    }
-    targets = {k: v[-1] for k, v in study_tables.SETTLING.items()}
+    settling = study_tables.SETTLING
     lines = [
-        "| Controller | Adaptation | " + " | ".join(f"{h} (≤ {targets[k]:g})" for k, h in heads.items()) + " |",
-        "| :-- | :-- | " + " | ".join("--:" for _ in heads) + " |",
+        "| Controller | Adaptation | " + " | ".join(f"{st.label} (≤ {st.target:g})" for st in settling.values()) + " |",
+        "| :-- | :-- | " + " | ".join("--:" for _ in settling) + " |",
     ]
     for row in table.to_dict("records"):
-        cells = [f"{row[k]:.3f}" if math.isfinite(row[k]) else "—" for k in heads]
+        cells = [f"{row[k]:.3f}" if math.isfinite(row[k]) else "—" for k in settling]
         ad = f"`{_md_escape(row['adaptation'])}`" if row["adaptation"] else "—"
         lines.append(f"| {_md_escape(controller_label(row['controller']))} | {ad} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + (

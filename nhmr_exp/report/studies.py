@@ -12,7 +12,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -349,29 +350,54 @@ def window_max(frame: pd.DataFrame, column: str, t_start: float, t_end: float, h
     return float(np.sqrt(np.nanmean(x**2))) if how == "rms" else float(np.nanmax(np.abs(x)))
 
 
-#: the settling ratios of a long run: name -> (column, late window, reference window, how, target);
-#: windows as fractions of the horizon T, or seconds from the start when above 1 (an hour:
-#: 3300-3600 s against 100-400 s; 2700-3600 s against 900-2700 s)
+@dataclass(frozen=True)
+class Settling:
+    """One settling ratio of a long run of horizon T [s]: ``how`` (``max`` of |column| or ``rms``)
+    of ``column`` over the late window ``late(T)`` divided by the same over ``reference(T)``."""
+
+    column: str
+    late: Callable[[float], tuple[float, float]]
+    reference: Callable[[float], tuple[float, float]]
+    how: str
+    target: float
+    label: str
+
+
+def _last_300_s(T: float) -> tuple[float, float]:
+    return T - 300.0, T
+
+
+def _first_minutes(T: float) -> tuple[float, float]:
+    return 100.0, 400.0
+
+
+def _last_quarter(T: float) -> tuple[float, float]:
+    return 0.75 * T, T
+
+
+def _middle_half(T: float) -> tuple[float, float]:
+    return 0.25 * T, 0.75 * T
+
+
+#: the settling ratios (an hour: RMS eta1 and peak |tau| over 3300-3600 s against 100-400 s,
+#: max ||W_hat|| and mu_hat over 2700-3600 s against 900-2700 s) and their targets
 SETTLING = {
-    "rms_eta1": ("eta1", (-300.0, 1.0), (100.0, 400.0), "rms", 1.25),
-    "max_w_hat": ("w_hat_norm", (0.75, 1.0), (0.25, 0.75), "max", 1.10),
-    "max_mu_hat": ("mu_hat", (0.75, 1.0), (0.25, 0.75), "max", 1.10),
-    "peak_tau": ("tau", (-300.0, 1.0), (100.0, 400.0), "max", 1.5),
+    "rms_eta1": Settling("eta1", _last_300_s, _first_minutes, "rms", 1.25, "RMS η1, last 300 s / 100–400 s"),
+    "max_w_hat": Settling(
+        "w_hat_norm", _last_quarter, _middle_half, "max", 1.10, "max ‖Ŵ‖, last quarter / 2nd–3rd quarters"
+    ),
+    "max_mu_hat": Settling("mu_hat", _last_quarter, _middle_half, "max", 1.10, "max μ̂, the same"),
+    "peak_tau": Settling("tau", _last_300_s, _first_minutes, "max", 1.5, "peak \\|τ\\|, last 300 s / 100–400 s"),
 }
-
-
-def _edge(x: float, horizon: float) -> float:
-    if x < 0:
-        return horizon + x  # seconds before the end
-    return x * horizon if x <= 1.0 else x
 
 
 def settling_ratios(frame: pd.DataFrame, horizon: float) -> dict[str, float]:
     """Per :data:`SETTLING` key: the quantity over the late window divided by the same over the
     reference window of a run of ``horizon`` [s] (NaN where a window is not covered or is 0)."""
     out = {}
-    for key, (col, late, ref, how, _target) in SETTLING.items():
-        a = window_max(frame, col, _edge(late[0], horizon), _edge(late[1], horizon) + 1e-6, how)
-        b = window_max(frame, col, _edge(ref[0], horizon), _edge(ref[1], horizon), how)
+    for key, st in SETTLING.items():
+        (a0, a1), (b0, b1) = st.late(horizon), st.reference(horizon)
+        a = window_max(frame, st.column, a0, a1 + 1e-6, st.how)  # the late window holds the run's last instant
+        b = window_max(frame, st.column, b0, b1, st.how)
         out[key] = a / b if math.isfinite(a) and math.isfinite(b) and b > 0 else math.nan
     return out

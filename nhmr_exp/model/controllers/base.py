@@ -576,7 +576,7 @@ class FractionalSurfaceMixin:
                 f"controller.oustaloup: unknown key(s) {sorted(set(ou) - known)}; allowed: {', '.join(sorted(known))}"
             )
         self.oustaloup = {"w_b": ou.get("w_b", 0.01), "w_h": ou.get("w_h", 100.0), "order": ou.get("order", 5)}
-        if definition == "oustaloup":  # the band and order checked now, with a dummy period
+        if definition == "oustaloup":  # the band and order checked now; the period is known at reset
             from nhmr_exp.model.oustaloup import zpk
 
             for gamma in self.orders:
