@@ -15,7 +15,9 @@ submitit's local executor) watches its parent: if the launching process dies (SI
 terminal closed), the worker would otherwise go on with jobs whose results nobody collects
 and wait for more.  :func:`start_parent_watchdog` sends the worker SIGTERM (the job stops at its
 next block boundary and records ``interrupted``; between jobs SIGTERM ends the process) and
-repeats it until the process is gone.  It is armed only in a direct child of the process named
+repeats it until the process is gone.  A job arms it; so does every worker of the joblib launcher
+as it starts (the CLI makes it loky's ``initializer``), so that a worker that never got a job
+does not outlive its launcher either.  It is armed only in a direct child of the process named
 by ``NHMR_LAUNCHER_PID`` on the host ``NHMR_LAUNCHER_HOST`` (both set by the CLI), or in a
 worker of that host that takes a queued job after the launcher died; a job on a cluster node or
 in a Ray worker is never touched.

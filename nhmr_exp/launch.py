@@ -65,8 +65,8 @@ PATH_KEYS = ("hydra.sweep.subdir", "hydra.job.name", "hydra.run.dir")
 #: launcher parameters that must be positive when set (submitit, slurm, ray)
 POSITIVE_LAUNCHER_KEYS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nodes", "mem_gb", "array_parallelism")
 STATUSES_FINAL = ("completed", "diverged", "failed", "interrupted")
-#: [s] idle loky workers of Hydra's joblib launcher exit after this (joblib's default: 300 s)
-LOKY_IDLE_S = 10.0
+#: what every worker of Hydra's joblib launcher runs first (the parent watchdog)
+WATCHDOG_TARGET = "nhmr_exp.app.start_parent_watchdog"
 
 
 def err(msg: str, code: int = 2) -> None:
@@ -545,20 +545,23 @@ class SweepProgress(threading.Thread):
 # ---------------------------------------------------------------------------
 
 
-def _worker_lifetime(hydra_node):
-    """A context for the launcher's run: for Hydra's joblib launcher on its default (loky)
-    backend, idle workers exit after :data:`LOKY_IDLE_S` instead of joblib's 300 s, through
-    joblib's public ``parallel_config``.  With the parent watchdog of :mod:`nhmr_exp.app` (a
-    worker inside a job, or taking one after its launcher died, stops at once), no worker
-    outlives a killed launcher by much more than this.  Other launchers: nothing to do."""
-    import contextlib
+def _joblib_worker_overrides(hydra_node, overrides: list[str]) -> list[str]:
+    """For Hydra's joblib launcher: every loky worker arms the parent watchdog of
+    :mod:`nhmr_exp.app` as it starts (loky's ``initializer``; the launcher passes its config keys
+    on to ``joblib.Parallel``, whose extra keyword arguments go to the backend).
 
+    Armed at start, not only by a job: a worker that never got a job (its launcher killed before
+    it sent one) would otherwise wait for a launcher that no longer answers, joblib's idle
+    timeout (300 s) and loky's exit handshake (30 s) later.  Armed, it ends within about a second
+    of its launcher; a worker inside a job stops that job at its next block boundary (recorded
+    ``interrupted``) and then ends.  The override is added unless the user set
+    ``hydra.launcher.initializer``; other launchers: nothing to add."""
     launcher = hydra_node.launcher if hydra_node is not None else None
-    if launcher is None or "joblib" not in str(launcher.get("_target_", "")) or launcher.get("backend") is not None:
-        return contextlib.nullcontext()
-    import joblib
-
-    return joblib.parallel_config(backend="loky", idle_worker_timeout=LOKY_IDLE_S)
+    if launcher is None or "joblib" not in str(launcher.get("_target_", "")):
+        return []
+    if has_override(overrides, "hydra.launcher.initializer"):
+        return []
+    return [f"++hydra.launcher.initializer={{_target_:hydra.utils.get_method,path:{WATCHDOG_TARGET}}}"]
 
 
 def _sigterm_as_interrupt():
@@ -652,13 +655,13 @@ def launch(
             overrides = [o for o in overrides if _key(o) != key] + [f"{key}={_quoted(out.resolve())}"]
         env[LAUNCHER_PID_ENV] = str(os.getpid())
         env[LAUNCHER_HOST_ENV] = socket.gethostname()
+        overrides = overrides + _joblib_worker_overrides(hydra_node, overrides)
         argv = (["--multirun"] if multirun else []) + overrides + flags
         progress = SweepProgress(out, n_jobs) if multirun and _progress_enabled() else None
         if progress is not None:
             progress.start()
         try:
-            with _worker_lifetime(hydra_node):
-                _call_hydra(argv, debug=debug, env=env)
+            _call_hydra(argv, debug=debug, env=env)
         finally:
             if progress is not None:
                 progress.stop()

@@ -169,12 +169,49 @@ def test_same_config_and_seed_bit_identical_across_processes(tmp_path):
     assert outs[0]["config_hash"] == outs[1]["config_hash"]
 
 
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[:160]
+    except OSError:
+        return "?"
+
+
+def _sigkill_launcher_when_a_job_runs(args: list[str], tmp_path: Path, *, within_s: float) -> Path:
+    """Start ``nhmr-exp sweep ARGS``, SIGKILL it as soon as one job is running, and assert that
+    every process it had started (loky's workers and resource tracker) is gone ``within_s``
+    later.  Returns the sweep folder."""
+    proc = _spawn([*args, "hydra.sweep.dir=sw"], tmp_path)
+    sw = tmp_path / "sw"
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 120:
+            if any('"running"' in p.read_text() for p in sw.glob("*/metrics.json")):
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("no job started")
+        kids = children(proc.pid)
+        assert kids, "the joblib launcher started no worker process"
+        proc.send_signal(signal.SIGKILL)
+        t_kill = time.time()
+        while time.time() - t_kill < within_s and any(alive(k) for k in kids):
+            time.sleep(0.2)
+        left = {k: _cmdline(k) for k in kids if alive(k)}
+        assert not left, f"alive {within_s:.0f} s after the launcher was killed: {left}"
+        proc.communicate(timeout=10)  # nothing holds its pipes any more
+    finally:
+        proc.kill()
+        proc.communicate()
+    return sw
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
 def test_sigkill_of_a_parallel_sweep_leaves_no_worker_and_resume_finishes_it(tmp_path):
-    """SIGKILL of the launcher of `sweep -j 2`: every process it started is gone within ~30 s
-    (the jobs' parent watchdog, loky's idle timeout), and `--resume` with the same overrides
-    runs what did not complete and skips what did."""
+    """SIGKILL of the launcher of `sweep -j 2`: every process it started is gone within ~10 s (the
+    parent watchdog every worker arms as it starts: a running job stops at its next block and
+    records ``interrupted``), and `--resume` with the same overrides runs what did not complete
+    and skips what did."""
     args = [
         "sweep",
         "-j",
@@ -186,27 +223,7 @@ def test_sigkill_of_a_parallel_sweep_leaves_no_worker_and_resume_finishes_it(tmp
         "log=off",
         *QUIET,
     ]
-    proc = _spawn([*args, "hydra.sweep.dir=sw"], tmp_path)
-    sw = tmp_path / "sw"
-    try:
-        t0 = time.time()
-        while time.time() - t0 < 120:
-            running = [p for p in sw.glob("*/metrics.json") if '"running"' in p.read_text()]
-            if running:
-                break
-            time.sleep(0.2)
-        else:
-            raise AssertionError("no job started")
-        kids = children(proc.pid)
-        assert kids, "the joblib launcher started no worker process"
-        proc.send_signal(signal.SIGKILL)
-        proc.communicate(timeout=30)
-        t_kill = time.time()
-        while time.time() - t_kill < 30 and any(alive(k) for k in kids):
-            time.sleep(0.5)
-        assert not [k for k in kids if alive(k)], "workers outlived the killed launcher by 30 s"
-    finally:
-        proc.kill()
+    sw = _sigkill_launcher_when_a_job_runs(args, tmp_path, within_s=20)
     statuses = {p.parent.name: _metrics(p.parent)["status"] for p in sw.glob("*/metrics.json")}
     assert "running" not in statuses.values(), statuses  # the watchdog let each job record its end
     done_before = [name for name, s in statuses.items() if s == "completed"]
@@ -215,6 +232,17 @@ def test_sigkill_of_a_parallel_sweep_leaves_no_worker_and_resume_finishes_it(tmp
     assert res.returncode == 0, err
     assert "4 jobs: 4 completed" in err
     assert (out + err).count("skipped: already completed") == len(done_before)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table from /proc")
+def test_a_worker_that_never_got_a_job_ends_with_its_killed_launcher(tmp_path):
+    """One job on two workers: the second worker never gets a job, so no job arms its watchdog;
+    it must end with its launcher all the same (joblib's idle timeout alone would keep it for
+    minutes)."""
+    args = ["sweep", "-j", "2", "--no-report", "seed=0", "sim.duration=12", "sim.engine=reference", "log=off", *QUIET]
+    sw = _sigkill_launcher_when_a_job_runs(args, tmp_path, within_s=20)
+    assert _metrics(sw / "0")["status"] == "interrupted"
 
 
 @pytest.mark.slow

@@ -137,7 +137,7 @@ def test_cfg_job_flag_passes_through(cli):
 @pytest.mark.slow  # end to end with reports (~30-80 s): CI runs it in make test-slow
 def test_paper_command_serial_and_parallel_give_the_same_table(cli, tmp_path):
     """`nhmr-exp paper` (the main job, `make run`): three runs, Table 1 and the figures; with
-    -j 2 (nhmr_pool launcher) the same numbers as one after the other."""
+    -j 2 (Hydra's joblib launcher) the same numbers as one after the other."""
     import pandas as pd
 
     tables = {}

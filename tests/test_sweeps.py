@@ -83,6 +83,11 @@ def test_jobs_option_is_hydras_joblib_launcher_and_gives_the_serial_numbers(cli,
     saved = OmegaConf.load(tmp_path / "par" / "multirun.yaml")
     assert saved.hydra.launcher._target_ == "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"
     assert saved.hydra.launcher.n_jobs == 2 and saved.hydra.sweeper._target_ == BASIC_SWEEPER
+    # every worker arms the parent watchdog as it starts (loky's initializer, through the launcher)
+    assert dict(saved.hydra.launcher.initializer) == {
+        "_target_": "hydra.utils.get_method",
+        "path": "nhmr_exp.app.start_parent_watchdog",
+    }
     # the workers wrote into the sweep folder the user named (the CLI hands Hydra its absolute path)
     assert Path(saved.hydra.sweep.dir) == (tmp_path / "par").resolve()
     assert cli("sweep", *args, "hydra.sweep.dir=ser").exit_code == 0
@@ -332,3 +337,16 @@ def test_a_parallel_sweep_prints_no_launcher_lines_at_the_default_verbosity(tmp_
     assert proc.returncode == 0, proc.stderr
     assert "Parallel(" not in proc.stderr and "Launching jobs" not in proc.stderr, proc.stderr
     assert "[job 0 " in proc.stderr and "sweep folder: sw  (2 jobs: 2 completed)" in proc.stderr
+
+
+def test_only_the_joblib_launcher_gets_the_watchdog_initializer_and_a_users_own_wins():
+    from omegaconf import OmegaConf
+
+    from nhmr_exp.launch import _joblib_worker_overrides
+
+    joblib_node = OmegaConf.create({"launcher": {"_target_": "hydra_plugins.hydra_joblib_launcher.x.JoblibLauncher"}})
+    submitit_node = OmegaConf.create({"launcher": {"_target_": "hydra_plugins.hydra_submitit_launcher.x.Slurm"}})
+    (added,) = _joblib_worker_overrides(joblib_node, ["seed=0,1"])
+    assert added.startswith("++hydra.launcher.initializer=") and "nhmr_exp.app.start_parent_watchdog" in added
+    assert _joblib_worker_overrides(submitit_node, ["seed=0,1"]) == []
+    assert _joblib_worker_overrides(joblib_node, ["+hydra.launcher.initializer=null"]) == []
