@@ -65,8 +65,6 @@ PATH_KEYS = ("hydra.sweep.subdir", "hydra.job.name", "hydra.run.dir")
 #: launcher parameters that must be positive when set (submitit, slurm, ray)
 POSITIVE_LAUNCHER_KEYS = ("timeout_min", "cpus_per_task", "tasks_per_node", "nodes", "mem_gb", "array_parallelism")
 STATUSES_FINAL = ("completed", "diverged", "failed", "interrupted")
-#: what every worker of Hydra's joblib launcher runs first (the parent watchdog)
-WATCHDOG_TARGET = "nhmr_exp.app.start_parent_watchdog"
 
 
 def err(msg: str, code: int = 2) -> None:
@@ -561,7 +559,10 @@ def _joblib_worker_overrides(hydra_node, overrides: list[str]) -> list[str]:
         return []
     if has_override(overrides, "hydra.launcher.initializer"):
         return []
-    return [f"++hydra.launcher.initializer={{_target_:hydra.utils.get_method,path:{WATCHDOG_TARGET}}}"]
+    from nhmr_exp.app import start_parent_watchdog as watchdog
+
+    path = f"{watchdog.__module__}.{watchdog.__qualname__}"
+    return [f"++hydra.launcher.initializer={{_target_:hydra.utils.get_method,path:{path}}}"]
 
 
 def _sigterm_as_interrupt():
